@@ -1,0 +1,3 @@
+from qroute.cli import main
+
+main()

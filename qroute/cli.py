@@ -1,0 +1,505 @@
+"""The ``qroute`` command line: a thin layer that reads options, calls the core, prints results.
+
+Results go to stdout, everything else (progress, summaries, warnings, errors) to stderr. Errors are
+one line, ``error: ...``, with exit code 2 for bad input or usage and 1 when the work itself fails.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from dataclasses import dataclass
+from enum import Enum
+from pathlib import Path
+from typing import IO, Optional
+
+import typer
+from rich.console import Console
+from typer.core import TyperGroup
+
+from qroute import __version__, formats, render
+from qroute.errors import ExitCode, InputError, OptionError, QrouteError, RouteError
+from qroute.layout import Layout, load_layout
+from qroute.model import Model, default_model_path, load_model, save_model
+from qroute.routes import Route, plan_route, plan_routes
+
+
+class QrouteGroup(TyperGroup):
+    """Turns every user mistake into one ``error:`` line and a documented exit code."""
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        try:
+            code = super().main(args=args, prog_name=prog_name or "qroute", complete_var=complete_var, standalone_mode=False, **extra)
+        except typer.TyperException as exc:  # typer's own usage errors: bad option, missing argument
+            context = getattr(exc, "ctx", None)
+            if type(exc).__name__ == "NoArgsIsHelpError":
+                print(exc.format_message(), file=sys.stderr)
+            else:
+                hint = f" (see '{context.command_path} --help')" if context is not None else ""
+                _error(f"{exc.format_message()}{hint}")
+            code = exc.exit_code
+        except typer.Abort:
+            _error("interrupted")
+            code = ExitCode.INTERRUPTED
+        except QrouteError as exc:
+            _error(str(exc))
+            code = exc.exit_code
+        except BrokenPipeError:
+            # The reader of our stdout went away (``qroute ... | head``): stop quietly.
+            sys.stdout = None  # type: ignore[assignment]
+            code = ExitCode.OK
+        if standalone_mode:
+            sys.exit(int(code or 0))
+        return code
+
+
+def _error(message: str) -> None:
+    print(f"error: {message}", file=sys.stderr)
+
+
+app = typer.Typer(
+    cls=QrouteGroup,
+    add_completion=False,
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    help="Route planner for warehouse robots that learns its routes with tabular Q-learning.",
+)
+
+
+@dataclass
+class Streams:
+    """The standard streams and what they are, looked up when a command runs."""
+
+    out: IO[str]
+    err: IO[str]
+    out_is_terminal: bool
+    err_is_terminal: bool
+    no_color: bool
+
+    @classmethod
+    def current(cls) -> "Streams":
+        def tty(stream) -> bool:
+            try:
+                return stream.isatty()
+            except (AttributeError, ValueError):
+                return False
+
+        return cls(sys.stdout, sys.stderr, tty(sys.stdout), tty(sys.stderr), bool(os.environ.get("NO_COLOR")))
+
+    def console(self, err: bool = False) -> Console:
+        stream, terminal = (self.err, self.err_is_terminal) if err else (self.out, self.out_is_terminal)
+        return Console(file=stream, force_terminal=terminal, no_color=self.no_color or not terminal,
+                       highlight=False, soft_wrap=not terminal, width=None if terminal else 10_000)
+
+    def note(self, message: str) -> None:
+        print(message, file=self.err)
+
+    def arrow(self) -> str:
+        encoding = getattr(self.out, "encoding", None) or "utf-8"
+        try:
+            "→".encode(encoding)
+            return " → "
+        except (UnicodeEncodeError, LookupError):
+            return " -> "
+
+
+class RouteFormat(str, Enum):
+    text = "text"
+    json = "json"
+    csv = "csv"
+    tsv = "tsv"
+
+
+class TableFormat(str, Enum):
+    table = "table"
+    csv = "csv"
+    tsv = "tsv"
+    json = "json"
+
+
+class PolicyFormat(str, Enum):
+    map = "map"
+    csv = "csv"
+    tsv = "tsv"
+    json = "json"
+
+
+ModelOption = typer.Option(None, "--model", help="Model file [default: $QROUTE_MODEL, else ~/.local/share/qroute/model.npz].", show_default=False)
+
+
+def _model_path(model: Optional[Path]) -> Path:
+    return model if model is not None else default_model_path()
+
+
+def _version(value: bool) -> None:
+    if value:
+        print(f"qroute {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True, help="Show the version and exit.")) -> None:
+    """Route planner for warehouse robots that learns its routes with tabular Q-learning."""
+
+
+# ----------------------------------------------------------------------------------------------
+# train
+
+
+@app.command()
+def train(
+    layout_file: Path = typer.Argument(..., metavar="LAYOUT", help="A YAML layout or a MovingAI .map file."),
+    alpha: Optional[float] = typer.Option(None, help="Learning rate, in (0, 1]. [default: 0.9; 0.1 under slip]", show_default=False),
+    gamma: Optional[float] = typer.Option(None, help="Discount, in [0, 1]. [default: 0.75 for destination-bonus rewards, 1 for living-penalty]", show_default=False),
+    episodes: Optional[int] = typer.Option(None, help="Training episodes. [default: sized from the layout, stopping once converged]", show_default=False),
+    epsilon: Optional[float] = typer.Option(None, help="Exploration probability, in [0, 1]. [default: 1 for q-learning, 0.1 for sarsa]", show_default=False),
+    seed: int = typer.Option(0, help="Seed of the random generator; the same seed gives the same model."),
+    goal: Optional[list[str]] = typer.Option(None, "--goal", help="Train for this goal (repeatable). [default: every location]", show_default=False),
+    model: Optional[Path] = ModelOption,
+    rewards: Optional[str] = typer.Option(None, help="Reward scheme: auto, destination-bonus or living-penalty. [default: the layout's, else auto]", show_default=False),
+    method: str = typer.Option("q-learning", help="q-learning, sarsa or value-iteration."),
+    explore: str = typer.Option("epsilon", help="Exploration rule: epsilon (epsilon-greedy) or softmax (Boltzmann)."),
+    temperature: float = typer.Option(1.0, help="Softmax temperature."),
+    decay: float = typer.Option(1.0, help="Epsilon or temperature is multiplied by this after every episode, in (0, 1]."),
+    slip: Optional[float] = typer.Option(None, help="Probability that the robot makes another move than the one chosen, in [0, 1). [default: the layout's, else 0]", show_default=False),
+    passable: str = typer.Option("", help="MovingAI map characters to read as floor (for maps with non-standard characters)."),
+    blocked: str = typer.Option("", help="MovingAI map characters to read as blocked."),
+) -> None:
+    """Learn every route of a layout with Q-learning and save the model."""
+    from qroute.learning import TrainingOptions, plan_training, train as run_training
+    from qroute.optimality import shortest_route_quality
+
+    streams = Streams.current()
+    legend = {c: "floor" for c in passable} | {c: "blocked" for c in blocked}
+    layout = load_layout(layout_file, legend)
+    options = TrainingOptions(
+        method=method, alpha=alpha, gamma=gamma, episodes=episodes, epsilon=epsilon, explore=explore,
+        temperature=temperature, decay=decay, seed=seed, rewards=rewards, slip=slip, goals=tuple(goal) if goal else None,
+    )
+    plan = plan_training(layout, options, memory_limit=_available_memory())
+    path = _model_path(model)
+    streams.note(
+        f"training '{layout.name}': {layout.size:,} locations, {len(plan.goals):,} goals, {plan.options.method}, "
+        f"{plan.rewards.scheme} rewards, alpha {plan.alpha:g}, gamma {plan.rewards.gamma:g}"
+        + (f", slip {plan.slip:g}" if plan.slip else "")
+        + (f", up to {plan.budget:,} episodes" if plan.auto_stop else f", {plan.budget:,} episodes")
+    )
+    started = time.perf_counter()
+    try:
+        with _progress_bar(streams, plan.budget if plan.options.method != "value-iteration" else None) as update:
+            trained = run_training(plan, progress=update)
+    except KeyboardInterrupt:
+        raise QrouteError(f"interrupted; the model at {path} was left as it was") from None
+    quality = shortest_route_quality(trained) if plan.slip == 0 else None
+    save_model(trained, path)
+    elapsed = time.perf_counter() - started
+    _training_summary(streams, trained, quality, elapsed, path)
+
+
+def _available_memory() -> int | None:
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+class _progress_bar:
+    """A rich progress bar on stderr, only when stderr is a terminal."""
+
+    def __init__(self, streams: Streams, total: int | None):
+        self.enabled = streams.err_is_terminal and total is not None
+        self.streams, self.total = streams, total
+
+    def __enter__(self):
+        if not self.enabled:
+            return None
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+        self.progress = Progress(TextColumn("training"), BarColumn(), MofNCompleteColumn(), TextColumn("episodes"),
+                                 TimeElapsedColumn(), console=self.streams.console(err=True), transient=True)
+        self.progress.start()
+        self.task = self.progress.add_task("train", total=self.total)
+        return self.update
+
+    def update(self, step) -> None:
+        self.progress.update(self.task, completed=step.episode)
+
+    def __exit__(self, *exc) -> None:
+        if self.enabled:
+            self.progress.stop()
+
+
+def _training_summary(streams: Streams, model: Model, quality, elapsed: float, path: Path) -> None:
+    t = model.training
+    if model.options.get("method") == "value-iteration":
+        ran = f"value iteration converged in {t['episodes']:,} sweeps"
+    else:
+        stop = "converged" if t["converged"] else "budget used"
+        ran = f"{t['episodes']:,} episodes ({stop})"
+    streams.note(f"trained {ran} in {elapsed:.2f} s: {model.layout.size:,} locations, {len(model.goals):,} goals")
+    history = t.get("history") or []
+    if history:
+        shown = history if len(history) <= 6 else history[:3] + history[-3:]
+        streams.note("convergence (per chunk of episodes: largest TD error, share of greedy moves that changed):")
+        for i, chunk in enumerate(shown):
+            if len(history) > 6 and i == 3:
+                streams.note("  ...")
+            streams.note(f"  episodes {chunk['first']:>6,}-{chunk['last']:<6,} TD error {chunk['td_error']:<12.4g} changed {100 * chunk['policy_changed']:.1f}%")
+    if quality is not None:
+        measure = "distance" if model.layout.weighted else "hops"
+        streams.note(
+            f"shortest routes: {quality.optimal:,} of {quality.pairs:,} trained pairs ({100 * quality.fraction:.1f}%) "
+            f"follow a shortest route ({measure})"
+            + (f"; {quality.unreachable:,} pairs have no route at all" if quality.unreachable else "")
+        )
+    streams.note(f"model saved to {path}")
+
+
+# ----------------------------------------------------------------------------------------------
+# route
+
+
+@app.command()
+def route(
+    start: Optional[str] = typer.Argument(None, help="Where the robot starts."),
+    goal: Optional[str] = typer.Argument(None, help="Where it goes. [default: the layout's top-priority location]", show_default=False),
+    via: Optional[list[str]] = typer.Option(None, "--via", help="A stop on the way (repeatable, in order).", show_default=False),
+    model: Optional[Path] = ModelOption,
+    fmt: RouteFormat = typer.Option(RouteFormat.text, "--format", help="text, json, csv or tsv."),
+    pairs: Optional[str] = typer.Option(None, "--pairs", help="Route every 'START<TAB>GOAL' line of this file ('-' for stdin).", show_default=False),
+    draw_map: bool = typer.Option(False, "--map", help="Draw the route over the grid (grid layouts)."),
+) -> None:
+    """Print the learned route from START to GOAL."""
+    streams = Streams.current()
+    if pairs is not None:
+        if start is not None or goal is not None:
+            raise OptionError("give either START [GOAL] or --pairs FILE, not both")
+        _route_batch(streams, load_model(_model_path(model)), pairs, fmt, tuple(via or ()))
+        return
+    if start is None:
+        raise OptionError("missing START: say where the robot starts (or give --pairs FILE)")
+    trained = load_model(_model_path(model))
+    layout = trained.layout
+    origin = layout.index(start)
+    target = _goal_or_default(layout, goal)
+    stops = tuple(layout.index(v) for v in via or ())
+    found = plan_route(trained, origin, target, stops)
+    if draw_map:
+        if layout.grid is None:
+            raise OptionError("--map draws grid layouts only; this layout is a list of locations")
+        streams.console().print(render.grid_picture(layout, render.route_marks(layout, found.stops), set(found.stops)), end="")
+    _print_routes(streams, layout, [formats.route_record(layout, found)], fmt, single=True)
+
+
+def _goal_or_default(layout: Layout, goal: Optional[str]) -> int:
+    if goal is not None:
+        return layout.index(goal)
+    top = layout.top_priority
+    if top is None:
+        raise OptionError(f"missing GOAL: layout '{layout.name}' sets no priorities, so there is no default destination")
+    return top
+
+
+def _print_routes(streams: Streams, layout: Layout, records: list[dict], fmt: RouteFormat, single: bool = False) -> None:
+    out = streams.out
+    if fmt is RouteFormat.text:
+        arrow = streams.arrow()
+        for record in records:
+            out.write((render.route_line(record["route"], arrow) if record.get("route") else "") + "\n")
+        return
+    if fmt is RouteFormat.json and single:
+        formats.write_json(out, records[0])
+        return
+    writer = formats.TableWriter(out, fmt.value, formats.ROUTE_COLUMNS)
+    for record in records:
+        writer.row(formats.route_row(record), record)
+
+
+def _route_batch(streams: Streams, trained: Model, source: str, fmt: RouteFormat, via: tuple[str, ...]) -> None:
+    layout = trained.layout
+    label = "stdin" if source == "-" else source
+    lines = _read_lines(source)
+    pairs: list[tuple[int, int]] = []
+    names: list[tuple[str, str]] = []
+    for number, line in enumerate(lines, start=1):
+        text = line.rstrip("\r\n")
+        if not text.strip() or text.lstrip().startswith("#"):
+            continue
+        fields = text.split("\t") if "\t" in text else text.split()
+        fields = [f.strip() for f in fields]
+        if len(fields) != 2 or not all(fields):
+            raise InputError(f"{label}:{number}: expected 'START<TAB>GOAL', got '{text}'")
+        try:
+            pairs.append((layout.index(fields[0]), layout.index(fields[1])))
+        except QrouteError as exc:
+            raise InputError(f"{label}:{number}: {exc}") from None
+        names.append((fields[0], fields[1]))
+    stops = tuple(layout.index(v) for v in via)
+    if stops:
+        results = []
+        for a, b in pairs:
+            try:
+                results.append(plan_route(trained, a, b, stops))
+            except RouteError as exc:
+                results.append(exc)
+    else:
+        results = plan_routes(trained, pairs)
+    records, failures = [], 0
+    for (start, goal), result in zip(names, results):
+        if isinstance(result, Route):
+            records.append(formats.route_record(layout, result))
+        else:
+            failures += 1
+            streams.note(f"error: {result}")
+            records.append(formats.failed_route_record(start, goal, via, str(result)))
+    _print_routes(streams, layout, records, fmt)
+    if failures:
+        raise typer.Exit(ExitCode.FAILED)
+
+
+def _read_lines(source: str) -> list[str]:
+    if source == "-":
+        try:
+            return sys.stdin.read().splitlines()
+        except UnicodeDecodeError:
+            raise InputError("stdin: the pairs are not UTF-8 text") from None
+    try:
+        return Path(source).read_text(encoding="utf-8").splitlines()
+    except FileNotFoundError:
+        raise InputError(f"{source}: no such file") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{source}: not UTF-8 text") from None
+    except OSError as exc:
+        raise InputError(f"{source}: cannot read: {exc.strerror}") from None
+
+
+# ----------------------------------------------------------------------------------------------
+# show-qtable, show-rewards, show-policy
+
+
+def _table_format(streams: Streams, fmt: Optional[TableFormat]) -> TableFormat:
+    if fmt is not None:
+        return fmt
+    return TableFormat.table if streams.out_is_terminal else TableFormat.csv
+
+
+def _shown_goal(trained: Model, goal: Optional[str]) -> int:
+    layout = trained.layout
+    if goal is not None:
+        return layout.index(goal)
+    top = layout.top_priority
+    if top is not None and top in set(trained.goals.tolist()):
+        return top
+    return int(trained.goals[0])
+
+
+@app.command("show-qtable")
+def show_qtable(
+    goal: Optional[str] = typer.Option(None, help="The goal to show. [default: all goals in csv/tsv/json; the top-priority one in a table]", show_default=False),
+    model: Optional[Path] = ModelOption,
+    fmt: Optional[TableFormat] = typer.Option(None, "--format", help="table, csv, tsv or json. [default: table on a terminal, else csv]", show_default=False),
+) -> None:
+    """Print the learned Q-values."""
+    streams = Streams.current()
+    trained = load_model(_model_path(model))
+    layout = trained.layout
+    fmt = _table_format(streams, fmt)
+    if fmt is TableFormat.table:
+        streams.console().print(render.qtable(trained, _shown_goal(trained, goal)))
+        return
+    goals = [trained.column(layout.index(goal))] if goal is not None else range(len(trained.goals))
+    writer = formats.TableWriter(streams.out, fmt.value, ("goal", "from", "to", "q"))
+    for column in goals:
+        writer.rows(_long_rows(layout, int(trained.goals[column]), trained.q[:, column],
+                               None if trained.rewards.terminal else float(trained.q_stay[column])))
+
+
+def _long_rows(layout: Layout, goal: int, per_move, stay: float | None):
+    names = layout.names
+    g = names[goal]
+    values = per_move.tolist()
+    targets = layout.targets.tolist()
+    for s in range(layout.size):
+        here = names[s]
+        for m in layout.moves_from(s):
+            yield g, here, names[targets[m]], float(values[m])
+        if stay is not None and s == goal:
+            yield g, here, here, stay
+
+
+@app.command("show-rewards")
+def show_rewards(
+    goal: Optional[str] = typer.Option(None, help="The goal whose rewards to show. [default: as show-qtable]", show_default=False),
+    model: Optional[Path] = ModelOption,
+    layout_file: Optional[Path] = typer.Option(None, "--layout", help="Show the rewards of this layout file instead of the model's.", show_default=False),
+    rewards: Optional[str] = typer.Option(None, help="With --layout: the reward scheme (auto, destination-bonus, living-penalty).", show_default=False),
+    fmt: Optional[TableFormat] = typer.Option(None, "--format", help="table, csv, tsv or json. [default: table on a terminal, else csv]", show_default=False),
+) -> None:
+    """Print the reward table the layout builds for a goal."""
+    from qroute.environment import Environment
+    from qroute.learning import TrainingOptions, plan_training
+
+    streams = Streams.current()
+    if layout_file is not None:
+        layout = load_layout(layout_file)
+        goals = [layout.index(goal)] if goal is not None else list(range(layout.size))
+        plan = plan_training(layout, TrainingOptions(rewards=rewards, goals=tuple(layout.names[g] for g in goals)))
+        env = Environment(layout, plan.goals, plan.rewards, plan.slip)
+        shown = layout.index(goal) if goal is not None else (layout.top_priority if layout.top_priority is not None else 0)
+    else:
+        if rewards is not None:
+            raise OptionError("--rewards goes with --layout; a model keeps the scheme it was trained with")
+        trained = load_model(_model_path(model))
+        layout, env = trained.layout, trained.environment
+        goals = [layout.index(goal)] if goal is not None else trained.goals.tolist()
+        if goal is not None:
+            trained.column(goals[0])
+        shown = _shown_goal(trained, goal)
+    fmt = _table_format(streams, fmt)
+    if fmt is TableFormat.table:
+        per_move, stay = env.reward_table(shown)
+        streams.console().print(render.rewards_table(layout, per_move, stay, shown, env.rewards.scheme))
+        return
+    writer = formats.TableWriter(streams.out, fmt.value, ("goal", "from", "to", "reward"))
+    for g in goals:
+        per_move, stay = env.reward_table(int(g))
+        writer.rows(_long_rows(layout, int(g), per_move, stay))
+
+
+@app.command("show-policy")
+def show_policy(
+    goal: Optional[str] = typer.Option(None, help="The goal. [default: the top-priority location, else the first trained goal]", show_default=False),
+    model: Optional[Path] = ModelOption,
+    fmt: Optional[PolicyFormat] = typer.Option(None, "--format", help="map, csv, tsv or json. [default: map for a grid on a terminal, else csv]", show_default=False),
+) -> None:
+    """Show the best move from every location toward a goal."""
+    streams = Streams.current()
+    trained = load_model(_model_path(model))
+    layout = trained.layout
+    target = _shown_goal(trained, goal)
+    column = trained.column(target)
+    next_hops = trained.next_hops[:, column]
+    if fmt is None:
+        fmt = PolicyFormat.map if streams.out_is_terminal and layout.grid is not None else PolicyFormat.csv
+    if fmt is PolicyFormat.map:
+        if layout.grid is None:
+            raise OptionError("--format map draws grid layouts only; use csv, tsv or json")
+        streams.console().print(render.grid_picture(layout, render.policy_marks(layout, next_hops, target)), end="")
+        return
+    writer = formats.TableWriter(streams.out, fmt.value, ("location", "next"))
+    names = layout.names
+    for s in range(layout.size):
+        n = int(next_hops[s])
+        writer.row((names[s], names[n] if n >= 0 and s != target else ""))
+
+
+def main() -> None:
+    app()

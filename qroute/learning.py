@@ -1,0 +1,319 @@
+"""Learning the Q-values: Q-learning (the default), SARSA and value iteration.
+
+**All goals at once.** One training learns a Q-table for every trained goal (one column each), so
+any start -> goal query is answered without retraining. Every sampled transition updates the
+Q-value of its move for every goal, with that goal's reward.
+
+**An episode.** In one episode the robot fleet explores every location at once: at each location,
+for every goal, a robot chooses a move by the exploration rule. The fleet therefore tries each
+location's current best move for every goal (exploitation) and each of its other moves with
+probability epsilon (``--explore epsilon``) or with its Boltzmann weight exp((Q - V) / T), the
+largest over the goals (``--explore softmax``). With epsilon = 1 every allowed move is tried in
+every episode, which is the seed's "random location, random move" iteration done for all of them.
+Each tried move is one sampled transition (s, a, r, s'): under slip, s' is where the robot actually
+ended up. All of an episode's transitions are applied at once, as numpy arrays, with the TD update
+
+    Q(s,a) <- Q(s,a) + alpha * (r + gamma * max_a' Q(s',a') - Q(s,a))      (Q-learning)
+    Q(s,a) <- Q(s,a) + alpha * (r + gamma * Q(s',a') - Q(s,a)),  a' ~ the exploration rule (SARSA)
+
+Values travel one move per episode, so a layout whose longest route has D moves needs a little
+more than D episodes. When ``episodes`` is not given, qroute sizes the budget from the layout and
+stops once a full check finds every TD error below the gap between neighbouring route values.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from qroute.environment import Q_DTYPE, Environment, Rewards, choose_rewards, route_values
+from qroute.errors import OptionError, ResourceError
+from qroute.exact import bellman_values, longest_route
+from qroute.layout import Layout
+from qroute.model import Model
+
+METHODS = ("q-learning", "sarsa", "value-iteration")
+EXPLORATION = ("epsilon", "softmax")
+
+
+@dataclass(frozen=True)
+class TrainingOptions:
+    method: str = "q-learning"
+    alpha: float | None = None       # None: 0.9, or 0.1 under slip
+    gamma: float | None = None       # None: the reward scheme's default
+    episodes: int | None = None      # None: sized from the layout, stopping once converged
+    epsilon: float | None = None     # None: 1.0 for Q-learning (every move tried), 0.1 for SARSA
+    explore: str = "epsilon"
+    temperature: float = 1.0
+    decay: float = 1.0               # epsilon or temperature is multiplied by this every episode
+    seed: int = 0
+    rewards: str | None = None       # None: the layout's scheme, "auto" unless it says
+    slip: float | None = None        # None: the layout's slip
+    goals: tuple[str, ...] | None = None
+
+    def check(self) -> None:
+        if self.method not in METHODS:
+            raise OptionError(f"--method must be one of {', '.join(METHODS)}, got '{self.method}'")
+        if self.explore not in EXPLORATION:
+            raise OptionError(f"--explore must be one of {', '.join(EXPLORATION)}, got '{self.explore}'")
+        if self.alpha is not None and not 0.0 < self.alpha <= 1.0:
+            raise OptionError(f"--alpha must be in (0, 1], got {self.alpha:g}")
+        if self.gamma is not None and not 0.0 <= self.gamma <= 1.0:
+            raise OptionError(f"--gamma must be in [0, 1], got {self.gamma:g}")
+        if self.episodes is not None and self.episodes < 1:
+            raise OptionError(f"--episodes must be at least 1, got {self.episodes}")
+        if self.epsilon is not None and not 0.0 <= self.epsilon <= 1.0:
+            raise OptionError(f"--epsilon must be in [0, 1], got {self.epsilon:g}")
+        if not self.temperature > 0.0:
+            raise OptionError(f"--temperature must be positive, got {self.temperature:g}")
+        if not 0.0 < self.decay <= 1.0:
+            raise OptionError(f"--decay must be in (0, 1], got {self.decay:g}")
+        if self.slip is not None and not 0.0 <= self.slip < 1.0:
+            raise OptionError(f"--slip must be in [0, 1), got {self.slip:g}")
+        if self.seed < 0:
+            raise OptionError(f"--seed must be 0 or more, got {self.seed}")
+
+
+@dataclass
+class Chunk:
+    """What a run of episodes did, for the convergence summary."""
+
+    first: int
+    last: int
+    td_error: float          # the largest |TD error| of the episodes' updates
+    policy_changed: float    # share of (location, goal) greedy moves that changed in the chunk
+
+
+@dataclass
+class Progress:
+    episode: int
+    budget: int
+    chunk: Chunk | None = None
+
+
+@dataclass
+class Plan:
+    """What a training will do, decided before any learning: shown to the user, checked for memory."""
+
+    layout: Layout
+    goals: np.ndarray
+    rewards: Rewards
+    slip: float
+    alpha: float
+    epsilon: float
+    budget: int
+    auto_stop: bool
+    longest_route: int
+    bytes_needed: int
+    options: TrainingOptions
+
+
+def plan_training(layout: Layout, options: TrainingOptions, memory_limit: int | None = None) -> Plan:
+    options.check()
+    goals = _goal_ids(layout, options.goals)
+    slip = layout.slip if options.slip is None else options.slip
+    bytes_needed = estimate_bytes(layout, len(goals))
+    if memory_limit is not None and bytes_needed > memory_limit:
+        per_goal = max(1, estimate_bytes(layout, 1))
+        fits = max(1, memory_limit // per_goal)
+        raise ResourceError(
+            f"training {len(goals):,} goals on '{layout.name}' ({layout.size:,} locations, {layout.move_count:,} moves) "
+            f"needs about {_gb(bytes_needed)} of memory, more than the {_gb(memory_limit)} available; "
+            f"train at most about {fits:,} goals at a time with --goal"
+        )
+    longest = longest_route(layout, goals)
+    goal_reward = max((abs(layout.goal_reward(g)) for g in goals), default=layout.rewards["goal"])
+    rewards = choose_rewards(layout, options.rewards, options.gamma, longest, goal_reward)
+    alpha = options.alpha if options.alpha is not None else (0.1 if slip > 0 else 0.9)
+    epsilon = options.epsilon if options.epsilon is not None else (0.1 if options.method == "sarsa" else 1.0)
+    auto_stop = options.episodes is None
+    budget = options.episodes or default_episodes(longest, alpha, epsilon, slip)
+    return Plan(layout, goals, rewards, slip, alpha, epsilon, budget, auto_stop, longest, bytes_needed, options)
+
+
+def default_episodes(longest: int, alpha: float, epsilon: float, slip: float) -> int:
+    """Enough episodes for values to cross the longest route and settle, with room to spare."""
+    episodes = 2 * longest + math.ceil(30.0 / alpha) + 10
+    if epsilon < 1.0:
+        episodes += math.ceil(5.0 / max(epsilon, 0.02))
+    if slip > 0:
+        episodes *= 10
+    return episodes
+
+
+def estimate_bytes(layout: Layout, goals: int) -> int:
+    """Peak memory of a training: the Q table, TD targets and values, as float32, plus bookkeeping."""
+    per_goal = 4 * (3 * layout.move_count + 3 * layout.size) + 8 * 2 * layout.size
+    return goals * per_goal + 64 * layout.move_count + (64 << 20)
+
+
+def _gb(n: int) -> str:
+    return f"{n / 1e9:.1f} GB" if n >= 1e8 else f"{n / 1e6:.0f} MB"
+
+
+def _goal_ids(layout: Layout, names: tuple[str, ...] | None) -> np.ndarray:
+    if not names:
+        return np.arange(layout.size, dtype=np.int64)
+    ids = []
+    for name in names:
+        i = layout.index(name)
+        if i not in ids:
+            ids.append(i)
+    return np.array(ids, dtype=np.int64)
+
+
+def train(plan: Plan, progress: Callable[[Progress], None] | None = None) -> Model:
+    """Run the planned training and return the model (nothing is written to disk here)."""
+    started = time.perf_counter()
+    env = Environment(plan.layout, plan.goals, plan.rewards, plan.slip)
+    rng = np.random.default_rng(plan.options.seed)
+    if plan.options.method == "value-iteration":
+        q, q_stay, sweeps = bellman_values(env)
+        result = _Result(q.astype(Q_DTYPE), q_stay.astype(Q_DTYPE), sweeps, True, [])
+    else:
+        result = _temporal_difference(env, plan, rng, progress)
+    options = asdict(plan.options)
+    options.update(alpha=plan.alpha, epsilon=plan.epsilon, gamma=plan.rewards.gamma, rewards=plan.rewards.scheme, slip=plan.slip,
+                   goals=[plan.layout.names[g] for g in plan.goals] if plan.options.goals else None)
+    training = {
+        "episodes": result.episodes,
+        "budget": plan.budget if plan.options.method != "value-iteration" else None,
+        "converged": result.converged,
+        "seconds": round(time.perf_counter() - started, 4),
+        "longest_route": plan.longest_route,
+        "history": [asdict(c) for c in result.history],
+    }
+    return Model(plan.layout, plan.goals, result.q, result.q_stay, plan.rewards, plan.slip, options, training)
+
+
+@dataclass
+class _Result:
+    q: np.ndarray
+    q_stay: np.ndarray
+    episodes: int
+    converged: bool
+    history: list[Chunk] = field(default_factory=list)
+
+
+def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator, progress) -> _Result:
+    opts = plan.options
+    layout = env.layout
+    table = env.moves
+    q, q_stay = env.new_q()
+    alpha = Q_DTYPE(plan.alpha)
+    sarsa = opts.method == "sarsa"
+    epsilon, temperature = plan.epsilon, opts.temperature
+    explore_all_moves = opts.explore == "epsilon" and epsilon >= 1.0 and opts.decay == 1.0
+    tolerance = _tolerance(env, plan)
+    check_convergence = plan.auto_stop and plan.slip == 0 and not sarsa
+    chunk_size = max(1, min(10, plan.budget // 20))
+    all_moves = np.arange(layout.move_count)
+    history: list[Chunk] = []
+    previous_best = table.best_moves(q)
+    chunk_first, converged, episode = 1, False, 0
+    for episode in range(1, plan.budget + 1):
+        chunk_ends = episode % chunk_size == 0 or episode == plan.budget
+        v = env.values(q, q_stay)
+        if explore_all_moves:
+            tried = None
+        else:
+            tried = np.flatnonzero(table.is_greedy(q, v) | _explored(env, q, v, opts.explore, epsilon, temperature, rng))
+        made = env.executed(all_moves if tried is None else tried, rng)
+        arrived = layout.targets[made]
+        if sarsa:
+            next_values = _next_action_values(env, q, v, arrived, opts.explore, epsilon, temperature, rng)
+        else:
+            next_values = v[arrived]
+        delta = env.td_targets(made, next_values)  # a fresh array, updated in place below
+        current = q if tried is None else q[tried]
+        delta -= current
+        td_error = float(max(delta.max(initial=0.0), -delta.min(initial=0.0))) if chunk_ends else 0.0
+        if alpha != 1.0:
+            delta *= alpha
+        current += delta
+        if tried is not None:
+            q[tried] = current
+        if not env.rewards.terminal:
+            q_stay += alpha * (env.stay_targets(v) - q_stay)
+        if opts.explore == "epsilon":
+            epsilon *= opts.decay
+        else:
+            temperature = max(temperature * opts.decay, 1e-6)
+        if chunk_ends:
+            best = table.best_moves(q)
+            changed = float(np.mean(best != previous_best)) if best.size else 0.0
+            previous_best = best
+            if check_convergence:
+                td_error = _full_td_error(env, q, q_stay)
+                converged = td_error <= tolerance
+            chunk = Chunk(chunk_first, episode, td_error, changed)
+            history.append(chunk)
+            chunk_first = episode + 1
+            if progress:
+                progress(Progress(episode, plan.budget, chunk))
+            if converged:
+                break
+    return _Result(q, q_stay, episode, converged, history)
+
+
+def _tolerance(env: Environment, plan: Plan) -> float:
+    """A TD error below which no greedy choice can still flip: a quarter of the smallest value gap."""
+    if env.rewards.terminal and env.rewards.gamma == 1.0:
+        return 0.25 * env.rewards.living_penalty * float(env.layout.distances.min(initial=1.0))
+    values = route_values(env.rewards, np.arange(plan.longest_route + 2))
+    gaps = -np.diff(values)
+    return 0.25 * float(gaps.min(initial=1.0))
+
+
+def _full_td_error(env: Environment, q: np.ndarray, q_stay: np.ndarray) -> float:
+    v = env.values(q, q_stay)
+    all_moves = np.arange(env.layout.move_count)
+    delta = env.td_targets(all_moves, v[env.layout.targets])
+    delta -= q
+    worst = float(np.abs(delta).max(initial=0.0))
+    if not env.rewards.terminal:
+        worst = max(worst, float(np.abs(env.stay_targets(v) - q_stay).max(initial=0.0)))
+    return worst
+
+
+def _explored(env: Environment, q, v, explore: str, epsilon: float, temperature: float, rng) -> np.ndarray:
+    """Which non-greedy moves the fleet's exploring robots try this episode, (M,) bool."""
+    m = env.layout.move_count
+    if explore == "epsilon":
+        return rng.random(m) < epsilon
+    # Boltzmann: a move is tried with probability exp((Q - V) / T), the largest over the goals.
+    advantage = (q - v[env.sources]).max(axis=1, initial=-np.inf) if q.shape[1] else np.full(m, -np.inf)
+    return rng.random(m) < np.exp(np.minimum(advantage, 0.0) / temperature)
+
+
+def _next_action_values(env: Environment, q, v, arrived, explore, epsilon, temperature, rng) -> np.ndarray:
+    """SARSA: Q(s', a') with a' drawn by the exploration rule, for every arrival and goal."""
+    layout = env.layout
+    k, g = len(arrived), env.goal_count
+    values = v[arrived]
+    degree = env.moves.degrees[arrived]
+    first = layout.indptr[arrived]
+    columns = np.arange(g)
+    if explore == "epsilon":
+        explores = (rng.random((k, g)) < epsilon) & (degree > 0)[:, None]
+        pick = (rng.random((k, g)) * np.maximum(degree, 1)[:, None]).astype(np.int64)
+        random_q = q[first[:, None] + pick, columns]
+        values = np.where(explores, random_q, values)
+    else:
+        # Gumbel-max draws a' with probability proportional to exp(Q(s', a') / T).
+        best_score = np.full((k, g), -np.inf)
+        for j in range(int(degree.max(initial=0))):
+            has = degree > j
+            rows = np.flatnonzero(has)
+            candidate = q[first[rows] + j]
+            score = candidate / temperature - np.log(-np.log(rng.random((len(rows), g))))
+            better = score > best_score[rows]
+            best_score[rows] = np.where(better, score, best_score[rows])
+            values[rows] = np.where(better, candidate, values[rows])
+    # Arriving at the destination: its value is fixed (terminal 0, or the stay value).
+    at_goal = arrived[:, None] == env.goals[None, :]
+    return np.where(at_goal, v[arrived], values).astype(Q_DTYPE)

@@ -1,0 +1,66 @@
+"""MovingAI benchmark grid maps (``.map``), read into qroute grid rows.
+
+The format: four header lines ``type octile``, ``height H``, ``width W``, ``map``, then H rows of
+W characters. ``.`` and ``G`` are passable ground, ``@``, ``O`` and ``T`` are out of bounds or
+trees (blocked), ``S`` is swamp (passable). ``W`` is water, which is passable only from other
+water; qroute has no such cells, so it refuses ``W`` unless the user says what it means. The same
+goes for characters outside the standard set. The rows come back in qroute's grid characters:
+``.`` for floor, ``#`` for blocked.
+"""
+
+from __future__ import annotations
+
+from qroute.errors import LayoutError
+
+STANDARD_LEGEND = {".": "floor", "G": "floor", "S": "floor", "@": "blocked", "O": "blocked", "T": "blocked"}
+_HEADER = ("type", "height", "width", "map")
+
+
+def parse_movingai(text: str, path: str, legend: dict[str, str]) -> list[str]:
+    """The map's rows as ``.``/``#`` strings; ``legend`` overrides or extends the standard meanings."""
+    meaning = {**STANDARD_LEGEND, **legend}
+    lines = text.splitlines()
+    fields: dict[str, str] = {}
+    for number, key in enumerate(_HEADER, start=1):
+        if number > len(lines):
+            raise LayoutError(f"{path}:{number}: the MovingAI header ends early: expected a '{key}' line")
+        parts = lines[number - 1].split()
+        if not parts or parts[0] != key or (key == "map") != (len(parts) == 1) or len(parts) > 2:
+            expected = "map" if key == "map" else f"{key} <value>"
+            raise LayoutError(f"{path}:{number}: expected the MovingAI header line '{expected}', got '{lines[number - 1].strip()}'")
+        if key != "map":
+            fields[key] = parts[1]
+    if fields["type"] != "octile":
+        raise LayoutError(f"{path}:1: map type '{fields['type']}' is not supported (only 'octile')")
+    size = {}
+    for number, key in ((2, "height"), (3, "width")):
+        try:
+            size[key] = int(fields[key])
+        except ValueError:
+            raise LayoutError(f"{path}:{number}: {key} must be a whole number, got '{fields[key]}'") from None
+        if size[key] <= 0:
+            raise LayoutError(f"{path}:{number}: {key} must be positive, got {size[key]}")
+    height, width = size["height"], size["width"]
+    body = lines[4:]
+    while body and not body[-1].strip():
+        body.pop()
+    if len(body) != height:
+        raise LayoutError(f"{path}: the header says height {height}, but the map has {len(body)} rows")
+    rows = []
+    for r, row in enumerate(body):
+        number = r + 5
+        row = row.rstrip("\r")
+        if len(row) != width:
+            raise LayoutError(f"{path}:{number}: map row {r} has {len(row)} cells, the header says width {width}")
+        out = []
+        for c, char in enumerate(row):
+            kind = meaning.get(char)
+            if kind is None:
+                what = "water, passable only from water," if char == "W" else "not a standard MovingAI character and"
+                raise LayoutError(
+                    f"{path}:{number}: map character '{char}' at row {r}, column {c} is {what} has no meaning here; "
+                    f"say what it means with --passable {char} or --blocked {char}"
+                )
+            out.append("." if kind == "floor" else "#")
+        rows.append("".join(out))
+    return rows

@@ -1,0 +1,134 @@
+"""Reading routes out of a trained model: follow the greedy policy, never loop, never hang.
+
+From the start, the robot takes the allowed move with the highest Q-value for the goal, until it
+arrives. Only allowed moves are candidates, so a route cannot jump through a wall. A route visits a
+location at most once: the first repeat (or more steps than the layout has locations) ends the
+walk with an error that suggests more training. A goal the layout cannot reach at all is refused
+as unreachable instead.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from qroute.errors import RouteError
+from qroute.exact import shortest_distances
+from qroute.model import Model
+
+
+@dataclass(frozen=True)
+class Route:
+    start: int
+    goal: int
+    via: tuple[int, ...]
+    stops: tuple[int, ...]
+    distance: float
+
+    @property
+    def hops(self) -> int:
+        return len(self.stops) - 1
+
+
+def plan_route(model: Model, start: int, goal: int, via: tuple[int, ...] = ()) -> Route:
+    """The learned route from ``start`` through each of ``via`` in order to ``goal``."""
+    stops = [start]
+    for leg_goal in (*via, goal):
+        stops.extend(_leg(model, stops[-1], leg_goal)[1:])
+    return Route(start, goal, tuple(via), tuple(stops), _distance(model, stops))
+
+
+def _leg(model: Model, start: int, goal: int) -> list[int]:
+    column = model.column(goal)
+    next_hops = model.next_hops[:, column]
+    path = [start]
+    seen = {start}
+    here = start
+    while here != goal:
+        here = int(next_hops[here])
+        if here < 0 or here in seen:
+            raise _failure(model, start, goal, path)
+        path.append(here)
+        seen.add(here)
+    return path
+
+
+def _failure(model: Model, start: int, goal: int, path: list[int]) -> RouteError:
+    names = model.layout.names
+    reachable = np.isfinite(shortest_distances(model.layout, np.array([goal]), hops=True)[start, 0])
+    if not reachable:
+        return RouteError(f"no route from {names[start]} to {names[goal]}: {names[goal]} cannot be reached from {names[start]} in this layout")
+    episodes = model.training.get("episodes")
+    more = f" (it ran {episodes} episodes)" if episodes else ""
+    return RouteError(
+        f"the learned route from {names[start]} to {names[goal]} goes round in a loop at {names[path[-1]]} "
+        f"after {len(path) - 1} moves: the model is under-trained{more}; train again with more --episodes"
+    )
+
+
+def _distance(model: Model, stops: list[int]) -> float:
+    layout = model.layout
+    total = 0.0
+    for a, b in zip(stops, stops[1:]):
+        moves = layout.moves_from(a)
+        total += float(layout.distances[moves.start + int(np.flatnonzero(layout.targets[moves.start:moves.stop] == b)[0])])
+    return total
+
+
+def plan_routes(model: Model, pairs: list[tuple[int, int]]) -> list[Route | RouteError]:
+    """Many routes at once: all walkers step together as numpy arrays. Each entry is the route,
+    or the error that the single-route path would raise for that pair."""
+    if not pairs:
+        return []
+    starts = np.array([p[0] for p in pairs], dtype=np.int64)
+    goals = np.array([p[1] for p in pairs], dtype=np.int64)
+    columns = np.empty(len(pairs), dtype=np.int64)
+    results: list[Route | RouteError | None] = [None] * len(pairs)
+    for i, g in enumerate(goals):
+        try:
+            columns[i] = model.column(int(g))
+        except RouteError as exc:
+            results[i] = exc
+            columns[i] = -1
+    active = columns >= 0
+    next_hops = model.next_hops
+    size = model.layout.size
+    steps = [starts.copy()]
+    here = starts.copy()
+    arrived_at = np.where(here == goals, 0, -1)
+    for step in range(1, size):
+        moving = active & (arrived_at < 0)
+        if not moving.any():
+            break
+        nxt = here.copy()
+        nxt[moving] = next_hops[here[moving], columns[moving]]
+        here = nxt
+        steps.append(here.copy())
+        arrived_at[moving & (here == goals)] = step
+    walked = np.stack(steps)
+    for i in range(len(pairs)):
+        if results[i] is not None:
+            continue
+        if arrived_at[i] < 0:
+            results[i] = _checked_single(model, int(starts[i]), int(goals[i]))
+            continue
+        stops = walked[: arrived_at[i] + 1, i].tolist()
+        if len(set(stops)) != len(stops):  # cannot arrive through a loop, but keep the promise
+            results[i] = _checked_single(model, int(starts[i]), int(goals[i]))
+            continue
+        results[i] = Route(int(starts[i]), int(goals[i]), (), tuple(stops), _distance_fast(model, stops))
+    return results  # type: ignore[return-value]
+
+
+def _checked_single(model: Model, start: int, goal: int) -> Route | RouteError:
+    try:
+        return plan_route(model, start, goal)
+    except RouteError as exc:
+        return exc
+
+
+def _distance_fast(model: Model, stops: list[int]) -> float:
+    if not model.layout.weighted:
+        return float(len(stops) - 1)
+    return _distance(model, stops)
