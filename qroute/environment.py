@@ -155,12 +155,16 @@ class Environment:
     def values(self, q: np.ndarray, q_stay: np.ndarray) -> np.ndarray:
         """V(s) = max_a Q(s, a) for every location and goal, (N, G)."""
         v = self.moves.reduce(q, np.maximum, self.stuck_value)
+        self.settle_goals(v, q_stay)
+        return v
+
+    def settle_goals(self, v: np.ndarray, q_stay: np.ndarray) -> None:
+        """Give each goal its own value at its destination: 0 if terminal, else at least staying."""
         at_goal = (self.goals, np.arange(self.goal_count))
         if self.rewards.terminal:
             v[at_goal] = 0.0
         else:
             v[at_goal] = np.maximum(v[at_goal], q_stay)
-        return v
 
     def executed(self, moves: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """The moves robots actually make when they choose ``moves``, under slip."""

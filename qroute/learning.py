@@ -35,6 +35,7 @@ from qroute.errors import OptionError, ResourceError
 from qroute.exact import bellman_values, longest_route
 from qroute.layout import Layout
 from qroute.model import Model
+from qroute.moves import MoveTable
 
 METHODS = ("q-learning", "sarsa", "value-iteration")
 EXPLORATION = ("epsilon", "softmax")
@@ -199,6 +200,77 @@ class _Result:
     history: list[Chunk] = field(default_factory=list)
 
 
+@dataclass
+class _Block:
+    """Locations whose moves are updated together; None: all of them (the in-place fast path)."""
+
+    locations: np.ndarray | None
+    moves: np.ndarray | None
+    table: MoveTable | None
+
+
+BAND_VALUES = 1 << 16  # Q-values per band that make band-by-band updates pay for their overhead
+
+
+def sweep_orders(layout: Layout, goals: int) -> list[list[_Block]]:
+    """The orders in which an episode's transitions are applied.
+
+    By default all of an episode's transitions are applied at once. A large training (at least
+    ``BAND_VALUES`` Q-values per band) applies them band by band across the floor instead, each
+    band seeing the values that the band before it just learned, so values travel many moves in
+    one episode instead of one (asynchronous, Gauss-Seidel style updates; the TD update itself is
+    unchanged). Every move goes from one band to the next, so the bands are: on grids, diagonals
+    (row + column, then row - column), each forwards and backwards, which carry a route heading
+    up-left, down-right, up-right or down-left in a single episode; on other layouts, equal
+    breadth-first distance from a far location, forwards and backwards. Episodes cycle through them.
+    """
+    if layout.grid is not None:
+        cells = layout.grid.location_cell.astype(np.int64)
+        keys = [cells[:, 0] + cells[:, 1], cells[:, 0] - cells[:, 1]]
+    else:
+        keys = [_breadth_first_bands(layout)]
+    bands = len(np.unique(keys[0]))
+    if bands < 2 or layout.move_count * goals < BAND_VALUES * bands:
+        return [[_Block(None, None, None)]]
+    orders = []
+    for key in keys:
+        blocks = [_block(layout, np.flatnonzero(key == k)) for k in np.unique(key)]
+        orders += [blocks, blocks[::-1]]
+    return orders
+
+
+def _block(layout: Layout, locations: np.ndarray) -> _Block:
+    locations = np.sort(locations)
+    moves = np.concatenate([np.arange(layout.indptr[s], layout.indptr[s + 1]) for s in locations])
+    return _Block(locations, moves.astype(np.int64), MoveTable(layout.indptr, locations))
+
+
+def _breadth_first_bands(layout: Layout) -> np.ndarray:
+    """Each location's breadth-first distance (moves taken both ways) from a far location."""
+    n = layout.size
+    neighbours = [[] for _ in range(n)]
+    for s, t in zip(layout.sources.tolist(), layout.targets.tolist()):
+        neighbours[s].append(t)
+        neighbours[t].append(s)
+
+    def bands_from(root: int) -> np.ndarray:
+        band = np.full(n, -1, dtype=np.int64)
+        band[root], frontier, level = 0, [root], 0
+        while frontier:
+            level += 1
+            nxt = []
+            for s in frontier:
+                for t in neighbours[s]:
+                    if band[t] < 0:
+                        band[t] = level
+                        nxt.append(t)
+            frontier = nxt
+        band[band < 0] = level + 1  # islands go last
+        return band
+
+    return bands_from(int(np.argmax(bands_from(0))))
+
+
 def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator, progress) -> _Result:
     opts = plan.options
     layout = env.layout
@@ -209,50 +281,62 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
     epsilon, temperature = plan.epsilon, opts.temperature
     explore_all_moves = opts.explore == "epsilon" and epsilon >= 1.0 and opts.decay == 1.0
     tolerance = _tolerance(env, plan)
+    # With every move tried and no slip, an episode's own TD errors are the full check.
     check_convergence = plan.auto_stop and plan.slip == 0 and not sarsa
+    full_check_needed = not explore_all_moves
     chunk_size = max(1, min(10, plan.budget // 20))
-    all_moves = np.arange(layout.move_count)
+    orders = sweep_orders(layout, env.goal_count)
     history: list[Chunk] = []
     previous_best = table.best_moves(q)
-    chunk_first, converged, episode = 1, False, 0
+    chunk_first, chunk_td, converged, episode = 1, 0.0, False, 0
     for episode in range(1, plan.budget + 1):
         chunk_ends = episode % chunk_size == 0 or episode == plan.budget
         v = env.values(q, q_stay)
-        if explore_all_moves:
-            tried = None
-        else:
-            tried = np.flatnonzero(table.is_greedy(q, v) | _explored(env, q, v, opts.explore, epsilon, temperature, rng))
-        made = env.executed(all_moves if tried is None else tried, rng)
-        arrived = layout.targets[made]
-        if sarsa:
-            next_values = _next_action_values(env, q, v, arrived, opts.explore, epsilon, temperature, rng)
-        else:
-            next_values = v[arrived]
-        delta = env.td_targets(made, next_values)  # a fresh array, updated in place below
-        current = q if tried is None else q[tried]
-        delta -= current
-        td_error = float(max(delta.max(initial=0.0), -delta.min(initial=0.0))) if chunk_ends else 0.0
-        if alpha != 1.0:
-            delta *= alpha
-        current += delta
-        if tried is not None:
-            q[tried] = current
+        tried = None
+        if not explore_all_moves:
+            tried = table.is_greedy(q, v) | _explored(env, q, v, opts.explore, epsilon, temperature, rng)
+        episode_td = 0.0
+        for block in orders[(episode - 1) % len(orders)]:
+            moves = np.arange(layout.move_count) if block.moves is None else block.moves
+            chosen = moves if tried is None else moves[tried[moves]]
+            whole = block.moves is None and tried is None
+            if len(chosen):
+                made = env.executed(chosen, rng)
+                arrived = layout.targets[made]
+                if sarsa:
+                    next_values = _next_action_values(env, q, v, arrived, opts.explore, epsilon, temperature, rng)
+                else:
+                    next_values = v[arrived]
+                delta = env.td_targets(made, next_values)  # a fresh array, updated in place
+                current = q if whole else q[chosen]
+                delta -= current
+                episode_td = max(episode_td, float(delta.max(initial=0.0)), float(-delta.min(initial=0.0)))
+                if alpha != 1.0:
+                    delta *= alpha
+                current += delta
+                if not whole:
+                    q[chosen] = current
+            if block.locations is not None:  # later blocks see what this one learned
+                v[block.locations] = block.table.reduce(q, np.maximum, env.stuck_value)
+                env.settle_goals(v, q_stay)
         if not env.rewards.terminal:
             q_stay += alpha * (env.stay_targets(v) - q_stay)
+        chunk_td = max(chunk_td, episode_td)
         if opts.explore == "epsilon":
             epsilon *= opts.decay
         else:
             temperature = max(temperature * opts.decay, 1e-6)
-        if chunk_ends:
+        if check_convergence and not full_check_needed:
+            converged = episode_td <= tolerance
+        if chunk_ends or converged:
+            if check_convergence and full_check_needed:
+                converged = _full_td_error(env, q, q_stay) <= tolerance
             best = table.best_moves(q)
             changed = float(np.mean(best != previous_best)) if best.size else 0.0
             previous_best = best
-            if check_convergence:
-                td_error = _full_td_error(env, q, q_stay)
-                converged = td_error <= tolerance
-            chunk = Chunk(chunk_first, episode, td_error, changed)
+            chunk = Chunk(chunk_first, episode, chunk_td, changed)
             history.append(chunk)
-            chunk_first = episode + 1
+            chunk_first, chunk_td = episode + 1, 0.0
             if progress:
                 progress(Progress(episode, plan.budget, chunk))
             if converged:

@@ -16,23 +16,27 @@ import numpy as np
 
 
 class MoveTable:
-    def __init__(self, indptr: np.ndarray):
-        self.size = len(indptr) - 1
+    """Reductions over the moves of every location, or (``locations``) of just those, in that order."""
+
+    def __init__(self, indptr: np.ndarray, locations: np.ndarray | None = None):
         self.move_count = int(indptr[-1])
         self.indptr = indptr
-        degrees = np.diff(indptr)
-        self.degrees = degrees
+        all_degrees = np.diff(indptr)
+        starts = indptr[:-1] if locations is None else indptr[locations]
+        degrees = all_degrees if locations is None else all_degrees[locations]
+        self.size = len(degrees)
+        self.degrees = all_degrees
         self.stuck = np.flatnonzero(degrees == 0)  # locations with no move out
-        first = np.where(degrees > 0, indptr[:-1], 0)
+        first = np.where(degrees > 0, starts, 0)
         self.dense: list[np.ndarray] = []                    # move id per location, padded
         self.sparse: list[tuple[np.ndarray, np.ndarray]] = []  # (locations, their j-th move)
         for j in range(int(degrees.max(initial=0))):
             has = degrees > j
             if has.mean() >= 0.25:
-                self.dense.append(np.where(has, indptr[:-1] + j, first))
+                self.dense.append(np.where(has, starts + j, first))
             else:
                 rows = np.flatnonzero(has)
-                self.sparse.append((rows, indptr[rows] + j))
+                self.sparse.append((rows, starts[rows] + j))
 
     def reduce(self, per_move: np.ndarray, ufunc: np.ufunc, empty: float) -> np.ndarray:
         """``ufunc``-reduce ``per_move`` (M, ...) over each location's moves, for an idempotent
