@@ -19,9 +19,9 @@ from rich.console import Console
 from typer.core import TyperGroup
 
 from qroute import __version__, formats, render
-from qroute.errors import ExitCode, InputError, OptionError, QrouteError, RouteError
+from qroute.errors import ExitCode, InputError, Interrupted, OptionError, QrouteError, RouteError
 from qroute.layout import Layout, load_layout
-from qroute.model import Model, default_model_path, load_model, save_model
+from qroute.model import Model, check_writable, default_model_path, load_model, save_model
 from qroute.routes import Route, plan_route, plan_routes
 
 
@@ -45,10 +45,15 @@ class QrouteGroup(TyperGroup):
         except QrouteError as exc:
             _error(str(exc))
             code = exc.exit_code
+        except KeyboardInterrupt:
+            _error("interrupted")
+            code = ExitCode.INTERRUPTED
         except BrokenPipeError:
             # The reader of our stdout went away (``qroute ... | head``): stop quietly.
             sys.stdout = None  # type: ignore[assignment]
             code = ExitCode.OK
+        if code == ExitCode.INTERRUPTED and not isinstance(code, ExitCode):
+            _error("interrupted")  # typer turned a Ctrl-C into a bare exit code
         if standalone_mode:
             sys.exit(int(code or 0))
         return code
@@ -177,8 +182,8 @@ def train(
         method=method, alpha=alpha, gamma=gamma, episodes=episodes, epsilon=epsilon, explore=explore,
         temperature=temperature, decay=decay, seed=seed, rewards=rewards, slip=slip, goals=tuple(goal) if goal else None,
     )
+    path = check_writable(_model_path(model))
     plan = plan_training(layout, options, memory_limit=_available_memory())
-    path = _model_path(model)
     streams.note(
         f"training '{layout.name}': {layout.size:,} locations, {len(plan.goals):,} goals, {plan.options.method}, "
         f"{plan.rewards.scheme} rewards, alpha {plan.alpha:g}, gamma {plan.rewards.gamma:g}"
@@ -189,10 +194,10 @@ def train(
     try:
         with _progress_bar(streams, plan.budget if plan.options.method != "value-iteration" else None) as update:
             trained = run_training(plan, progress=update)
+        quality = shortest_route_quality(trained) if plan.slip == 0 else None
+        save_model(trained, path)
     except KeyboardInterrupt:
-        raise QrouteError(f"interrupted; the model at {path} was left as it was") from None
-    quality = shortest_route_quality(trained) if plan.slip == 0 else None
-    save_model(trained, path)
+        raise Interrupted(f"interrupted; the model at {path} was left as it was") from None
     elapsed = time.perf_counter() - started
     _training_summary(streams, trained, quality, elapsed, path)
 

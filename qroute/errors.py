@@ -44,6 +44,12 @@ class RouteError(QrouteError):
     exit_code = ExitCode.FAILED
 
 
+class Interrupted(QrouteError):
+    """The user stopped the work (Ctrl-C)."""
+
+    exit_code = ExitCode.INTERRUPTED
+
+
 class ResourceError(QrouteError):
     """The work would need more memory than the machine has."""
 

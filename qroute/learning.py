@@ -33,7 +33,7 @@ import numpy as np
 from qroute.environment import Q_DTYPE, Environment, Rewards, choose_rewards, route_values
 from qroute.errors import OptionError, ResourceError
 from qroute.exact import bellman_values, longest_route
-from qroute.layout import Layout
+from qroute.layout import REWARD_SCHEMES, Layout
 from qroute.model import Model
 from qroute.moves import MoveTable
 
@@ -59,6 +59,8 @@ class TrainingOptions:
     def check(self) -> None:
         if self.method not in METHODS:
             raise OptionError(f"--method must be one of {', '.join(METHODS)}, got '{self.method}'")
+        if self.rewards is not None and self.rewards not in REWARD_SCHEMES:
+            raise OptionError(f"--rewards must be one of {', '.join(REWARD_SCHEMES)}, got '{self.rewards}'")
         if self.explore not in EXPLORATION:
             raise OptionError(f"--explore must be one of {', '.join(EXPLORATION)}, got '{self.explore}'")
         if self.alpha is not None and not 0.0 < self.alpha <= 1.0:

@@ -79,7 +79,8 @@ class Model:
     def next_hops(self) -> np.ndarray:
         """Where the greedy policy goes next, (N, G); the goal maps to itself, -1 where stuck."""
         best = self.best_moves
-        nxt = np.where(best >= 0, self.layout.targets[np.maximum(best, 0)], -1)
+        targets = np.append(self.layout.targets, -1)  # best == -1 (no move) reads the -1 at the end
+        nxt = targets[best]
         nxt[self.goals, np.arange(len(self.goals))] = self.goals
         return nxt
 
@@ -126,6 +127,7 @@ def save_model(model: Model, path: str | Path) -> Path:
             np.savez(f, **arrays)
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(tmp, _file_mode(path))
         os.replace(tmp, path)
     except BaseException as exc:
         try:
@@ -135,6 +137,29 @@ def save_model(model: Model, path: str | Path) -> Path:
         if isinstance(exc, OSError):
             raise ModelError(f"{path}: cannot write the model: {exc.strerror}") from None
         raise
+    return path
+
+
+def _file_mode(path: Path) -> int:
+    """The mode a rewritten model keeps: the old file's, else what the umask allows (not mkstemp's 0600)."""
+    try:
+        return path.stat().st_mode & 0o777
+    except OSError:
+        umask = os.umask(0)
+        os.umask(umask)
+        return 0o666 & ~umask
+
+
+def check_writable(path: str | Path) -> Path:
+    """Refuse, before any work is done, a model path that cannot be written."""
+    path = Path(path)
+    if path.is_dir():
+        raise ModelError(f"{path}: is a directory; give a file path for the model")
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not os.access(parent, os.W_OK):
+        raise ModelError(f"{path}: cannot write the model there: permission denied")
     return path
 
 
@@ -148,8 +173,10 @@ def load_model(path: str | Path) -> Model:
     try:
         with np.load(path, allow_pickle=False) as archive:
             arrays = {name: archive[name] for name in archive.files}
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as exc:
-        raise ModelError(f"{path}: not a qroute model file, or a damaged one ({_short(exc)})") from None
+    except (zipfile.BadZipFile, ValueError, EOFError, KeyError):
+        raise ModelError(f"{path}: not a qroute model file, or a damaged one") from None
+    except OSError as exc:
+        raise ModelError(f"{path}: cannot read the model: {exc.strerror or _short(exc)}") from None
     required = {"q", "q_stay", "goals", "indptr", "targets", "metadata"}
     if not required <= set(arrays):
         raise ModelError(f"{path}: not a qroute model file (it lacks {', '.join(sorted(required - set(arrays)))})")

@@ -35,10 +35,12 @@ def shortest_route_quality(model: Model) -> RouteQuality:
     columns = np.arange(g)
     best = model.best_moves
     nxt = model.next_hops
-    length = np.where(best >= 0, (np.ones(layout.move_count) if not layout.weighted else layout.distances)[np.maximum(best, 0)], np.inf)
+    move_length = np.ones(layout.move_count) if not layout.weighted else layout.distances
+    length = np.append(move_length, np.inf)[best]  # best == -1 (no move) reads the inf at the end
     safe_next = np.maximum(nxt, 0)
     tolerance = 1e-9 * np.maximum(1.0, np.abs(dist))
-    tight = (nxt >= 0) & (np.abs(dist[safe_next, columns] + length - dist) <= tolerance)
+    with np.errstate(invalid="ignore"):  # inf - inf where a pair has no route: not tight, as wanted
+        tight = (nxt >= 0) & (np.abs(dist[safe_next, columns] + length - dist) <= tolerance)
     at_goal = np.zeros_like(tight)
     at_goal[goals, columns] = True
     ok = tight | at_goal

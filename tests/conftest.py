@@ -74,7 +74,7 @@ def invoke(args: list[str] | str, input: str | None = None) -> RunResult:
     stderr = result.stderr
     exc = result.exception
     if exc is not None and not isinstance(exc, SystemExit):
-        stderr += "Traceback (most recent call last):\n" + "".join(traceback.format_exception(exc))
+        stderr += "".join(traceback.format_exception(exc))  # starts with "Traceback (most recent call last):"
     return RunResult(result.exit_code, result.stdout, stderr, exc)
 
 

@@ -407,3 +407,73 @@ def test_error_line_counts_leading_comment_lines(write_layout):
     with pytest.raises(LayoutError) as err:
         load_layout(path)
     assert str(err.value) == f"{path}:6: 'adjacency' of 'A' names unknown location 'Z'"
+
+
+def test_layout_name_defaults_to_file_stem(write_layout):
+    path = write_layout("""
+        locations: [A, B]
+        adjacency:
+          A: [B]
+    """, name="aisle-7.yaml")
+    assert load_layout(path).name == "aisle-7"
+
+
+def test_numeric_layout_name_keeps_its_text(write_layout):
+    path = write_layout("""
+        name: 0042
+        locations: [A]
+    """)
+    assert load_layout(path).name == "0042"
+
+
+def test_layout_with_distances_is_weighted(write_layout):
+    path = write_layout("""
+        locations: [A, B, C]
+        adjacency:
+          A: {B: 2.5}
+        one_way:
+          B: {C: 1}
+    """)
+    layout = load_layout(path)
+    assert layout.weighted
+    by_move = {(layout.names[s], layout.names[int(layout.targets[m])]): float(layout.distances[m]) for s in range(layout.size) for m in layout.moves_from(s)}
+    assert by_move == {("A", "B"): 2.5, ("B", "A"): 2.5, ("B", "C"): 1.0}
+
+
+def test_same_move_with_two_distances_is_an_error(write_layout):
+    path = write_layout("""
+        locations: [A, B]
+        adjacency:
+          A: {B: 2}
+          B: {A: 3}
+    """)
+    with pytest.raises(LayoutError) as err:
+        load_layout(path)
+    assert str(err.value) == f"{path}:4: the move B -> A is given two distances, 2 and 3"
+
+
+def test_grid_layout_moves_and_walls(write_layout):
+    path = write_layout("""
+        grid: |
+          ..#
+          .>.
+    """)
+    layout = load_layout(path)
+    assert layout.names == ("r0c0", "r0c1", "r1c0", "r1c1", "r1c2")
+    assert moves_of(layout) == {
+        ("r0c0", "r0c1"), ("r0c1", "r0c0"), ("r0c0", "r1c0"), ("r1c0", "r0c0"),
+        ("r0c1", "r1c1"), ("r1c0", "r1c1"), ("r1c2", "r1c1"),
+        ("r1c1", "r1c2"),  # the only move out of the one-way cell r1c1 is east
+    }
+
+
+def test_grid_row_of_the_wrong_width_names_its_line(write_layout):
+    path = write_layout("""
+        name: g
+        grid: |
+          ....
+          ...
+    """)
+    with pytest.raises(LayoutError) as err:
+        load_layout(path)
+    assert str(err.value) == f"{path}:4: grid row 1 has 3 cells, row 0 has 4: every row must be as wide"

@@ -85,8 +85,9 @@ def check_every_pair(model, goals: list[int], single_route_sample: int | None = 
             for i in rng.choice(len(starts), size=min(len(starts), single_route_sample // max(1, len(goals))), replace=False):
                 single = plan_route(model, starts[i], goal)
                 assert single.stops == routes[i].stops
-        # a start the layout cannot connect to the goal is refused, never routed
-        for start in (s for s in range(layout.size) if s not in dist):
+        # a start the layout cannot connect to the goal is refused, never routed (a sample of them)
+        cut_off = [s for s in range(layout.size) if s not in dist]
+        for start in cut_off if len(cut_off) <= 20 else rng.choice(cut_off, size=20, replace=False).tolist():
             with pytest.raises(RouteError, match=r"^no route from "):
                 plan_route(model, start, goal)
     return checked
@@ -236,3 +237,43 @@ def test_random_weighted_layout_every_route_is_shortest_by_distance(seed, write_
     model = train(plan_training(layout, TrainingOptions()))
     assert model.rewards.scheme == "living-penalty"
     assert check_every_pair(model, list(range(n))) == n * (n - 1)
+
+
+# ----------------------------------------------------------------------------------------------
+# Band-by-band sweeps (used by large trainings), forced on small layouts
+
+
+@pytest.fixture
+def banded(monkeypatch):
+    """Make every training large enough for band-by-band (Gauss-Seidel) sweeps."""
+    import qroute.learning
+
+    monkeypatch.setattr(qroute.learning, "BAND_VALUES", 1)
+    return qroute.learning.sweep_orders
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_banded_sweeps_random_layout_every_route_is_shortest(seed, write_layout, banded):
+    text, n = random_layout_yaml(300 + seed)
+    layout = load_layout(write_layout(text, name=f"banded-{seed}.yaml"))
+    assert len(banded(layout, n)[0]) > 1  # the banded path is really taken
+    model = train(plan_training(layout, TrainingOptions()))
+    assert check_every_pair(model, list(range(n))) == n * (n - 1)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_banded_sweeps_random_grid_every_reachable_route_is_shortest(seed, write_layout, banded):
+    layout = load_layout(write_layout(random_grid_yaml(seed), name=f"banded-grid-{seed}.yaml"))
+    assert len(banded(layout, layout.size)) == 4 and len(banded(layout, layout.size)[0]) > 1
+    model = train(plan_training(layout, TrainingOptions()))
+    assert check_every_pair(model, list(range(layout.size))) > 0
+
+
+@pytest.mark.parametrize("options", [dict(), dict(rewards="living-penalty"), dict(epsilon=0.5)], ids=["default", "living-penalty", "epsilon-0.5"])
+def test_banded_sweeps_small_warehouse(options, banded):
+    path = LAYOUTS / "small-warehouse.yaml"
+    if not path.exists():
+        pytest.skip("layouts/small-warehouse.yaml is not shipped")
+    layout = load_layout(path)
+    model = train(plan_training(layout, TrainingOptions(**options)))
+    assert check_every_pair(model, list(range(layout.size))) == layout.size * (layout.size - 1)

@@ -109,7 +109,6 @@ def test_out_of_range_options_are_refused(guitar, options, message):
     assert str(err.value) == message
 
 
-@pytest.mark.xfail(reason="BUG: an unknown --rewards scheme crashes with KeyError instead of an OptionError", strict=True)
 def test_unknown_reward_scheme_is_refused(guitar):
     with pytest.raises(OptionError) as err:
         plan_training(guitar, TrainingOptions(rewards="bogus"))
