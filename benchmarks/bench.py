@@ -76,7 +76,7 @@ def _policy_share(layout, next_of, dist):
 
 def work_qroute(path: str, goals: int | None) -> dict:
     from qroute.learning import TrainingOptions, plan_training, train
-    from qroute.optimality import shortest_route_quality
+    from qroute.optimality import check_model
 
     layout = _load(path)
     names = None
@@ -87,8 +87,8 @@ def work_qroute(path: str, goals: int | None) -> dict:
     plan = plan_training(layout, TrainingOptions(goals=names))
     model = train(plan)
     seconds = time.perf_counter() - start
-    quality = shortest_route_quality(model)
-    return {"seconds": seconds, "share": quality.fraction, "goals": len(plan.goals), "episodes": model.training["episodes"],
+    quality = check_model(model)
+    return {"seconds": seconds, "share": quality.optimal_fraction, "goals": len(plan.goals), "episodes": model.training["episodes"],
             "cells": layout.size, "moves": layout.move_count, "rewards": plan.rewards.scheme}
 
 
@@ -173,10 +173,12 @@ def work_mdp(path: str, goals: int, kind: str, cap_seconds: float) -> dict:
             np.random.seed(0)
             n_iter, share = 10_000, 0.0
             while True:
+                run_started = time.perf_counter()
                 solver = mdp.QLearning(P, R, 0.99, n_iter=n_iter)
                 solver.run()
                 share = _policy_share(layout, _mdp_next(layout, solver.policy, goal), dist[:, k : k + 1])
-                if share >= 1.0 or time.perf_counter() - start > cap_seconds:
+                next_run = 4 * (time.perf_counter() - run_started)
+                if share >= 1.0 or time.perf_counter() - start + next_run > cap_seconds:
                     break
                 n_iter *= 4
             iterations.append(n_iter)

@@ -166,14 +166,14 @@ def train(
     method: str = typer.Option("q-learning", help="q-learning, sarsa or value-iteration."),
     explore: str = typer.Option("epsilon", help="Exploration rule: epsilon (epsilon-greedy) or softmax (Boltzmann)."),
     temperature: float = typer.Option(1.0, help="Softmax temperature."),
-    decay: float = typer.Option(1.0, help="Epsilon or temperature is multiplied by this after every episode, in (0, 1]."),
+    decay: Optional[float] = typer.Option(None, help="Epsilon or temperature is multiplied by this after every episode, in (0, 1]. [default: 1 for q-learning; for sarsa, down to 1/10,000 of the start over the episodes]", show_default=False),
     slip: Optional[float] = typer.Option(None, help="Probability that the robot makes another move than the one chosen, in [0, 1). [default: the layout's, else 0]", show_default=False),
     passable: str = typer.Option("", help="MovingAI map characters to read as floor (for maps with non-standard characters)."),
     blocked: str = typer.Option("", help="MovingAI map characters to read as blocked."),
 ) -> None:
     """Learn every route of a layout with Q-learning and save the model."""
     from qroute.learning import TrainingOptions, plan_training, train as run_training
-    from qroute.optimality import shortest_route_quality
+    from qroute.optimality import check_model
 
     streams = Streams.current()
     legend = {c: "floor" for c in passable} | {c: "blocked" for c in blocked}
@@ -194,7 +194,7 @@ def train(
     try:
         with _progress_bar(streams, plan.budget if plan.options.method != "value-iteration" else None) as update:
             trained = run_training(plan, progress=update)
-        quality = shortest_route_quality(trained) if plan.slip == 0 else None
+        quality = check_model(trained)
         save_model(trained, path)
     except KeyboardInterrupt:
         raise Interrupted(f"interrupted; the model at {path} was left as it was") from None
@@ -258,13 +258,12 @@ def _training_summary(streams: Streams, model: Model, quality, elapsed: float, p
             if len(history) > 6 and i == 3:
                 streams.note("  ...")
             streams.note(f"  episodes {chunk['first']:>6,}-{chunk['last']:<6,} TD error {chunk['td_error']:<12.4g} changed {100 * chunk['policy_changed']:.1f}%")
-    if quality is not None:
-        measure = "distance" if model.layout.weighted else "hops"
-        streams.note(
-            f"shortest routes: {quality.optimal:,} of {quality.pairs:,} trained pairs ({100 * quality.fraction:.1f}%) "
-            f"follow a shortest route ({measure})"
-            + (f"; {quality.unreachable:,} pairs have no route at all" if quality.unreachable else "")
-        )
+    what = "an optimal policy (exact Bellman values under slip)" if quality.measure == "value" else f"a shortest route ({quality.measure})"
+    streams.note(
+        f"{'optimal' if quality.measure == 'value' else 'shortest'} routes: {quality.optimal:,} of {quality.pairs:,} "
+        f"trained pairs ({100 * quality.optimal_fraction:.1f}%) follow {what}"
+        + (f"; {quality.unreachable:,} pairs have no route at all" if quality.unreachable else "")
+    )
     streams.note(f"model saved to {path}")
 
 
@@ -504,6 +503,142 @@ def show_policy(
     for s in range(layout.size):
         n = int(next_hops[s])
         writer.row((names[s], names[n] if n >= 0 and s != target else ""))
+
+
+# ----------------------------------------------------------------------------------------------
+# check, simulate, values
+
+
+class ReportFormat(str, Enum):
+    text = "text"
+    json = "json"
+
+
+@app.command()
+def check(
+    model: Optional[Path] = ModelOption,
+    min_optimal: float = typer.Option(1.0, "--min-optimal", help="Exit 1 when the optimal fraction is below this, in [0, 1]."),
+    tolerance: Optional[float] = typer.Option(None, help="A gap up to this still counts as optimal. [default: 0 without slip; half a move's reward under slip]", show_default=False),
+    worst: int = typer.Option(5, help="How many of the worst pairs to list."),
+    fmt: ReportFormat = typer.Option(ReportFormat.text, "--format", help="text or json."),
+) -> None:
+    """Compare the learned routes of every trained pair with the exact optimum."""
+    from qroute.optimality import check_model, default_tolerance
+
+    streams = Streams.current()
+    if not 0.0 <= min_optimal <= 1.0:
+        raise OptionError(f"--min-optimal must be in [0, 1], got {min_optimal:g}")
+    if tolerance is not None and not tolerance >= 0.0:
+        raise OptionError(f"--tolerance must be 0 or more, got {tolerance:g}")
+    if worst < 0:
+        raise OptionError(f"--worst must be 0 or more, got {worst}")
+    trained = load_model(_model_path(model))
+    report = check_model(trained, worst=worst, tolerance=tolerance)
+    names = trained.layout.names
+    used = default_tolerance(trained) if tolerance is None else tolerance
+    worst_pairs = [{"start": names[s], "goal": names[g], "gap": None if gap is None else formats.number(gap)} for s, g, gap in report.worst_pairs]
+    if fmt is ReportFormat.json:
+        formats.write_json(streams.out, {
+            "optimal_fraction": report.optimal_fraction, "pairs": report.pairs, "optimal": report.optimal,
+            "worst_gap": None if report.worst_gap is None else formats.number(report.worst_gap),
+            "worst_pairs": worst_pairs, "measure": report.measure, "tolerance": formats.number(used),
+        })
+    else:
+        against = "the exact Bellman values under slip" if report.measure == "value" else f"shortest routes ({report.measure})"
+        gap = "never arrives" if report.worst_gap is None else f"{report.worst_gap:.6g}"
+        out = streams.out
+        out.write(f"optimal_fraction {report.optimal_fraction:.6g} ({report.optimal:,} of {report.pairs:,} pairs optimal against {against}, tolerance {used:g})\n")
+        out.write(f"worst_gap {gap}\n")
+        for pair in worst_pairs:
+            out.write(f"  {pair['start']} -> {pair['goal']}: gap {'never arrives' if pair['gap'] is None else pair['gap']}\n")
+    if report.optimal_fraction < min_optimal:
+        streams.note(f"error: optimal fraction {report.optimal_fraction:.6g} is below --min-optimal {min_optimal:g}")
+        raise typer.Exit(ExitCode.FAILED)
+
+
+@app.command()
+def simulate(
+    start: str = typer.Argument(..., help="Where the trips start."),
+    goal: str = typer.Argument(..., help="Where they go."),
+    trips: int = typer.Option(1000, help="How many trips."),
+    seed: int = typer.Option(0, help="Seed of the random generator."),
+    max_steps: Optional[int] = typer.Option(None, "--max-steps", help="A trip that has not arrived after this many moves stops. [default: 20 x locations, at least 1,000]", show_default=False),
+    model: Optional[Path] = ModelOption,
+    fmt: ReportFormat = typer.Option(ReportFormat.text, "--format", help="text or json."),
+    log: Optional[str] = typer.Option(None, "--log", help="Write every trip as CSV rows trip,location,reward to this file ('-': stdout, and the report goes to stderr).", show_default=False),
+) -> None:
+    """Monte Carlo trips under the model's slip, following its learned policy."""
+    import numpy as np
+
+    from qroute.montecarlo import LOG_COLUMNS, simulate as run_trips
+
+    streams = Streams.current()
+    if trips < 1:
+        raise OptionError(f"--trips must be at least 1, got {trips}")
+    if seed < 0:
+        raise OptionError(f"--seed must be 0 or more, got {seed}")
+    if max_steps is not None and max_steps < 1:
+        raise OptionError(f"--max-steps must be at least 1, got {max_steps}")
+    trained = load_model(_model_path(model))
+    layout = trained.layout
+    origin, target = layout.index(start), layout.index(goal)
+    cap = max_steps or max(1000, 20 * layout.size)
+    result = run_trips(trained, origin, target, trips, np.random.default_rng(seed), cap)
+    report_stream = streams.err if log == "-" else streams.out
+    if log is not None:
+        names = layout.names
+        rows = zip(result.trip.tolist(), (names[i] for i in result.location.tolist()), result.reward.tolist())
+        if log == "-":
+            writer = formats.TableWriter(streams.out, "csv", LOG_COLUMNS)
+            writer.rows(rows)
+        else:
+            try:
+                with open(log, "w", encoding="utf-8", newline="") as f:
+                    formats.TableWriter(f, "csv", LOG_COLUMNS).rows(rows)
+            except OSError as exc:
+                raise InputError(f"{log}: cannot write the trip log: {exc.strerror}") from None
+    stats = result.stats
+    if fmt is ReportFormat.json:
+        formats.write_json(report_stream, {
+            "trips": stats.trips, "success_rate": stats.success_rate, "mean_steps": stats.mean_steps,
+            "p95_steps": stats.p95_steps, "mean_return": formats.number(stats.mean_return),
+        })
+    else:
+        print(f"trips {stats.trips}\nsuccess_rate {stats.success_rate:.6g}\nmean_steps {stats.mean_steps:.6g}\n"
+              f"p95_steps {stats.p95_steps:.6g}\nmean_return {stats.mean_return:.6g}", file=report_stream)
+    if stats.success_rate < 1.0:
+        streams.note(f"warning: {100 * (1 - stats.success_rate):.1f}% of the trips did not arrive within {cap:,} moves")
+
+
+@app.command("values")
+def values_command(
+    trips_log: str = typer.Argument(..., metavar="TRIPS", help="A trip log, CSV trip,location,reward ('-' for stdin)."),
+    first_visit: bool = typer.Option(True, "--first-visit/--every-visit", help="Average the return after each location's first visit per trip, or after every visit."),
+    gamma: float = typer.Option(1.0, help="Discount of the returns, in [0, 1]."),
+    fmt: Optional[TableFormat] = typer.Option(None, "--format", help="table, csv, tsv or json. [default: table on a terminal, else csv]", show_default=False),
+) -> None:
+    """Monte Carlo prediction: each location's value from logged trips."""
+    from rich.table import Table
+
+    from qroute.montecarlo import monte_carlo_values, read_trip_log
+
+    streams = Streams.current()
+    if not 0.0 <= gamma <= 1.0:
+        raise OptionError(f"--gamma must be in [0, 1], got {gamma:g}")
+    label = "stdin" if trips_log == "-" else trips_log
+    values = monte_carlo_values(read_trip_log(_read_lines(trips_log), label), gamma, first_visit)
+    fmt = _table_format(streams, fmt)
+    if fmt is TableFormat.table:
+        table = Table(title=f"Monte Carlo values ({'first' if first_visit else 'every'}-visit, gamma {gamma:g})")
+        table.add_column("location", style="bold")
+        table.add_column("value", justify="right")
+        table.add_column("visits", justify="right")
+        for v in values:
+            table.add_row(v.location, f"{v.value:.6g}", str(v.visits))
+        streams.console().print(table)
+        return
+    writer = formats.TableWriter(streams.out, fmt.value, ("location", "value"))
+    writer.rows((v.location, float(v.value)) for v in values)
 
 
 def main() -> None:

@@ -148,9 +148,20 @@ class Environment:
     def goal_count(self) -> int:
         return len(self.goals)
 
-    def new_q(self) -> tuple[np.ndarray, np.ndarray]:
-        """Zero Q-values: (M, G) for the moves and (G,) for staying at the destination."""
-        return np.zeros((self.layout.move_count, self.goal_count), Q_DTYPE), np.zeros(self.goal_count, Q_DTYPE)
+    def new_q(self, optimistic: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Initial Q-values: (M, G) for the moves and (G,) for staying at the destination.
+
+        Zero, or ``optimistic``: for every goal, the most any route could be worth (arriving in one
+        move of the shortest distance, or staying at the destination for ever).
+        """
+        m, g = self.layout.move_count, self.goal_count
+        if not optimistic:
+            return np.zeros((m, g), Q_DTYPE), np.zeros(g, Q_DTYPE)
+        if self.rewards.terminal:
+            best = self.goal_bonus + float(self.move_reward.max(initial=0.0))
+            return np.broadcast_to(best, (m, g)).astype(Q_DTYPE), np.zeros(g, Q_DTYPE)
+        best = np.maximum(self.goal_bonus, float(self.move_reward.max(initial=0.0))) / (1.0 - self.gamma)
+        return np.broadcast_to(best, (m, g)).astype(Q_DTYPE), best.astype(Q_DTYPE)
 
     def values(self, q: np.ndarray, q_stay: np.ndarray) -> np.ndarray:
         """V(s) = max_a Q(s, a) for every location and goal, (N, G)."""

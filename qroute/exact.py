@@ -51,6 +51,25 @@ def longest_route(layout: Layout, goals: np.ndarray) -> int:
     return int(finite.max()) if finite.size else 0
 
 
+def expected_move_values(env: Environment, v: np.ndarray) -> np.ndarray:
+    """E[R + gamma V(s')] of choosing each move, for every goal, under the slip model: (M, G) float64.
+
+    With slip P the chosen move is made with probability 1 - P, and each of the location's other
+    moves with probability P / (degree - 1); a location with one move always makes it.
+    """
+    layout = env.layout
+    made = env.td_targets(np.arange(layout.move_count), v[layout.targets].astype(np.float64))
+    if env.slip <= 0:
+        return made
+    degrees = env.moves.degrees[env.sources].astype(np.float64)
+    others = (env.moves.total(made)[env.sources] - made) / np.maximum(degrees - 1, 1)[:, None]
+    return np.where((degrees > 1)[:, None], (1 - env.slip) * made + env.slip * others, made)
+
+
+def _reachable(env: Environment) -> np.ndarray:
+    return np.isfinite(shortest_distances(env.layout, env.goals, hops=True))
+
+
 def bellman_values(env: Environment, tolerance: float = 1e-9, max_sweeps: int = 1_000_000) -> tuple[np.ndarray, np.ndarray, int]:
     """Solve the Bellman optimality equation under the environment's slip model.
 
@@ -58,27 +77,17 @@ def bellman_values(env: Environment, tolerance: float = 1e-9, max_sweeps: int = 
     in float64 until no value moves more than ``tolerance`` (relative to the largest value).
     Returns Q (M, G), the stay values (G,) and the sweeps taken.
     """
-    layout = env.layout
-    m, g = layout.move_count, env.goal_count
-    q = np.zeros((m, g))
+    g = env.goal_count
+    q = np.zeros((env.layout.move_count, g))
     q_stay = np.zeros(g)
-    degrees = env.moves.degrees[env.sources].astype(np.float64)
-    slip = env.slip
-    all_moves = np.arange(m)
     # Under the living penalty, a location that cannot reach the goal would sink forever at gamma 1.
-    unreachable = ~np.isfinite(shortest_distances(layout, env.goals, hops=True)) if env.rewards.terminal else None
+    unreachable = ~_reachable(env) if env.rewards.terminal else None
+    sweep = 0
     for sweep in range(1, max_sweeps + 1):
         v = env.values(q, q_stay)
         if unreachable is not None:
             v[unreachable] = env.stuck_value
-        made = env.td_targets(all_moves, v[layout.targets]).astype(np.float64)
-        if slip > 0:
-            per_location = env.moves.total(made)
-            others = (per_location[env.sources] - made) / np.maximum(degrees - 1, 1)[:, None]
-            slips = (degrees > 1)[:, None]
-            new_q = np.where(slips, (1 - slip) * made + slip * others, made)
-        else:
-            new_q = made
+        new_q = expected_move_values(env, v)
         new_stay = q_stay if env.rewards.terminal else env.goal_bonus + env.rewards.gamma * v[env.goals, np.arange(g)]
         change = max(np.abs(new_q - q).max(initial=0.0), np.abs(new_stay - q_stay).max(initial=0.0))
         scale = max(1.0, np.abs(new_q).max(initial=0.0))
@@ -86,3 +95,56 @@ def bellman_values(env: Environment, tolerance: float = 1e-9, max_sweeps: int = 
         if change <= tolerance * scale:
             break
     return q, q_stay, sweep
+
+
+STAY = -1  # in a policy: stay put (at the destination under destination-bonus rewards, or stuck)
+
+
+def policy_values(env: Environment, policy: np.ndarray, tolerance: float = 1e-10, max_sweeps: int = 1_000_000) -> np.ndarray:
+    """The exact value of following ``policy`` ((N, G) move ids, or STAY) from every location, (N, G).
+
+    Iterative policy evaluation in float64 under the slip model. Under the living penalty, a
+    location from which the policy can never arrive gets the environment's floor value, far below
+    any value a route can have. (With slip, every location the layout connects to the goal arrives
+    in the end, since each of its moves has a chance; without, the policy's own path decides.)
+    """
+    layout = env.layout
+    n, g = layout.size, env.goal_count
+    columns = np.arange(g)
+    v = np.zeros((n, g))
+    stays = policy == STAY
+    moves = np.where(stays, 0, policy)
+    at_goal = (env.goals, columns)
+    floor = float(env.stuck_value)
+    never = ~(_reachable(env) if env.slip > 0 else _policy_arrives(env, policy)) if env.rewards.terminal else None
+    for _ in range(max_sweeps):
+        q = expected_move_values(env, v) if layout.move_count else np.zeros((0, g))
+        new = q[moves, columns] if layout.move_count else np.zeros((n, g))
+        if env.rewards.terminal:
+            new[stays | never] = floor
+            new[at_goal] = 0.0
+        else:
+            stay_value = np.zeros((n, g))
+            stay_value[at_goal] = env.goal_bonus
+            new[stays] = (stay_value + env.rewards.gamma * v)[stays]
+        change = np.abs(new - v).max(initial=0.0)
+        v = new
+        if change <= tolerance * max(1.0, np.abs(v).max(initial=0.0)):
+            break
+    return v
+
+
+def _policy_arrives(env: Environment, policy: np.ndarray) -> np.ndarray:
+    """Without slip: which locations the policy's own path takes to the goal, (N, G) bool."""
+    layout = env.layout
+    n, g = layout.size, env.goal_count
+    columns = np.arange(g)
+    nxt = np.append(layout.targets, -1)[policy].astype(np.int64)  # STAY (-1) reads the -1 at the end
+    nxt[env.goals, columns] = env.goals
+    arrived = np.zeros((n, g), dtype=bool)
+    arrived[env.goals, columns] = True
+    pointer = np.where(nxt >= 0, nxt, np.arange(n)[:, None])
+    for _ in range(max(1, int(np.ceil(np.log2(max(n, 2))))) + 1):
+        arrived = arrived | arrived[pointer, columns]
+        pointer = pointer[pointer, columns]
+    return arrived

@@ -50,10 +50,12 @@ class TrainingOptions:
     epsilon: float | None = None     # None: 1.0 for Q-learning (every move tried), 0.1 for SARSA
     explore: str = "epsilon"
     temperature: float = 1.0
-    decay: float = 1.0               # epsilon or temperature is multiplied by this every episode
+    decay: float | None = None       # epsilon or temperature is multiplied by this every episode;
+                                     # None: 1 for Q-learning; for SARSA, down to 1/10,000 over the budget
     seed: int = 0
     rewards: str | None = None       # None: the layout's scheme, "auto" unless it says
     slip: float | None = None        # None: the layout's slip
+    alpha_decay: bool = True         # under slip, lower alpha as episodes go by (see step_size)
     goals: tuple[str, ...] | None = None
 
     def check(self) -> None:
@@ -73,7 +75,7 @@ class TrainingOptions:
             raise OptionError(f"--epsilon must be in [0, 1], got {self.epsilon:g}")
         if not self.temperature > 0.0:
             raise OptionError(f"--temperature must be positive, got {self.temperature:g}")
-        if not 0.0 < self.decay <= 1.0:
+        if self.decay is not None and not 0.0 < self.decay <= 1.0:
             raise OptionError(f"--decay must be in (0, 1], got {self.decay:g}")
         if self.slip is not None and not 0.0 <= self.slip < 1.0:
             raise OptionError(f"--slip must be in [0, 1), got {self.slip:g}")
@@ -108,6 +110,7 @@ class Plan:
     slip: float
     alpha: float
     epsilon: float
+    decay: float
     budget: int
     auto_stop: bool
     longest_route: int
@@ -135,7 +138,11 @@ def plan_training(layout: Layout, options: TrainingOptions, memory_limit: int | 
     epsilon = options.epsilon if options.epsilon is not None else (0.1 if options.method == "sarsa" else 1.0)
     auto_stop = options.episodes is None
     budget = options.episodes or default_episodes(longest, alpha, epsilon, slip)
-    return Plan(layout, goals, rewards, slip, alpha, epsilon, budget, auto_stop, longest, bytes_needed, options)
+    if options.decay is not None:
+        decay = options.decay
+    else:  # SARSA learns the policy it follows: let exploration fade so that it ends near greedy
+        decay = 1e-4 ** (1.0 / budget) if options.method == "sarsa" else 1.0
+    return Plan(layout, goals, rewards, slip, alpha, epsilon, decay, budget, auto_stop, longest, bytes_needed, options)
 
 
 def default_episodes(longest: int, alpha: float, epsilon: float, slip: float) -> int:
@@ -180,7 +187,7 @@ def train(plan: Plan, progress: Callable[[Progress], None] | None = None) -> Mod
     else:
         result = _temporal_difference(env, plan, rng, progress)
     options = asdict(plan.options)
-    options.update(alpha=plan.alpha, epsilon=plan.epsilon, gamma=plan.rewards.gamma, rewards=plan.rewards.scheme, slip=plan.slip,
+    options.update(alpha=plan.alpha, epsilon=plan.epsilon, decay=plan.decay, gamma=plan.rewards.gamma, rewards=plan.rewards.scheme, slip=plan.slip,
                    goals=[plan.layout.names[g] for g in plan.goals] if plan.options.goals else None)
     training = {
         "episodes": result.episodes,
@@ -277,11 +284,15 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
     opts = plan.options
     layout = env.layout
     table = env.moves
-    q, q_stay = env.new_q()
-    alpha = Q_DTYPE(plan.alpha)
     sarsa = opts.method == "sarsa"
     epsilon, temperature = plan.epsilon, opts.temperature
-    explore_all_moves = opts.explore == "epsilon" and epsilon >= 1.0 and opts.decay == 1.0
+    # SARSA tries every move in every episode (exploring starts); its exploration rule is the policy
+    # whose next action a' it learns from. Q-learning's rule decides which moves the fleet tries.
+    explore_all_moves = sarsa or (opts.explore == "epsilon" and epsilon >= 1.0 and plan.decay == 1.0)
+    # When robots choose what to try, unknown moves must look promising or they are never tried:
+    # start from the best value any route could have (optimism), and let experience lower it.
+    q, q_stay = env.new_q(optimistic=sarsa or not explore_all_moves)
+    alpha = Q_DTYPE(plan.alpha)
     tolerance = _tolerance(env, plan)
     # With every move tried and no slip, an episode's own TD errors are the full check.
     check_convergence = plan.auto_stop and plan.slip == 0 and not sarsa
@@ -293,6 +304,7 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
     chunk_first, chunk_td, converged, episode = 1, 0.0, False, 0
     for episode in range(1, plan.budget + 1):
         chunk_ends = episode % chunk_size == 0 or episode == plan.budget
+        alpha = Q_DTYPE(step_size(plan, episode))
         v = env.values(q, q_stay)
         tried = None
         if not explore_all_moves:
@@ -325,9 +337,9 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
             q_stay += alpha * (env.stay_targets(v) - q_stay)
         chunk_td = max(chunk_td, episode_td)
         if opts.explore == "epsilon":
-            epsilon *= opts.decay
+            epsilon *= plan.decay
         else:
-            temperature = max(temperature * opts.decay, 1e-6)
+            temperature = max(temperature * plan.decay, 1e-6)
         if check_convergence and not full_check_needed:
             converged = episode_td <= tolerance
         if chunk_ends or converged:
@@ -344,6 +356,16 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
             if converged:
                 break
     return _Result(q, q_stay, episode, converged, history)
+
+
+def step_size(plan: Plan, episode: int) -> float:
+    """The learning rate of an episode: alpha, or under slip alpha * tau / (tau + episode) with tau
+    four times the longest route, so that values first cross the layout at full speed and then
+    the random slips are averaged out (the sum of the rates diverges, the sum of squares does not)."""
+    if plan.slip <= 0 or not plan.options.alpha_decay:
+        return plan.alpha
+    tau = 4 * max(10, plan.longest_route)
+    return plan.alpha * tau / (tau + episode - 1)
 
 
 def _tolerance(env: Environment, plan: Plan) -> float:

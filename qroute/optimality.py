@@ -1,4 +1,11 @@
-"""How good the learned routes are, measured against the exact answers of ``qroute.exact``."""
+"""How good the learned routes are, measured against the exact answers of ``qroute.exact``.
+
+For every trained (start, goal) pair with start != goal that the layout connects:
+- without slip, the greedy route is compared with the shortest route (hops, or total distance when
+  the layout gives distances); the gap is how much longer it is, None if it never arrives;
+- with slip, the exact value of following the greedy policy is compared with the exact optimal
+  (Bellman) value; the gap is how much value the policy loses.
+"""
 
 from __future__ import annotations
 
@@ -6,48 +13,99 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from qroute.exact import shortest_distances
+from qroute.exact import STAY, bellman_values, policy_values, shortest_distances
 from qroute.model import Model
+
+RELATIVE_TOLERANCE = 1e-6
 
 
 @dataclass(frozen=True)
-class RouteQuality:
-    pairs: int            # ordered (start, goal) pairs with start != goal that the layout connects
-    optimal: int          # of those, how many the greedy policy routes along a shortest route
-    unreachable: int      # ordered pairs with no route at all
+class CheckReport:
+    pairs: int                     # connected ordered pairs, start != goal
+    optimal: int                   # of those, how many the greedy policy serves optimally
+    unreachable: int               # ordered pairs the layout does not connect at all
+    worst_gap: float | None        # the largest gap; None when some pair never arrives
+    worst_pairs: list[tuple[int, int, float | None]]  # (start, goal, gap), worst first
+    measure: str                   # what a gap counts: "hops", "distance" or "value"
 
     @property
-    def fraction(self) -> float:
+    def optimal_fraction(self) -> float:
         return self.optimal / self.pairs if self.pairs else 1.0
 
 
-def shortest_route_quality(model: Model) -> RouteQuality:
-    """Count the trained pairs whose greedy route is a shortest route (hops, or distance).
+def default_tolerance(model: Model) -> float:
+    """How far from the optimum still counts as optimal: exact without slip; under slip, half the
+    smallest reward or cost of one move, since sampled slips leave near-ties that cannot matter."""
+    if model.slip == 0:
+        return 0.0
+    env = model.environment
+    return 0.5 * float(np.abs(env.move_reward).min(initial=1.0))
 
-    A route is shortest exactly when every move on it goes down the shortest-route distance by that
-    move's length. Checked for all pairs at once: each location's first move, then pointer doubling
-    along the policy, log2(N) rounds of whole-array gathers rather than a walk per pair.
+
+def check_model(model: Model, worst: int = 5, tolerance: float | None = None) -> CheckReport:
+    """Compare the greedy policy with the exact optimum for every trained pair (module docstring).
+
+    A pair is optimal when its gap is at most ``tolerance`` (default: ``default_tolerance``), plus
+    float rounding (a millionth of the value)."""
+    tolerance = default_tolerance(model) if tolerance is None else tolerance
+    layout = model.layout
+    goals = model.goals
+    columns = np.arange(len(goals))
+    at_goal = np.zeros((layout.size, len(goals)), dtype=bool)
+    at_goal[goals, columns] = True
+    if model.slip == 0:
+        measure = "hops" if not layout.weighted else "distance"
+        best = shortest_distances(layout, goals, hops=not layout.weighted)
+        learned = route_lengths(model)
+        reachable = np.isfinite(best)
+        with np.errstate(invalid="ignore"):
+            gap = learned - best
+    else:
+        measure = "value"
+        env = model.environment
+        q_star, stay_star, _ = bellman_values(env)
+        best = env.values(q_star, stay_star)
+        policy = model.best_moves.copy()
+        if not model.rewards.terminal:  # at its destination the greedy robot stays if staying is best
+            best_q = np.where(policy[goals, columns] >= 0, model.q[np.maximum(policy[goals, columns], 0), columns], -np.inf)
+            policy[goals, columns] = np.where(model.q_stay >= best_q, STAY, policy[goals, columns])
+        learned = policy_values(env, policy)
+        reachable = np.isfinite(shortest_distances(layout, goals, hops=True))
+        gap = np.where(learned <= env.stuck_value, np.inf, best - learned)
+    pairs = reachable & ~at_goal
+    tolerance = tolerance + RELATIVE_TOLERANCE * np.maximum(1.0, np.abs(np.where(np.isfinite(best), best, 0.0)))
+    ok = pairs & (gap <= tolerance)
+    gap = np.where(pairs, np.maximum(gap, 0.0), -1.0)  # -1: not a pair
+    order = np.argsort(-gap, axis=None, kind="stable")[:worst]
+    worst_pairs = []
+    for flat in order:
+        s, c = np.unravel_index(flat, gap.shape)
+        if gap[s, c] <= tolerance[s, c]:
+            break
+        value = float(gap[s, c])
+        worst_pairs.append((int(s), int(goals[c]), None if not np.isfinite(value) else value))
+    if pairs.any():
+        largest = float(gap[pairs].max())
+        worst_gap = None if not np.isfinite(largest) else largest
+    else:
+        worst_gap = 0.0
+    return CheckReport(int(pairs.sum()), int(ok.sum()), int((~reachable).sum()), worst_gap, worst_pairs, measure)
+
+
+def route_lengths(model: Model) -> np.ndarray:
+    """The length of every greedy route (hops, or distance), (N, G); inf where it never arrives.
+
+    Pointer doubling along the policy: log2(N) rounds of whole-array gathers, not a walk per pair.
     """
     layout = model.layout
     goals = model.goals
-    g = len(goals)
-    dist = shortest_distances(layout, goals, hops=not layout.weighted)
+    n, g = layout.size, len(goals)
     columns = np.arange(g)
-    best = model.best_moves
-    nxt = model.next_hops
-    move_length = np.ones(layout.move_count) if not layout.weighted else layout.distances
-    length = np.append(move_length, np.inf)[best]  # best == -1 (no move) reads the inf at the end
-    safe_next = np.maximum(nxt, 0)
-    tolerance = 1e-9 * np.maximum(1.0, np.abs(dist))
-    with np.errstate(invalid="ignore"):  # inf - inf where a pair has no route: not tight, as wanted
-        tight = (nxt >= 0) & (np.abs(dist[safe_next, columns] + length - dist) <= tolerance)
-    at_goal = np.zeros_like(tight)
-    at_goal[goals, columns] = True
-    ok = tight | at_goal
-    pointer = np.where(nxt >= 0, nxt, goals[None, :].repeat(layout.size, axis=0))
-    rounds = max(1, int(np.ceil(np.log2(max(layout.size, 2)))))
-    for _ in range(rounds):
-        ok = ok & ok[pointer, columns]
+    step_length = np.ones(layout.move_count) if not layout.weighted else layout.distances
+    length = np.append(step_length, np.inf)[model.best_moves]  # no move (-1) reads the inf
+    length[goals, columns] = 0.0
+    pointer = np.where(model.next_hops >= 0, model.next_hops, np.arange(n)[:, None])
+    for _ in range(max(1, int(np.ceil(np.log2(max(n, 2))))) + 1):
+        length = length + length[pointer, columns]
         pointer = pointer[pointer, columns]
-    reachable = np.isfinite(dist) & ~at_goal
-    return RouteQuality(int(reachable.sum()), int((ok & reachable).sum()), int((~np.isfinite(dist)).sum()))
+    return np.where(pointer == goals[None, :], length, np.inf)

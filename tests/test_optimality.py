@@ -14,7 +14,7 @@ import pytest
 from qroute.errors import RouteError
 from qroute.layout import load_layout
 from qroute.learning import TrainingOptions, plan_training, train
-from qroute.optimality import shortest_route_quality
+from qroute.optimality import check_model
 from qroute.routes import plan_route, plan_routes
 
 from conftest import LAYOUTS
@@ -117,7 +117,7 @@ def test_shipped_layout_every_route_is_shortest(path):
     sample = SINGLE_ROUTE_SAMPLE if layout.size > LARGE else None
     checked = check_every_pair(model, goal_ids, single_route_sample=sample)
     assert checked > 0
-    quality = shortest_route_quality(model)
+    quality = check_model(model)
     assert quality.optimal == quality.pairs == checked
 
 

@@ -1,0 +1,168 @@
+"""Monte Carlo: simulated trips under slip, and values estimated from logged trips.
+
+A trip is a robot following the model's greedy policy from a start until it arrives at the goal
+(or a step cap), slipping as the model's slip says. Its log has one row per move made:
+``trip,location,reward``, the reward being what the robot received on leaving that location.
+Under living-penalty rewards that is minus the move's cost, plus the goal reward on the arriving
+move; under destination-bonus rewards, the move reward (the stay at the destination is not part of
+a trip).
+
+Monte Carlo prediction turns such a log into values: the value of a location is the average
+return G_t = r_t + gamma * G_{t+1} observed after visiting it, over its first visit in each trip
+(first-visit) or over every visit (every-visit).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Iterable, Iterator
+
+import numpy as np
+
+from qroute.errors import InputError
+from qroute.model import Model
+
+LOG_COLUMNS = ("trip", "location", "reward")
+
+
+@dataclass(frozen=True)
+class TripStats:
+    trips: int
+    success_rate: float      # share of trips that arrived within the step cap
+    mean_steps: float        # over all trips; a trip that did not arrive counts the steps it made
+    p95_steps: float
+    mean_return: float       # discounted with the model's gamma
+
+
+@dataclass(frozen=True)
+class Trips:
+    stats: TripStats
+    trip: np.ndarray         # the log, one row per move: trip number (1-based) ...
+    location: np.ndarray     # ... the location left ...
+    reward: np.ndarray       # ... and the reward received for leaving it
+
+
+def simulate(model: Model, start: int, goal: int, trips: int, rng: np.random.Generator, max_steps: int) -> Trips:
+    """Run ``trips`` trips at once, as numpy arrays, each step one move of every trip still going."""
+    layout = model.layout
+    env = model.environment
+    column = model.column(goal)
+    best = model.best_moves[:, column]
+    here = np.full(trips, start, dtype=np.int64)
+    going = np.full(trips, start != goal)
+    steps = np.zeros(trips, dtype=np.int64)
+    returns = np.zeros(trips)
+    discount = np.ones(trips)
+    bonus = float(env.goal_bonus[column]) if env.rewards.terminal else 0.0
+    logged: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    for _ in range(max_steps):
+        ids = np.flatnonzero(going)
+        if not len(ids):
+            break
+        chosen = best[here[ids]]
+        stuck = chosen < 0
+        if stuck.any():  # no move out of here: the trip cannot go on
+            going[ids[stuck]] = False
+            ids, chosen = ids[~stuck], chosen[~stuck]
+            if not len(ids):
+                break
+        made = env.executed(chosen, rng)
+        arrived_at = layout.targets[made]
+        reward = env.move_reward[made].astype(np.float64) + np.where(arrived_at == goal, bonus, 0.0)
+        logged.append((ids, here[ids].copy(), reward))
+        returns[ids] += discount[ids] * reward
+        discount[ids] *= env.rewards.gamma
+        steps[ids] += 1
+        here[ids] = arrived_at
+        going[ids] = arrived_at != goal
+    arrived = here == goal
+    if logged:
+        trip = np.concatenate([t for t, _, _ in logged])
+        order = np.argsort(trip, kind="stable")  # steps were logged in time order: keep it per trip
+        log = (trip[order] + 1, np.concatenate([loc for _, loc, _ in logged])[order], np.concatenate([r for _, _, r in logged])[order])
+    else:
+        log = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
+    stats = TripStats(
+        trips=trips,
+        success_rate=float(arrived.mean()) if trips else 0.0,
+        mean_steps=float(steps.mean()) if trips else 0.0,
+        p95_steps=float(np.percentile(steps, 95)) if trips else 0.0,
+        mean_return=float(returns.mean()) if trips else 0.0,
+    )
+    return Trips(stats, *log)
+
+
+# ----------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class LocationValue:
+    location: str
+    value: float
+    visits: int
+
+
+def read_trip_log(lines: Iterable[str], source: str) -> Iterator[tuple[str, list[tuple[str, float]]]]:
+    """The trips of a ``trip,location,reward`` log, in order, each as (trip, [(location, reward)])."""
+    rows = iter(enumerate(lines, start=1))
+    header = None
+    for number, line in rows:
+        if line.strip():
+            header = (number, line.strip())
+            break
+    if header is None:
+        raise InputError(f"{source}: the trip log is empty")
+    if [h.strip() for h in header[1].split(",")] != list(LOG_COLUMNS):
+        raise InputError(f"{source}:{header[0]}: expected the header '{','.join(LOG_COLUMNS)}', got '{header[1]}'")
+    seen: set[str] = set()
+    current: str | None = None
+    moves: list[tuple[str, float]] = []
+    any_row = False
+    for number, line in rows:
+        if not line.strip():
+            continue
+        fields = [f.strip() for f in line.rstrip("\r\n").split(",")]
+        if len(fields) != 3:
+            raise InputError(f"{source}:{number}: expected 3 fields (trip,location,reward), got {len(fields)}: '{line.strip()}'")
+        trip, location, text = fields
+        try:
+            reward = float(text)
+        except ValueError:
+            raise InputError(f"{source}:{number}: reward '{text}' is not a number") from None
+        if not math.isfinite(reward):
+            raise InputError(f"{source}:{number}: reward '{text}' is not a finite number")
+        if not trip or not location:
+            raise InputError(f"{source}:{number}: the trip and the location must not be empty")
+        if trip != current:
+            if trip in seen:
+                raise InputError(f"{source}:{number}: trip '{trip}' goes on after another trip started; a trip's rows must be together")
+            if current is not None:
+                yield current, moves
+            seen.add(trip)
+            current, moves = trip, []
+        moves.append((location, reward))
+        any_row = True
+    if not any_row:
+        raise InputError(f"{source}: the trip log has a header but no trips")
+    yield current, moves  # type: ignore[misc]
+
+
+def monte_carlo_values(trips: Iterable[tuple[str, list[tuple[str, float]]]], gamma: float, first_visit: bool) -> list[LocationValue]:
+    """Each location's mean return after visiting it (first visit per trip, or every visit)."""
+    totals: dict[str, float] = {}
+    counts: dict[str, int] = {}
+    for _, moves in trips:
+        returns = [0.0] * len(moves)
+        following = 0.0
+        for t in range(len(moves) - 1, -1, -1):
+            following = moves[t][1] + gamma * following
+            returns[t] = following
+        counted: set[str] = set()
+        for (location, _), g in zip(moves, returns):
+            if first_visit and location in counted:
+                continue
+            counted.add(location)
+            totals[location] = totals.get(location, 0.0) + g
+            counts[location] = counts.get(location, 0) + 1
+    return [LocationValue(loc, totals[loc] / counts[loc], counts[loc]) for loc in totals]
