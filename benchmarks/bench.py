@@ -92,8 +92,12 @@ def work_qroute(path: str, goals: int | None) -> dict:
             "cells": layout.size, "moves": layout.move_count, "rewards": plan.rewards.scheme}
 
 
-def work_seed(path: str, goals: int, cap_seconds: float) -> dict:
-    """The tutorial's loop, one destination at a time, until its greedy routes are all shortest."""
+def work_seed(path: str, goals: int, cap_seconds: float, literal: bool) -> dict:
+    """The tutorial's loop, one destination at a time, until its greedy routes are all shortest.
+
+    ``literal``: as the tutorial writes it, a Python loop over the reward row for the playable
+    moves and np.random.choice; otherwise the same algorithm with numpy doing each row at once.
+    """
     layout = _load(path)
     n = layout.size
     rng = np.random.default_rng(0)
@@ -102,6 +106,7 @@ def work_seed(path: str, goals: int, cap_seconds: float) -> dict:
     per_goal, shares, iterations = [], [], []
     base = np.zeros((n, n))
     base[layout.sources, layout.targets] = 1.0
+    np.random.seed(0)
     for k, goal in enumerate(picks):
         R = base.copy()
         R[goal, goal] = 999.0
@@ -111,10 +116,20 @@ def work_seed(path: str, goals: int, cap_seconds: float) -> dict:
         it, share = 0, 0.0
         while True:
             for _ in range(2000):
-                s = rng.integers(n)
-                playable = np.flatnonzero(R[s] > 0)
-                a = playable[rng.integers(len(playable))]
-                Q[s, a] += alpha * (R[s, a] + gamma * Q[a].max() - Q[s, a])
+                if literal:
+                    current_state = np.random.randint(0, n)
+                    playable_actions = []
+                    for j in range(n):
+                        if R[current_state, j] > 0:
+                            playable_actions.append(j)
+                    next_state = np.random.choice(playable_actions)
+                    TD = R[current_state, next_state] + gamma * Q[next_state, np.argmax(Q[next_state,])] - Q[current_state, next_state]
+                    Q[current_state, next_state] = Q[current_state, next_state] + alpha * TD
+                else:
+                    s = rng.integers(n)
+                    playable = np.flatnonzero(R[s] > 0)
+                    a = playable[rng.integers(len(playable))]
+                    Q[s, a] += alpha * (R[s, a] + gamma * Q[a].max() - Q[s, a])
             it += 2000
             nxt = Q.argmax(axis=1)[:, None]  # the seed reads routes with argmax over all locations
             share = _policy_share(layout, nxt, dist_all[:, k : k + 1])
@@ -215,6 +230,21 @@ def run_worker(worker_name: str, path: str, **args) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def _timed(cmd: list[str], stdin: str | None = None) -> tuple[float, float, int, str]:
+    """Run a command; its wall time, its own peak memory (MB, from wait4), exit code and stderr."""
+    with tempfile.TemporaryFile("w+") as err, tempfile.TemporaryFile("w+") as inp:
+        if stdin is not None:
+            inp.write(stdin)
+            inp.seek(0)
+        start = time.perf_counter()
+        proc = subprocess.Popen(cmd, stdin=inp, stdout=subprocess.DEVNULL, stderr=err)
+        _, status, usage = os.wait4(proc.pid, 0)
+        seconds = time.perf_counter() - start
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        err.seek(0)
+        return seconds, usage.ru_maxrss / 1024, proc.returncode, err.read()
+
+
 def run_process(path: str, goals: list[str] | None = None, repeats: int = 3) -> dict:
     """The whole ``qroute train`` command, wall time and peak memory, median of ``repeats``."""
     times, peaks = [], []
@@ -223,13 +253,12 @@ def run_process(path: str, goals: list[str] | None = None, repeats: int = 3) -> 
         for g in goals or []:
             cmd += ["--goal", g]
         for _ in range(repeats):
-            start = time.perf_counter()
-            proc = subprocess.run(cmd, capture_output=True, text=True)
-            times.append(time.perf_counter() - start)
-            if proc.returncode:
-                raise RuntimeError(proc.stderr)
-            peaks.append(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024)
-        summary = [line for line in proc.stderr.splitlines() if line.startswith("shortest routes")]
+            seconds, peak_mb, code, stderr = _timed(cmd)
+            if code:
+                raise RuntimeError(stderr)
+            times.append(seconds)
+            peaks.append(peak_mb)
+        summary = [line for line in stderr.splitlines() if line.startswith("shortest routes")]
     return {"seconds": statistics.median(times), "peak_mb": max(peaks), "summary": summary[0] if summary else ""}
 
 
@@ -245,16 +274,17 @@ def batch_routes(path: str, count: int) -> dict:
             cmd += ["--goal", g]
         subprocess.run(cmd, capture_output=True, check=True)
         lines = "".join(f"{layout.names[rng.integers(layout.size)]}\t{goals[rng.integers(len(goals))]}\n" for _ in range(count))
-        start = time.perf_counter()
-        proc = subprocess.run([sys.executable, "-m", "qroute", "route", "--pairs", "-", "--model", model],
-                              input=lines, capture_output=True, text=True)
-        seconds = time.perf_counter() - start
-        start = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "qroute", "--version"], capture_output=True)
-        startup = time.perf_counter() - start
-    assert proc.returncode == 0, proc.stderr
-    assert len(proc.stdout.splitlines()) == count
-    return {"routes": count, "seconds": seconds, "per_second": count / seconds, "startup": startup}
+        check = subprocess.run([sys.executable, "-m", "qroute", "route", "--pairs", "-", "--model", model],
+                               input=lines, capture_output=True, text=True)
+        assert check.returncode == 0 and len(check.stdout.splitlines()) == count, check.stderr
+        results = {}
+        for fmt in ("text", "json"):
+            runs = [_timed([sys.executable, "-m", "qroute", "route", "--pairs", "-", "--model", model, "--format", fmt], lines)[0] for _ in range(3)]
+            results[fmt] = statistics.median(runs)
+        startup = statistics.median(_timed([sys.executable, "-m", "qroute", "route", "L1", "--model", os.devnull])[0] for _ in range(3))
+    return {"routes": count, "seconds": results["text"], "per_second": count / results["text"],
+            "json_per_second": count / results["json"], "startup": startup,
+            "beyond_startup": count / max(results["text"] - startup, 1e-9)}
 
 
 # ----------------------------------------------------------------------------------------------
@@ -315,9 +345,9 @@ def main() -> None:
         peers = {}
         seed_goals = min(g, 9 if n <= 100 else (3 if n <= 800 else 1))
         if n <= 3500:
-            peers["seed"] = run_worker("seed", path, goals=seed_goals, cap_seconds=120.0 if n > 800 else 60.0)
-        if n <= 3500:
-            peers["mdp-vi"] = run_worker("mdp", path, goals=min(g, 3), kind="vi", cap_seconds=60.0)
+            peers["seed"] = run_worker("seed", path, goals=seed_goals, cap_seconds=300.0 if n > 800 else 120.0, literal=True)
+            peers["seed-numpy"] = run_worker("seed", path, goals=seed_goals, cap_seconds=300.0 if n > 800 else 120.0, literal=False)
+        peers["mdp-vi"] = run_worker("mdp", path, goals=min(g, 3 if n <= 3500 else 1), kind="vi", cap_seconds=60.0)
         if n <= 800:
             peers["mdp-q"] = run_worker("mdp", path, goals=min(g, 2 if n > 100 else 3), kind="q", cap_seconds=60.0)
         rows.append((label, n, layout.move_count, g, q, proc, bfs, peers))
@@ -331,8 +361,8 @@ def main() -> None:
               "peak memory of the process, and each peer's time as a multiple of qroute's trainer. "
               "`qroute train` is the whole command: Python start-up, imports, loading, training, the check, saving. "
               "Peers marked * ran on a few goals and are extrapolated per goal to all of them.", ""]
-    lines += ["| layout | cells | moves | goals | qroute trainer | qroute train (process) | seed loop | pymdptoolbox QLearning | pymdptoolbox ValueIteration | BFS (scipy) |",
-              "| --- | ---: | ---: | ---: | --- | --- | --- | --- | --- | --- |"]
+    lines += ["| layout | cells | moves | goals | qroute trainer | qroute train (process) | seed loop (tutorial code) | seed loop (numpy rows) | pymdptoolbox QLearning | pymdptoolbox ValueIteration | BFS (scipy) |",
+              "| --- | ---: | ---: | ---: | --- | --- | --- | --- | --- | --- | --- |"]
     for label, n, m, g, q, proc, bfs, peers in rows:
         base = q["seconds"]
 
@@ -343,19 +373,23 @@ def main() -> None:
             total = p["seconds_per_goal"] * g
             star = "*" if p["goals_run"] < g else ""
             share = f", {100 * p['share']:.1f}% shortest" + (" (capped)" if p["capped"] else "") if p["share"] < 1.0 else ""
-            return f"{fmt_seconds(total)}{star} ({total / base:,.0f}x){share}, {p['peak_mb']:.0f} MB"
+            return f"{fmt_seconds(total)}{star} ({total / base:,.0f}x){share}, {p['iterations_per_goal']:,.0f} iterations/goal, {p['peak_mb']:.0f} MB"
 
         lines.append(
             f"| {label} | {n:,} | {m:,} | {g:,} | {fmt_seconds(base)}, {100 * q['share']:.1f}% shortest, {q['episodes']} episodes, {q['peak_mb']:.0f} MB "
-            f"| {fmt_seconds(proc['seconds'])}, {proc['peak_mb']:.0f} MB | {peer('seed')} | {peer('mdp-q')} | {peer('mdp-vi')} "
+            f"| {fmt_seconds(proc['seconds'])}, {proc['peak_mb']:.0f} MB | {peer('seed')} | {peer('seed-numpy')} | {peer('mdp-q')} | {peer('mdp-vi')} "
             f"| {fmt_seconds(bfs['seconds'])} ({bfs['seconds'] / base:.2g}x), {bfs['peak_mb']:.0f} MB |"
         )
-    lines += ["", f"Batch routing, large-warehouse (20 trained goals): {batch['routes']:,} routes through `qroute route --pairs -` "
-              f"in {batch['seconds']:.2f} s, {batch['per_second']:,.0f} routes/s including start-up ({batch['startup']:.2f} s for `qroute --version`).", ""]
+    lines += ["", f"Batch routing, large-warehouse (20 trained goals): {batch['routes']:,} random pairs through `qroute route --pairs -` "
+              f"in {batch['seconds']:.2f} s: {batch['per_second']:,.0f} routes/s for the whole command (text), "
+              f"{batch['json_per_second']:,.0f} routes/s with `--format json`; the command's start-up and model load "
+              f"(a failing `qroute route` on no model) takes {batch['startup']:.2f} s, so {batch['beyond_startup']:,.0f} routes/s beyond it.", ""]
     lines += ["Notes:",
-              "- seed loop: as the tutorial describes it (dense N x N matrices, 999 on the goal's diagonal, alpha 0.9, gamma 0.75, "
-              "routes read by argmax over all locations), checked every 2,000 iterations, capped per goal; "
-              "it needs one training per goal, so its total is per-goal time x goals.",
+              "- seed loop: the tutorial's algorithm (dense N x N matrices, 999 on the goal's diagonal, alpha 0.9, gamma 0.75, "
+              "each iteration a random location and a random allowed move, routes read by argmax over all locations), "
+              "checked every 2,000 iterations, capped per goal; it needs one training per goal, so its total is per-goal time x goals. "
+              "'tutorial code' is written as the tutorial writes it (a Python loop over the reward row for the playable moves, "
+              "np.random.choice); 'numpy rows' is the same algorithm with numpy doing each row at once.",
               "- pymdptoolbox: one MDP per goal (action j = the location's j-th move, -1 per step, goal absorbing, discount 0.99). "
               "QLearning is run with 10,000 iterations, then 4x more until its policy is all shortest or the cap; "
               "ValueIteration to epsilon 1e-6 on sparse matrices.",

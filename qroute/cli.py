@@ -14,6 +14,7 @@ from enum import Enum
 from pathlib import Path
 from typing import IO, Optional
 
+import numpy as np
 import typer
 from rich.console import Console
 from typer.core import TyperGroup
@@ -22,6 +23,7 @@ from qroute import __version__, formats, render
 from qroute.errors import ExitCode, InputError, Interrupted, OptionError, QrouteError, RouteError
 from qroute.layout import Layout, load_layout
 from qroute.model import Model, check_writable, default_model_path, load_model, save_model
+from qroute.exact import shortest_distances
 from qroute.routes import Route, plan_route, plan_routes
 
 
@@ -100,13 +102,21 @@ class Streams:
     def note(self, message: str) -> None:
         print(message, file=self.err)
 
-    def arrow(self) -> str:
+    def _unicode(self) -> bool:
         encoding = getattr(self.out, "encoding", None) or "utf-8"
         try:
-            "→".encode(encoding)
-            return " → "
+            "→↑↓←".encode(encoding)
+            return True
         except (UnicodeEncodeError, LookupError):
-            return " -> "
+            return False
+
+    def arrow(self) -> str:
+        """What joins the stops of a route: an arrow, or ``->`` where stdout cannot show one."""
+        return " → " if self._unicode() else " -> "
+
+    def arrows(self) -> dict:
+        """The arrows for drawing moves on a map, in ASCII where stdout cannot show others."""
+        return render.ARROWS if self._unicode() else render.ASCII_ARROWS
 
 
 class RouteFormat(str, Enum):
@@ -176,6 +186,9 @@ def train(
     from qroute.optimality import check_model
 
     streams = Streams.current()
+    both = sorted(set(passable) & set(blocked))
+    if both:
+        raise OptionError(f"map character '{both[0]}' is given to both --passable and --blocked")
     legend = {c: "floor" for c in passable} | {c: "blocked" for c in blocked}
     layout = load_layout(layout_file, legend)
     options = TrainingOptions(
@@ -283,6 +296,8 @@ def route(
 ) -> None:
     """Print the learned route from START to GOAL."""
     streams = Streams.current()
+    if draw_map and (pairs is not None or fmt is not RouteFormat.text):
+        raise OptionError("--map draws one route for people; use it without --pairs and with --format text")
     if pairs is not None:
         if start is not None or goal is not None:
             raise OptionError("give either START [GOAL] or --pairs FILE, not both")
@@ -299,7 +314,8 @@ def route(
     if draw_map:
         if layout.grid is None:
             raise OptionError("--map draws grid layouts only; this layout is a list of locations")
-        streams.console().print(render.grid_picture(layout, render.route_marks(layout, found.stops), set(found.stops)), end="")
+        marks = render.route_marks(layout, found.stops, streams.arrows())
+        streams.console().print(render.grid_picture(layout, marks, set(found.stops)), end="")
     _print_routes(streams, layout, [formats.route_record(layout, found)], fmt, single=True)
 
 
@@ -319,12 +335,13 @@ def _print_routes(streams: Streams, layout: Layout, records: list[dict], fmt: Ro
         for record in records:
             out.write((render.route_line(record["route"], arrow) if record.get("route") else "") + "\n")
         return
-    if fmt is RouteFormat.json and single:
-        formats.write_json(out, records[0])
+    if fmt is RouteFormat.json:
+        if single:
+            formats.write_json(out, records[0])
+        else:
+            out.writelines(formats.json_line(record) for record in records)
         return
-    writer = formats.TableWriter(out, fmt.value, formats.ROUTE_COLUMNS)
-    for record in records:
-        writer.row(formats.route_row(record), record)
+    formats.TableWriter(out, fmt.value, formats.ROUTE_COLUMNS).rows(formats.route_row(record) for record in records)
 
 
 def _route_batch(streams: Streams, trained: Model, source: str, fmt: RouteFormat, via: tuple[str, ...]) -> None:
@@ -493,16 +510,19 @@ def show_policy(
     next_hops = trained.next_hops[:, column]
     if fmt is None:
         fmt = PolicyFormat.map if streams.out_is_terminal and layout.grid is not None else PolicyFormat.csv
+    # A location that cannot reach the goal at all has no next step worth showing.
+    arrives = np.isfinite(shortest_distances(layout, np.array([target]), hops=True)[:, 0])
+    next_hops = np.where(arrives, next_hops, -1)
     if fmt is PolicyFormat.map:
         if layout.grid is None:
             raise OptionError("--format map draws grid layouts only; use csv, tsv or json")
-        streams.console().print(render.grid_picture(layout, render.policy_marks(layout, next_hops, target)), end="")
+        streams.console().print(render.grid_picture(layout, render.policy_marks(layout, next_hops, target, streams.arrows())), end="")
         return
     writer = formats.TableWriter(streams.out, fmt.value, ("location", "next"))
     names = layout.names
     for s in range(layout.size):
         n = int(next_hops[s])
-        writer.row((names[s], names[n] if n >= 0 and s != target else ""))
+        writer.row((names[s], names[n] if n >= 0 and s != target else None))
 
 
 # ----------------------------------------------------------------------------------------------

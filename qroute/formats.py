@@ -72,7 +72,7 @@ class TableWriter:
         """One row; floats are formatted here. ``record`` replaces the JSON object if given."""
         if self.fmt == "json":
             obj = record if record is not None else {c: number(v) if isinstance(v, float) else v for c, v in zip(self.columns, values)}
-            self.out.write(json.dumps(obj, ensure_ascii=False) + "\n")
+            self.out.write(json_line(obj))
         else:
             self.writer.writerow([text_number(v) if isinstance(v, float) else v for v in values])
 
@@ -81,5 +81,9 @@ class TableWriter:
             self.row(values)
 
 
+def json_line(obj: Any) -> str:
+    return json.dumps(obj, ensure_ascii=False) + "\n"
+
+
 def write_json(out: IO[str], obj: Any) -> None:
-    out.write(json.dumps(obj, ensure_ascii=False) + "\n")
+    out.write(json_line(obj))

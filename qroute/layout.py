@@ -16,6 +16,7 @@ import difflib
 import hashlib
 import json
 import math
+import re
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -258,8 +259,10 @@ def _spec_from_document(doc: _Document, base: Path) -> dict:
     allowed = _GRID_KEYS if is_grid else _GRAPH_KEYS
     for key in data:
         if key not in allowed:
-            if is_grid and key in _GRAPH_KEYS:
-                why = "does not apply to a grid layout (draw one-way cells with > < ^ v)"
+            if is_grid and key == "locations":
+                why = "does not apply to a grid layout: its cells are named r<row>c<column>; name cells with 'stations'"
+            elif is_grid and key in _GRAPH_KEYS:
+                why = "does not apply to a grid layout: its moves are the floor cells' neighbours (draw one-way cells with > < ^ v)"
             elif not is_grid and key in _GRID_KEYS:
                 why = "applies only to a grid layout (with 'grid:' or 'map:')"
             else:
@@ -406,7 +409,7 @@ def _grid_rows_from_document(doc: _Document, base: Path) -> list[str]:
             text = map_path.read_text(encoding="utf-8")
         except OSError:
             raise LayoutError(f"{doc.where(('map',))}: cannot read the map file {map_path}") from None
-        return parse_movingai(text, str(map_path), legend)
+        return parse_movingai(text, str(map_path), legend, from_layout=doc.path)
     for key in ("passable", "blocked"):
         if key in data:
             raise LayoutError(f"{doc.where((key,))}: '{key}' applies to a 'map:' file, not to a drawn 'grid'")
@@ -581,8 +584,8 @@ def _grid_moves(spec: dict, where: Where):
     stations: dict[str, int] = {}
     for name, (r, c) in spec["stations"].items():
         at = ("stations", name)
-        if name in index:
-            raise LayoutError(f"{where(at)}: station name '{name}' is already the name of a cell")
+        if name in index or re.fullmatch(r"r\d+c\d+", name):
+            raise LayoutError(f"{where(at)}: station name '{name}' has the form of a cell name (r<row>c<column>); choose another name")
         if not (0 <= r < height and 0 <= c < width):
             raise LayoutError(f"{where(at)}: station '{name}' at [{r}, {c}] is outside the {height} x {width} grid")
         if cell_location[r, c] < 0:

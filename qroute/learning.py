@@ -124,13 +124,14 @@ def plan_training(layout: Layout, options: TrainingOptions, memory_limit: int | 
     slip = layout.slip if options.slip is None else options.slip
     bytes_needed = estimate_bytes(layout, len(goals))
     if memory_limit is not None and bytes_needed > memory_limit:
-        per_goal = max(1, estimate_bytes(layout, 1))
-        fits = max(1, memory_limit // per_goal)
-        raise ResourceError(
-            f"training {len(goals):,} goals on '{layout.name}' ({layout.size:,} locations, {layout.move_count:,} moves) "
-            f"needs about {_gb(bytes_needed)} of memory, more than the {_gb(memory_limit)} available; "
-            f"train at most about {fits:,} goals at a time with --goal"
-        )
+        fixed = estimate_bytes(layout, 0)
+        per_goal = max(1, estimate_bytes(layout, 1) - fixed)
+        fits = (memory_limit - fixed) // per_goal
+        needs = (f"training {len(goals):,} goals on '{layout.name}' ({layout.size:,} locations, {layout.move_count:,} moves) "
+                 f"needs about {_gb(bytes_needed)} of memory, more than the {_gb(memory_limit)} available")
+        if fits < 1:
+            raise ResourceError(f"{needs}; even one goal needs about {_gb(fixed + per_goal)}, so this layout is too large for this machine")
+        raise ResourceError(f"{needs}; train at most about {fits:,} goals at a time with --goal")
     longest = longest_route(layout, goals)
     goal_reward = max((abs(layout.goal_reward(g)) for g in goals), default=layout.rewards["goal"])
     rewards = choose_rewards(layout, options.rewards, options.gamma, longest, goal_reward)
@@ -372,7 +373,8 @@ def _tolerance(env: Environment, plan: Plan) -> float:
     """A TD error below which no greedy choice can still flip: a quarter of the smallest value gap."""
     if env.rewards.terminal and env.rewards.gamma == 1.0:
         return 0.25 * env.rewards.living_penalty * float(env.layout.distances.min(initial=1.0))
-    values = route_values(env.rewards, np.arange(plan.longest_route + 2))
+    first = 1 if env.rewards.terminal else 0  # a terminal destination has no route value of its own
+    values = route_values(env.rewards, np.arange(first, plan.longest_route + 2))
     gaps = -np.diff(values)
     return 0.25 * float(gaps.min(initial=1.0))
 

@@ -14,6 +14,7 @@ return G_t = r_t + gamma * G_{t+1} observed after visiting it, over its first vi
 
 from __future__ import annotations
 
+import csv
 import math
 from dataclasses import dataclass
 from typing import Iterable, Iterator
@@ -105,24 +106,18 @@ class LocationValue:
 
 def read_trip_log(lines: Iterable[str], source: str) -> Iterator[tuple[str, list[tuple[str, float]]]]:
     """The trips of a ``trip,location,reward`` log, in order, each as (trip, [(location, reward)])."""
-    rows = iter(enumerate(lines, start=1))
-    header = None
-    for number, line in rows:
-        if line.strip():
-            header = (number, line.strip())
-            break
+    rows = ((number, line) for number, line in enumerate(lines, start=1) if line.strip())
+    header = next(rows, None)
     if header is None:
         raise InputError(f"{source}: the trip log is empty")
-    if [h.strip() for h in header[1].split(",")] != list(LOG_COLUMNS):
-        raise InputError(f"{source}:{header[0]}: expected the header '{','.join(LOG_COLUMNS)}', got '{header[1]}'")
+    if [h.strip() for h in _fields(header[1])] != list(LOG_COLUMNS):
+        raise InputError(f"{source}:{header[0]}: expected the header '{','.join(LOG_COLUMNS)}', got '{header[1].strip()}'")
     seen: set[str] = set()
     current: str | None = None
     moves: list[tuple[str, float]] = []
     any_row = False
     for number, line in rows:
-        if not line.strip():
-            continue
-        fields = [f.strip() for f in line.rstrip("\r\n").split(",")]
+        fields = [f.strip() for f in _fields(line)]
         if len(fields) != 3:
             raise InputError(f"{source}:{number}: expected 3 fields (trip,location,reward), got {len(fields)}: '{line.strip()}'")
         trip, location, text = fields
@@ -146,6 +141,11 @@ def read_trip_log(lines: Iterable[str], source: str) -> Iterator[tuple[str, list
     if not any_row:
         raise InputError(f"{source}: the trip log has a header but no trips")
     yield current, moves  # type: ignore[misc]
+
+
+def _fields(line: str) -> list[str]:
+    """One CSV line's fields, quoting honoured (a location name may hold a comma)."""
+    return next(csv.reader([line.rstrip("\r\n")]), [])
 
 
 def monte_carlo_values(trips: Iterable[tuple[str, list[tuple[str, float]]]], gamma: float, first_visit: bool) -> list[LocationValue]:

@@ -16,8 +16,11 @@ STANDARD_LEGEND = {".": "floor", "G": "floor", "S": "floor", "@": "blocked", "O"
 _HEADER = ("type", "height", "width", "map")
 
 
-def parse_movingai(text: str, path: str, legend: dict[str, str]) -> list[str]:
-    """The map's rows as ``.``/``#`` strings; ``legend`` overrides or extends the standard meanings."""
+def parse_movingai(text: str, path: str, legend: dict[str, str], from_layout: str | None = None) -> list[str]:
+    """The map's rows as ``.``/``#`` strings; ``legend`` overrides or extends the standard meanings.
+
+    ``from_layout``: the YAML layout that names this map, whose ``passable:``/``blocked:`` keys are
+    then the way to say what a character means (rather than the command-line options)."""
     meaning = {**STANDARD_LEGEND, **legend}
     lines = text.splitlines()
     fields: dict[str, str] = {}
@@ -45,7 +48,9 @@ def parse_movingai(text: str, path: str, legend: dict[str, str]) -> list[str]:
     while body and not body[-1].strip():
         body.pop()
     if len(body) != height:
-        raise LayoutError(f"{path}: the header says height {height}, but the map has {len(body)} rows")
+        rows = "1 row" if len(body) == 1 else f"{len(body)} rows"
+        where = 4 + min(len(body), height + 1)  # the first row too many, or the last row there is
+        raise LayoutError(f"{path}:{where}: the header says height {height}, but the map has {rows}")
     rows = []
     for r, row in enumerate(body):
         number = r + 5
@@ -59,7 +64,8 @@ def parse_movingai(text: str, path: str, legend: dict[str, str]) -> list[str]:
                 what = "water, passable only from water," if char == "W" else "not a standard MovingAI character and"
                 raise LayoutError(
                     f"{path}:{number}: map character '{char}' at row {r}, column {c} is {what} has no meaning here; "
-                    f"say what it means with --passable {char} or --blocked {char}"
+                    + (f"say what it means with 'passable: {char}' or 'blocked: {char}' in {from_layout}" if from_layout
+                       else f"say what it means with --passable {char} or --blocked {char}")
                 )
             out.append("." if kind == "floor" else "#")
         rows.append("".join(out))

@@ -15,6 +15,7 @@ from qroute.model import Model
 
 MATRIX_LIMIT = 16  # above this many locations, a Q-table is a list of moves, not a matrix
 ARROWS = {(-1, 0): "↑", (1, 0): "↓", (0, -1): "←", (0, 1): "→"}
+ASCII_ARROWS = {(-1, 0): "^", (1, 0): "v", (0, -1): "<", (0, 1): ">"}
 
 
 def route_line(names: list[str], arrow: str = " → ") -> str:
@@ -84,7 +85,7 @@ def grid_picture(layout: Layout, marks: dict[int, str], path: set[int] | None = 
         for c, char in enumerate(row):
             loc = int(layout.grid.cell_location[r, c])
             if loc >= 0 and loc in marks:
-                style = "bold red" if marks[loc] in "SG" else ("bold cyan" if path and loc in path else "bold")
+                style = "bold red" if marks[loc] in ("S", "G") else ("bold cyan" if path and loc in path else "bold")
                 text.append(marks[loc], style=style)
             elif loc < 0:
                 text.append("#", style="dim")
@@ -94,20 +95,20 @@ def grid_picture(layout: Layout, marks: dict[int, str], path: set[int] | None = 
     return text
 
 
-def route_marks(layout: Layout, stops: tuple[int, ...]) -> dict[int, str]:
+def route_marks(layout: Layout, stops: tuple[int, ...], arrows: dict = ARROWS) -> dict[int, str]:
     """Characters for a route drawn on a grid: S at the start, G at the goal, arrows between."""
     assert layout.grid is not None
     cells = layout.grid.location_cell
     marks: dict[int, str] = {}
     for a, b in zip(stops, stops[1:]):
         step = tuple(int(x) for x in (cells[b] - cells[a]))
-        marks[a] = ARROWS.get(step, "*")
+        marks[a] = arrows.get(step, "*")
     marks[stops[0]] = "S"
     marks[stops[-1]] = "G"
     return marks
 
 
-def policy_marks(layout: Layout, next_hops: np.ndarray, goal: int) -> dict[int, str]:
+def policy_marks(layout: Layout, next_hops: np.ndarray, goal: int, arrows: dict = ARROWS) -> dict[int, str]:
     """An arrow on every floor cell for the greedy move toward ``goal``; G at the goal, ? if none."""
     assert layout.grid is not None
     cells = layout.grid.location_cell
@@ -119,5 +120,5 @@ def policy_marks(layout: Layout, next_hops: np.ndarray, goal: int) -> dict[int, 
         elif n < 0:
             marks[s] = "?"
         else:
-            marks[s] = ARROWS.get(tuple(int(x) for x in (cells[n] - cells[s])), "?")
+            marks[s] = arrows.get(tuple(int(x) for x in (cells[n] - cells[s])), "?")
     return marks

@@ -1,0 +1,744 @@
+"""Grid layouts: drawn grids and `map:` files in YAML, stations, `route --map`, `show-policy`, and
+the memory refusal before a training.
+
+Shortest routes are checked against networkx breadth-first search on a graph built here, straight
+from the drawn rows, so the oracle shares no code with qroute's grid reader.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import re
+import subprocess
+import sys
+
+import networkx as nx
+import pytest
+
+from qroute.errors import LayoutError, ResourceError, UnknownLocationError
+from qroute.layout import load_layout
+from qroute.learning import TrainingOptions, plan_training
+
+from conftest import GUITAR, LAYOUTS, ROOT
+
+ARROW_STEP = {"^": (-1, 0), ">": (0, 1), "v": (1, 0), "<": (0, -1)}
+FOUR_STEPS = ((-1, 0), (0, 1), (1, 0), (0, -1))
+
+
+def moves_of(layout) -> set[tuple[str, str]]:
+    """The layout's directed moves as (from, to) name pairs, read from its CSR arrays."""
+    names = layout.names
+    return {(names[s], names[int(layout.targets[m])]) for s in range(layout.size) for m in layout.moves_from(s)}
+
+
+def grid_graph(rows: list[str], floor: str = ".<>^v") -> nx.DiGraph:
+    """The README's grid rules, written independently: 4-neighbour moves between floor cells; an
+    arrow cell is left only in its arrow's direction."""
+    graph = nx.DiGraph()
+    height = len(rows)
+    for r, row in enumerate(rows):
+        for c, char in enumerate(row):
+            if char in floor:
+                graph.add_node(f"r{r}c{c}")
+    for r, row in enumerate(rows):
+        for c, char in enumerate(row):
+            if char not in floor:
+                continue
+            for dr, dc in ([ARROW_STEP[char]] if char in ARROW_STEP else FOUR_STEPS):
+                rr, cc = r + dr, c + dc
+                if 0 <= rr < height and 0 <= cc < len(rows[rr]) and rows[rr][cc] in floor:
+                    graph.add_edge(f"r{r}c{c}", f"r{rr}c{cc}")
+    return graph
+
+
+def yaml_grid_rows(path) -> list[str]:
+    """The rows of a `grid: |` block, read as plain text (not through qroute)."""
+    lines = path.read_text(encoding="utf-8").splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("grid:")) + 1
+    rows = []
+    for line in lines[start:]:
+        if not line.startswith("  "):
+            break
+        rows.append(line.strip())
+    return rows
+
+
+def assert_routes_are_shortest(run, model, graph: nx.DiGraph, goals: list[str]) -> int:
+    """Ask `qroute route --pairs` for every (start, goal) pair networkx can connect; every route must
+    be a walk along the graph's moves with the breadth-first hop count. Returns the pair count."""
+    reverse = graph.reverse(copy=True)
+    pairs, expected = [], []
+    for goal in goals:
+        for start, hops in sorted(nx.single_source_shortest_path_length(reverse, goal).items()):
+            if start != goal:
+                pairs.append((start, goal))
+                expected.append(hops)
+    text = "".join(f"{start}\t{goal}\n" for start, goal in pairs)
+    result = run(["route", "--pairs", "-", "--format", "csv", "--model", model], input=text)
+    assert result.exit_code == 0, result.stderr[-2000:]
+    rows = list(csv.DictReader(io.StringIO(result.stdout)))
+    assert len(rows) == len(pairs)
+    wrong = []
+    for (start, goal), hops, row in zip(pairs, expected, rows):
+        stops = row["route"].split(">")
+        ok = (
+            (row["start"], row["goal"]) == (start, goal)
+            and stops[0] == start
+            and stops[-1] == goal
+            and all(graph.has_edge(a, b) for a, b in zip(stops, stops[1:]))
+            and len(stops) - 1 == hops
+            and row["hops"] == str(hops)
+        )
+        if not ok:
+            wrong.append((start, goal, hops, row["route"]))
+    assert not wrong, f"{len(wrong)} of {len(pairs)} routes are not shortest walks, e.g. {wrong[:3]}"
+    return len(pairs)
+
+
+def assert_clean_error(result, exit_code: int, message: str):
+    """One `error:` line on stderr, nothing on stdout, the documented exit code."""
+    assert result.exit_code == exit_code, (result.exit_code, result.stderr)
+    assert result.stdout == ""
+    assert "Traceback" not in result.stderr
+    assert result.stderr == f"error: {message}\n"
+
+
+def train_ok(run, *args):
+    result = run(["train", *args])
+    assert result.exit_code == 0, result.stderr
+    return result
+
+
+# ----------------------------------------------------------------------------------------------
+# Reading a drawn grid
+
+ARROWS_BLOCK = """
+    name: arrows
+    grid: |
+      .>.@
+      ^#v.
+      .<..
+"""
+
+ARROWS_LIST = """
+    name: arrows
+    grid:
+      - .>.@
+      - ^#v.
+      - .<..
+"""
+
+# Worked out by hand from the README: 4-neighbour moves between floor cells, '#' and '@' blocked,
+# an arrow cell left only in the arrow's direction (entering it is unrestricted).
+ARROWS_MOVES = {
+    ("r0c0", "r0c1"), ("r0c0", "r1c0"),
+    ("r0c1", "r0c2"),                                   # '>' leaves east only
+    ("r0c2", "r0c1"), ("r0c2", "r1c2"),                 # r0c3 is '@'
+    ("r1c0", "r0c0"),                                   # '^' leaves north only
+    ("r1c2", "r2c2"),                                   # 'v' leaves south only
+    ("r1c3", "r1c2"), ("r1c3", "r2c3"),
+    ("r2c0", "r1c0"), ("r2c0", "r2c1"),
+    ("r2c1", "r2c0"),                                   # '<' leaves west only
+    ("r2c2", "r1c2"), ("r2c2", "r2c1"), ("r2c2", "r2c3"),
+    ("r2c3", "r1c3"), ("r2c3", "r2c2"),
+}
+
+
+@pytest.mark.parametrize("text", [ARROWS_BLOCK, ARROWS_LIST], ids=["block-scalar", "list-of-strings"])
+def test_grid_cells_and_exact_moves(text, write_layout):
+    layout = load_layout(write_layout(text))
+    assert layout.name == "arrows"
+    assert layout.names == ("r0c0", "r0c1", "r0c2", "r1c0", "r1c2", "r1c3", "r2c0", "r2c1", "r2c2", "r2c3")
+    assert moves_of(layout) == ARROWS_MOVES
+    assert layout.move_count == len(ARROWS_MOVES)
+
+
+def test_block_scalar_and_list_of_strings_give_the_same_layout(write_layout):
+    block = load_layout(write_layout(ARROWS_BLOCK, name="block.yaml"))
+    listed = load_layout(write_layout(ARROWS_LIST, name="list.yaml"))
+    assert block.names == listed.names
+    assert moves_of(block) == moves_of(listed)
+    assert block.grid.rows == listed.grid.rows == (".>.@", "^#v.", ".<..")
+
+
+def test_cell_names_count_rows_and_columns_from_the_top_left(write_layout):
+    rows = ["." * 13, ".#" * 6 + ".", "@" * 12 + ".", "." * 13]
+    layout = load_layout(write_layout("grid:\n" + "".join(f"  - '{row}'\n" for row in rows)))
+    assert layout.size == sum(row.count(".") for row in rows) == 13 + 7 + 1 + 13
+    assert layout.names[0] == "r0c0" and layout.names[-1] == "r3c12"
+    for r, c in ((3, 12), (1, 2), (2, 12), (0, 7)):
+        loc = layout.index(f"r{r}c{c}")
+        assert tuple(int(v) for v in layout.grid.location_cell[loc]) == (r, c)
+        assert int(layout.grid.cell_location[r, c]) == loc
+    with pytest.raises(UnknownLocationError):
+        layout.index("r1c1")  # '#': a blocked cell is not a location
+    with pytest.raises(UnknownLocationError):
+        layout.index("r2c0")  # '@'
+
+
+def test_moves_join_only_neighbouring_floor_cells(write_layout):
+    path = write_layout("""
+        grid: |
+          ..#..
+          .@.#.
+          .....
+    """)
+    layout = load_layout(path)
+    for s in range(layout.size):
+        r, c = layout.grid.location_cell[s]
+        for m in layout.moves_from(s):
+            rr, cc = layout.grid.location_cell[int(layout.targets[m])]
+            assert abs(int(rr) - int(r)) + abs(int(cc) - int(c)) == 1
+    assert moves_of(layout) == {(a, b) for a, b in grid_graph(["..#..", ".@.#.", "....."]).edges}
+
+
+def test_one_way_cell_facing_a_wall_cannot_be_left(run, write_layout, model_path):
+    path = write_layout("""
+        grid: |
+          ..>
+          ...
+    """)
+    layout = load_layout(path)
+    assert {b for a, b in moves_of(layout) if a == "r0c2"} == set()
+    assert ("r0c1", "r0c2") in moves_of(layout) and ("r1c2", "r0c2") in moves_of(layout)
+    train_ok(run, path)
+    into = run(["route", "r1c2", "r0c2"])
+    assert (into.exit_code, into.stdout) == (0, "r1c2 → r0c2\n")
+    out = run(["route", "r0c2", "r0c0"])
+    assert_clean_error(out, 1, "no route from r0c2 to r0c0: r0c0 cannot be reached from r0c2 in this layout")
+
+
+def test_one_way_aisle_routes_are_shortest_against_networkx(run, model_path):
+    """The shipped small warehouse: every pair, its one-way aisle included."""
+    path = LAYOUTS / "small-warehouse.yaml"
+    graph = grid_graph(yaml_grid_rows(path))
+    assert graph.number_of_nodes() == 48
+    result = train_ok(run, path)
+    goals = sorted(graph.nodes)
+    pairs = sum(len(nx.single_source_shortest_path_length(graph.reverse(), g)) - 1 for g in goals)
+    assert f"shortest routes: {pairs:,} of {pairs:,} trained pairs (100.0%) follow a shortest route (hops)" in result.stderr
+    assert assert_routes_are_shortest(run, model_path, graph, goals) == pairs
+    # The aisle r3c0..r3c10 is '>': no route ever steps west out of it.
+    westward = run(["route", "r3c10", "r3c0", "--format", "json"])
+    assert westward.exit_code == 0
+    stops = json.loads(westward.stdout)["route"]
+    assert ("r3c10", "r3c9") not in set(zip(stops, stops[1:]))
+    assert stops[1] != "r3c9"
+
+
+# ----------------------------------------------------------------------------------------------
+# Stations
+
+CORRIDOR = """
+    name: corridor
+    grid: |
+      .....
+      ####.
+      .....
+    stations:
+      Dock: [0, 0]
+      Charger: [1, 4]
+      Pack: [2, 0]
+    priorities:
+      Pack: 10
+"""
+DOCK_TO_PACK = "r0c0 → r0c1 → r0c2 → r0c3 → r0c4 → r1c4 → r2c4 → r2c3 → r2c2 → r2c1 → r2c0"
+
+
+def test_stations_as_train_goals_and_route_ends(run, write_layout):
+    path = write_layout(CORRIDOR)
+    result = train_ok(run, path, "--goal", "Pack", "--goal", "Dock", "--goal", "Charger")
+    assert result.stderr.startswith("training 'corridor': 11 locations, 3 goals,")
+    assert run(["route", "Dock", "Pack"]).stdout == DOCK_TO_PACK + "\n"
+    assert run(["route", "Pack", "Dock"]).stdout == " → ".join(reversed(DOCK_TO_PACK.split(" → "))) + "\n"
+    assert run(["route", "r0c2", "Charger"]).stdout == "r0c2 → r0c3 → r0c4 → r1c4\n"
+    record = json.loads(run(["route", "Dock", "Charger", "--format", "json"]).stdout)
+    assert record == {"start": "r0c0", "goal": "r1c4", "via": [], "route": ["r0c0", "r0c1", "r0c2", "r0c3", "r0c4", "r1c4"],
+                      "hops": 5, "distance": 5}
+
+
+def test_station_is_the_default_goal_when_it_has_the_top_priority(run, write_layout):
+    path = write_layout(CORRIDOR)
+    train_ok(run, path, "--goal", "Pack")
+    result = run(["route", "Dock"])
+    assert (result.exit_code, result.stdout) == (0, DOCK_TO_PACK + "\n")
+    assert load_layout(path).names[load_layout(path).top_priority] == "r2c0"
+
+
+def test_stations_in_via_and_pairs(run, write_layout):
+    path = write_layout(CORRIDOR)
+    train_ok(run, path)
+    via = run(["route", "r2c2", "Dock", "--via", "Charger"])
+    assert via.stdout == "r2c2 → r2c3 → r2c4 → r1c4 → r0c4 → r0c3 → r0c2 → r0c1 → r0c0\n"
+    batch = run(["route", "--pairs", "-", "--format", "csv"], input="Dock\tCharger\nCharger Pack\n")
+    assert batch.exit_code == 0
+    assert batch.stdout == (
+        "start,goal,via,hops,distance,route,error\n"
+        "r0c0,r1c4,,5,5,r0c0>r0c1>r0c2>r0c3>r0c4>r1c4,\n"
+        "r1c4,r2c0,,5,5,r1c4>r2c4>r2c3>r2c2>r2c1>r2c0,\n"
+    )
+
+
+def test_station_names_in_show_commands(run, write_layout):
+    path = write_layout(CORRIDOR)
+    train_ok(run, path, "--goal", "Pack")
+    by_station = run(["show-policy", "--goal", "Pack", "--format", "csv"])
+    by_cell = run(["show-policy", "--goal", "r2c0", "--format", "csv"])
+    assert by_station.exit_code == 0 and by_station.stdout == by_cell.stdout
+    assert by_station.stdout.splitlines()[:3] == ["location,next", "r0c0,r0c1", "r0c1,r0c2"]
+    qtable = run(["show-qtable", "--goal", "Pack", "--format", "csv"])
+    assert qtable.exit_code == 0
+    assert {line.split(",")[0] for line in qtable.stdout.splitlines()[1:]} == {"r2c0"}
+    rewards = run(["show-rewards", "--layout", path, "--goal", "Charger", "--format", "csv"])
+    assert rewards.exit_code == 0
+    assert {line.split(",")[0] for line in rewards.stdout.splitlines()[1:]} == {"r1c4"}
+
+
+def test_misspelt_station_suggests_the_station(run, write_layout, model_path):
+    path = write_layout(CORRIDOR)
+    assert_clean_error(run(["train", path, "--goal", "Pak"]), 2, "unknown location 'Pak' in layout 'corridor'; did you mean Pack?")
+    assert not model_path.exists()
+
+
+def test_priority_naming_a_cell_is_the_default_goal(run, write_layout):
+    path = write_layout("""
+        name: corridor
+        grid: |
+          .....
+          ####.
+          .....
+        stations:
+          Dock: [0, 0]
+        priorities:
+          Dock: 3
+          r2c0: 7
+    """)
+    layout = load_layout(path)
+    assert layout.priorities == {layout.index("r0c0"): 3.0, layout.index("r2c0"): 7.0}
+    train_ok(run, path)
+    assert run(["route", "r0c3"]).stdout == "r0c3 → r0c4 → r1c4 → r2c4 → r2c3 → r2c2 → r2c1 → r2c0\n"
+
+
+# ----------------------------------------------------------------------------------------------
+# Mistakes in a grid layout: file:line and what is wrong
+
+GRID_ERRORS = {
+    "ragged-block-row": (
+        "name: g\ngrid: |\n  ....\n  ....\n  ...\n",
+        "{path}:5: grid row 2 has 3 cells, row 0 has 4: every row must be as wide",
+    ),
+    "ragged-list-row": (
+        "grid:\n  - '...'\n  - '..'\n",
+        "{path}:3: grid row 1 has 2 cells, row 0 has 3: every row must be as wide",
+    ),
+    "unknown-character-block": (
+        "grid: |\n  ....\n  ....\n  ...x\n",
+        "{path}:4: unknown grid character 'x' at row 2, column 3 (use . for floor, # or @ for blocked, > < ^ v for one-way floor)",
+    ),
+    "unknown-character-list": (
+        "name: g\ngrid:\n  - '....'\n  - '.O..'\n",
+        "{path}:4: unknown grid character 'O' at row 1, column 1 (use . for floor, # or @ for blocked, > < ^ v for one-way floor)",
+    ),
+    "station-outside": (
+        "grid: |\n  ...\n  ...\nstations:\n  Dock: [0, 0]\n  Pack: [2, 1]\n",
+        "{path}:6: station 'Pack' at [2, 1] is outside the 2 x 3 grid",
+    ),
+    "station-negative": (
+        "grid: |\n  ...\nstations:\n  Dock: [0, -1]\n",
+        "{path}:4: station 'Dock' at [0, -1] is outside the 1 x 3 grid",
+    ),
+    "station-on-hash": (
+        "grid: |\n  .#.\nstations:\n  Dock: [0, 1]\n",
+        "{path}:4: station 'Dock' at [0, 1] is on a blocked cell",
+    ),
+    "station-on-at": (
+        "grid: |\n  ..\n  @.\nstations:\n  Dock: [1, 0]\n",
+        "{path}:5: station 'Dock' at [1, 0] is on a blocked cell",
+    ),
+    "station-named-like-a-cell": (
+        "grid: |\n  ...\nstations:\n  r0c2: [0, 0]\n",
+        "{path}:4: station name 'r0c2' has the form of a cell name (r<row>c<column>); choose another name",
+    ),
+    "station-named-like-a-blocked-cell": (
+        "grid: |\n  .#.\nstations:\n  r0c1: [0, 0]\n",
+        "{path}:4: station name 'r0c1' has the form of a cell name (r<row>c<column>); choose another name",
+    ),
+    "station-not-a-pair": (
+        "grid: |\n  ...\nstations:\n  Dock: [0]\n",
+        "{path}:4: station 'Dock' must be [row, column] as two whole numbers",
+    ),
+    "adjacency": (
+        "grid: |\n  ..\nadjacency:\n  r0c0: [r0c1]\n",
+        "{path}:3: 'adjacency' does not apply to a grid layout: its moves are the floor cells' neighbours (draw one-way cells with > < ^ v)",
+    ),
+    "one_way": (
+        "grid: |\n  ..\none_way:\n  r0c0: [r0c1]\n",
+        "{path}:3: 'one_way' does not apply to a grid layout: its moves are the floor cells' neighbours (draw one-way cells with > < ^ v)",
+    ),
+    "no-floor": (
+        "name: g\ngrid: |\n  ##\n  @#\n",
+        "{path}:3: the grid has no floor cell",
+    ),
+    "grid-and-map": (
+        "grid: |\n  ..\nmap: other.map\n",
+        "{path}:3: give either 'grid' or 'map', not both",
+    ),
+    "priority-on-blocked-cell": (
+        "grid: |\n  .#\npriorities:\n  r0c1: 5\n",
+        "{path}:4: a priority names unknown location 'r0c1'",
+    ),
+    "passable-with-drawn-grid": (
+        "grid: |\n  ..\npassable: X\n",
+        "{path}:3: 'passable' applies to a 'map:' file, not to a drawn 'grid'",
+    ),
+    "grid-not-rows": (
+        "grid: 5\n",
+        "{path}:1: 'grid' must be text rows (a block of lines, or a list of strings)",
+    ),
+    "empty-grid": (
+        "grid: ''\n",
+        "{path}:1: 'grid' is empty",
+    ),
+}
+
+
+@pytest.mark.parametrize("name", list(GRID_ERRORS))
+def test_grid_layout_error_names_file_and_line(name, run, write_layout, model_path):
+    text, message = GRID_ERRORS[name]
+    path = write_layout(text)
+    expected = message.format(path=path)
+    with pytest.raises(LayoutError) as err:
+        load_layout(path)
+    assert str(err.value) == expected
+    assert_clean_error(run(["train", path]), 2, expected)
+    assert not model_path.exists()
+
+
+def test_locations_in_a_grid_layout_is_refused_with_its_line(write_layout):
+    path = write_layout("name: g\ngrid: |\n  ..\nlocations: [A, B]\n")
+    with pytest.raises(LayoutError) as err:
+        load_layout(path)
+    assert str(err.value).startswith(f"{path}:4: 'locations' does not apply to a grid layout")
+
+
+def test_locations_in_a_grid_layout_hint_is_about_naming_cells(write_layout):
+    path = write_layout("name: g\ngrid: |\n  ..\nlocations: [A, B]\n")
+    with pytest.raises(LayoutError) as err:
+        load_layout(path)
+    assert "one-way" not in str(err.value)
+    assert "stations" in str(err.value) or "r<r>c<c>" in str(err.value) or "r0c0" in str(err.value)
+
+
+# ----------------------------------------------------------------------------------------------
+# `map: FILE.map` in a YAML layout
+
+CORRIDOR_MAP = "type octile\nheight 3\nwidth 4\nmap\n.NW.\n.S@.\n.W..\n"
+CORRIDOR_MAP_YAML = """
+    name: mapped
+    map: corridor.map
+    passable: W
+    blocked: NS
+    stations:
+      Dock: [0, 0]
+      Pack: [0, 2]
+    priorities:
+      Pack: 5
+"""
+
+
+@pytest.fixture
+def mapped_layout(tmp_path, write_layout):
+    """A YAML layout in a subdirectory reading `corridor.map` beside it (not in the working directory)."""
+    sub = tmp_path / "site"
+    sub.mkdir()
+    (sub / "corridor.map").write_text(CORRIDOR_MAP, encoding="utf-8")
+    return write_layout(CORRIDOR_MAP_YAML, name="site/mapped.yaml")
+
+
+def test_yaml_map_reads_the_map_with_its_legend(mapped_layout):
+    layout = load_layout(mapped_layout)
+    assert layout.name == "mapped"
+    assert layout.grid.rows == (".#..", ".##.", "....")  # W passable, N and S blocked
+    assert layout.names == ("r0c0", "r0c2", "r0c3", "r1c0", "r1c3", "r2c0", "r2c1", "r2c2", "r2c3")
+    assert moves_of(layout) == {(a, b) for a, b in grid_graph([".#..", ".##.", "...."]).edges}
+    assert layout.stations == {"Dock": layout.index("r0c0"), "Pack": layout.index("r0c2")}
+    assert layout.names[layout.top_priority] == "r0c2"
+
+
+def test_yaml_map_trains_and_routes_to_its_top_priority_station(run, mapped_layout, model_path):
+    result = train_ok(run, mapped_layout)
+    assert result.stderr.startswith("training 'mapped': 9 locations, 9 goals,")
+    assert "72 of 72 trained pairs (100.0%)" in result.stderr
+    (mapped_layout.parent / "corridor.map").unlink()  # the model keeps the layout itself
+    route = run(["route", "Dock"])
+    assert (route.exit_code, route.stdout) == (0, "r0c0 → r1c0 → r2c0 → r2c1 → r2c2 → r2c3 → r1c3 → r0c3 → r0c2\n")
+    drawn = run(["route", "Dock", "Pack", "--map"])
+    assert drawn.exit_code == 0
+    assert drawn.stdout == "S#G←\n↓##↑\n→→→↑\nr0c0 → r1c0 → r2c0 → r2c1 → r2c2 → r2c3 → r1c3 → r0c3 → r0c2\n"
+
+
+def test_yaml_map_station_on_a_blocked_map_cell(tmp_path, write_layout, run):
+    (tmp_path / "corridor.map").write_text(CORRIDOR_MAP, encoding="utf-8")
+    path = write_layout("map: corridor.map\npassable: W\nblocked: NS\nstations:\n  Shelf: [0, 1]\n")
+    assert_clean_error(run(["train", path]), 2, f"{path}:5: station 'Shelf' at [0, 1] is on a blocked cell")
+
+
+def test_yaml_map_error_in_the_map_names_the_map_file_and_line(tmp_path, write_layout, run):
+    (tmp_path / "corridor.map").write_text(CORRIDOR_MAP, encoding="utf-8")
+    path = write_layout("map: corridor.map\npassable: W\n")
+    result = run(["train", path])
+    assert result.exit_code == 2
+    assert result.stderr.startswith(f"error: {tmp_path / 'corridor.map'}:5: map character 'N' at row 0, column 1 is not a standard MovingAI character")
+    assert result.stderr.count("\n") == 1
+
+
+def test_yaml_map_unknown_character_advice_can_be_followed(tmp_path, write_layout, run):
+    (tmp_path / "corridor.map").write_text(CORRIDOR_MAP, encoding="utf-8")
+    path = write_layout("map: corridor.map\nblocked: NS\n")
+    refused = run(["train", path])
+    assert refused.exit_code == 2
+    if "--passable W" in refused.stderr:  # if the advice is the command-line option, it must work
+        followed = run(["train", path, "--passable", "W"])
+        assert followed.exit_code == 0, followed.stderr
+    else:
+        assert "passable" in refused.stderr
+
+
+def test_yaml_map_file_that_cannot_be_read(tmp_path, write_layout, run):
+    path = write_layout("name: x\nmap: missing.map\n")
+    assert_clean_error(run(["train", path]), 2, f"{path}:2: cannot read the map file {tmp_path / 'missing.map'}")
+
+
+def test_yaml_map_passable_must_be_a_string(tmp_path, write_layout, run):
+    (tmp_path / "corridor.map").write_text(CORRIDOR_MAP, encoding="utf-8")
+    path = write_layout("map: corridor.map\npassable: 5\n")
+    assert_clean_error(run(["train", path]), 2, f"{path}:2: 'passable' must be a string of map characters")
+
+
+# ----------------------------------------------------------------------------------------------
+# route --map and show-policy pictures
+#
+# A loop around a shelf with one-way cells, every floor cell able to reach r0c0, each along one
+# shortest route only (so the learned policy is unique):
+#   r2c1 '>' forbids the short way west along the bottom, r1c4 'v' and r2c4 '<' make a one-way hook.
+
+LOOP = """
+    name: loop
+    grid: |
+      ....@
+      .##.v
+      .>..<
+    stations:
+      Home: [0, 0]
+      Hook: [1, 4]
+    priorities:
+      Home: 10
+"""
+LOOP_POLICY = "G←←←#\n↑##↑↓\n↑→→↑←\n"
+
+
+@pytest.fixture
+def trained_loop(run, write_layout, model_path):
+    path = write_layout(LOOP)
+    result = train_ok(run, path)
+    assert "shortest routes: 132 of 132 trained pairs (100.0%)" in result.stderr
+    return path
+
+
+def test_route_map_draws_start_goal_and_arrows(run, trained_loop):
+    result = run(["route", "Hook", "Home", "--map"])
+    assert result.exit_code == 0
+    assert result.stderr == ""
+    assert result.stdout == (
+        "G←←←#\n"
+        ".##↑S\n"
+        ".>.↑←\n"
+        "r1c4 → r2c4 → r2c3 → r1c3 → r0c3 → r0c2 → r0c1 → r0c0\n"
+    )
+    assert "\x1b" not in result.stdout
+
+
+def test_route_map_with_default_goal_keeps_one_way_cells_drawn(run, trained_loop):
+    result = run(["route", "r2c2", "--map"])
+    assert result.exit_code == 0
+    assert result.stdout == "G←←←#\n.##↑v\n.>S↑<\nr2c2 → r2c3 → r1c3 → r0c3 → r0c2 → r0c1 → r0c0\n"
+
+
+def test_route_map_on_a_list_layout_exits_2(run, trained_guitar):
+    assert_clean_error(run(["route", "L9", "L1", "--map"]), 2, "--map draws grid layouts only; this layout is a list of locations")
+
+
+def test_route_map_on_an_ascii_terminal_is_not_a_traceback(trained_loop, model_path):
+    env = dict(os.environ, QROUTE_MODEL=str(model_path), PYTHONIOENCODING="ascii")
+    proc = subprocess.run([sys.executable, "-m", "qroute", "route", "r2c2", "Home", "--map"], capture_output=True,
+                          env=env, cwd=ROOT, timeout=120)
+    assert "Traceback" not in proc.stderr.decode("utf-8", "replace")
+    assert proc.returncode == 0
+    assert proc.stdout.decode("ascii").splitlines()[-1] == "r2c2 -> r2c3 -> r1c3 -> r0c3 -> r0c2 -> r0c1 -> r0c0"
+
+
+def test_show_policy_map_is_the_arrow_picture(run, trained_loop):
+    result = run(["show-policy", "--goal", "Home", "--format", "map"])
+    assert result.exit_code == 0
+    assert result.stdout == LOOP_POLICY
+    assert "\x1b" not in result.stdout
+    assert run(["show-policy", "--goal", "r0c0", "--format", "map"]).stdout == LOOP_POLICY
+    assert run(["show-policy", "--format", "map"]).stdout == LOOP_POLICY  # default: the top priority
+
+
+def test_show_policy_arrows_follow_shortest_routes_for_every_goal(run, trained_loop):
+    """Every arrow is one step along a shortest route (networkx), for every goal of the loop."""
+    graph = grid_graph(["....@", ".##.v", ".>..<"])
+    step = {"↑": (-1, 0), "↓": (1, 0), "←": (0, -1), "→": (0, 1)}
+    for goal in sorted(graph.nodes):
+        to_goal = nx.single_source_shortest_path_length(graph.reverse(), goal)
+        picture = run(["show-policy", "--goal", goal, "--format", "map"]).stdout.splitlines()
+        for r, line in enumerate(picture):
+            for c, char in enumerate(line):
+                here = f"r{r}c{c}"
+                if here not in graph:
+                    assert char == "#"
+                elif here == goal:
+                    assert char == "G"
+                else:
+                    there = f"r{r + step[char][0]}c{c + step[char][1]}"
+                    assert graph.has_edge(here, there) and to_goal[there] == to_goal[here] - 1, (goal, here, char)
+
+
+def test_show_policy_piped_default_is_csv(run, trained_loop):
+    result = run(["show-policy", "--goal", "Home"])
+    assert result.exit_code == 0
+    assert result.stdout == (
+        "location,next\n"
+        "r0c0,\n"
+        "r0c1,r0c0\n"
+        "r0c2,r0c1\n"
+        "r0c3,r0c2\n"
+        "r1c0,r0c0\n"
+        "r1c3,r0c3\n"
+        "r1c4,r2c4\n"
+        "r2c0,r1c0\n"
+        "r2c1,r2c2\n"
+        "r2c2,r2c3\n"
+        "r2c3,r1c3\n"
+        "r2c4,r2c3\n"
+    )
+
+
+def test_show_policy_json_lines(run, trained_loop):
+    result = run(["show-policy", "--goal", "Home", "--format", "json"])
+    assert result.exit_code == 0
+    rows = [json.loads(line) for line in result.stdout.splitlines()]
+    assert len(rows) == 12
+    assert rows[0] == {"location": "r0c0", "next": None}  # no next step at the goal: null
+    assert rows[6] == {"location": "r1c4", "next": "r2c4"}
+    assert {row["location"]: row["next"] or "" for row in rows} == dict(  # csv writes null as empty
+        line.split(",") for line in run(["show-policy", "--goal", "Home"]).stdout.splitlines()[1:]
+    )
+
+
+def test_show_policy_map_on_a_list_layout_exits_2(run, trained_guitar):
+    assert_clean_error(run(["show-policy", "--goal", "L1", "--format", "map"]), 2,
+                       "--format map draws grid layouts only; use csv, tsv or json")
+
+
+def test_show_policy_marks_cells_that_cannot_reach_the_goal(run, write_layout):
+    # r1c4 'v' can only go to r2c4, a '>' facing the edge: neither can reach r0c0.
+    path = write_layout("grid: |\n  ....@\n  .##.v\n  .>..>\n")
+    train_ok(run, path)
+    assert run(["show-policy", "--goal", "r0c0", "--format", "map"]).stdout == "G←←←#\n↑##↑?\n↑→→↑?\n"
+    rows = dict(line.split(",") for line in run(["show-policy", "--goal", "r0c0"]).stdout.splitlines()[1:])
+    assert rows["r1c4"] == "" and rows["r2c4"] == ""
+
+
+# ----------------------------------------------------------------------------------------------
+# Not enough memory: refused before training, with how much is needed and a --goal suggestion
+
+MEMORY_MESSAGE = re.compile(
+    r"training (?P<goals>[\d,]+) goals on '(?P<name>[^']+)' \((?P<size>[\d,]+) locations, (?P<moves>[\d,]+) moves\) "
+    r"needs about (?P<need>[\d.]+) (?P<need_unit>GB|MB) of memory, more than the (?P<have>[\d.]+) (?P<have_unit>GB|MB) available; "
+    r"train at most about (?P<fits>[\d,]+) goals at a time with --goal"
+)
+UNIT = {"MB": 1e6, "GB": 1e9}
+
+
+def test_plan_training_refuses_when_memory_is_short():
+    layout = load_layout(LAYOUTS / "large-warehouse.yaml")
+    with pytest.raises(ResourceError) as err:
+        plan_training(layout, TrainingOptions(), memory_limit=200_000_000)
+    assert err.value.exit_code == 1
+    message = str(err.value)
+    match = MEMORY_MESSAGE.fullmatch(message)
+    assert match, message
+    assert (match["goals"], match["name"], match["size"], match["moves"]) == ("3,410", "large-warehouse", "3,410", f"{layout.move_count:,}")
+    assert (match["have"], match["have_unit"]) == ("0.2", "GB")
+    need = float(match["need"]) * UNIT[match["need_unit"]]
+    assert need > 200_000_000
+    assert need >= 4 * layout.move_count * layout.size  # at least one float32 Q-value per move per goal
+    assert int(match["fits"].replace(",", "")) >= 1
+
+
+def test_plan_training_with_enough_memory_is_not_refused():
+    layout = load_layout(LAYOUTS / "small-warehouse.yaml")
+    plan = plan_training(layout, TrainingOptions(), memory_limit=10**12)
+    assert len(plan.goals) == 48
+
+
+def largest_accepted_goal_count(layout, limit: int) -> int:
+    """The most goals plan_training itself accepts under ``limit`` (0 if not even one)."""
+    low, high = 0, layout.size
+    while low < high:
+        mid = (low + high + 1) // 2
+        try:
+            plan_training(layout, TrainingOptions(goals=layout.names[:mid]), memory_limit=limit)
+            low = mid
+        except ResourceError:
+            high = mid - 1
+    return low
+
+
+def test_memory_refusal_suggests_about_as_many_goals_as_fit():
+    layout = load_layout(LAYOUTS / "large-warehouse.yaml")
+    with pytest.raises(ResourceError) as err:
+        plan_training(layout, TrainingOptions(), memory_limit=200_000_000)
+    suggested = int(MEMORY_MESSAGE.fullmatch(str(err.value))["fits"].replace(",", ""))
+    fits = largest_accepted_goal_count(layout, 200_000_000)
+    assert fits // 2 <= suggested <= fits
+
+
+def test_memory_refusal_advice_can_be_followed():
+    layout = load_layout(GUITAR)
+    with pytest.raises(ResourceError) as err:
+        plan_training(layout, TrainingOptions(), memory_limit=1_000_000)
+    match = MEMORY_MESSAGE.fullmatch(str(err.value))
+    if match:  # it suggests a number of goals: that many must then be accepted
+        suggested = int(match["fits"].replace(",", ""))
+        plan_training(layout, TrainingOptions(goals=layout.names[:suggested]), memory_limit=1_000_000)
+
+
+def test_train_refused_for_memory_exits_1_and_keeps_the_model(run, write_layout, model_path, monkeypatch):
+    train_ok(run, write_layout(LOOP))
+    before = model_path.read_bytes()
+    monkeypatch.setattr("qroute.cli._available_memory", lambda: 200_000_000)
+    result = run(["train", LAYOUTS / "large-warehouse.yaml"])
+    assert result.exit_code == 1, result.stderr
+    assert result.stdout == ""
+    assert result.stderr.startswith("error: ") and result.stderr.count("\n") == 1
+    match = MEMORY_MESSAGE.fullmatch(result.stderr[len("error: "):-1])
+    assert match, result.stderr
+    assert (match["goals"], match["name"], match["size"], match["have"], match["have_unit"]) == ("3,410", "large-warehouse", "3,410", "0.2", "GB")
+    assert model_path.read_bytes() == before
+    assert sorted(p.name for p in model_path.parent.iterdir() if p.name.startswith("model")) == ["model.npz"]
+    assert run(["route", "Hook"]).stdout.endswith(" → r0c0\n")  # the old model still answers
+
+
+def test_train_refused_for_memory_takes_goal_to_fit(run, model_path, monkeypatch):
+    """The suggested way out: with --goal, the same memory is enough."""
+    monkeypatch.setattr("qroute.cli._available_memory", lambda: 200_000_000)
+    assert run(["train", LAYOUTS / "large-warehouse.yaml"]).exit_code == 1
+    result = run(["train", LAYOUTS / "large-warehouse.yaml", "--goal", "Dock1", "--goal", "Packing"])
+    assert result.exit_code == 0, result.stderr
+    assert model_path.is_file()
