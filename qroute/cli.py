@@ -6,6 +6,7 @@ one line, ``error: ...``, with exit code 2 for bad input or usage and 1 when the
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 import time
@@ -272,9 +273,10 @@ def _training_summary(streams: Streams, model: Model, quality, elapsed: float, p
                 streams.note("  ...")
             streams.note(f"  episodes {chunk['first']:>6,}-{chunk['last']:<6,} TD error {chunk['td_error']:<12.4g} changed {100 * chunk['policy_changed']:.1f}%")
     what = "an optimal policy (exact Bellman values under slip)" if quality.measure == "value" else f"a shortest route ({quality.measure})"
+    share = math.floor(1000 * quality.optimal_fraction) / 10  # 2255 of 2256 is 99.9%, not 100.0%
     streams.note(
         f"{'optimal' if quality.measure == 'value' else 'shortest'} routes: {quality.optimal:,} of {quality.pairs:,} "
-        f"trained pairs ({100 * quality.optimal_fraction:.1f}%) follow {what}"
+        f"trained pairs ({share:.1f}%) follow {what}"
         + (f"; {quality.unreachable:,} pairs have no route at all" if quality.unreachable else "")
     )
     streams.note(f"model saved to {path}")

@@ -138,7 +138,7 @@ def plan_training(layout: Layout, options: TrainingOptions, memory_limit: int | 
     alpha = options.alpha if options.alpha is not None else (0.1 if slip > 0 else 0.9)
     epsilon = options.epsilon if options.epsilon is not None else (0.1 if options.method == "sarsa" else 1.0)
     auto_stop = options.episodes is None
-    budget = options.episodes or default_episodes(longest, alpha, epsilon, slip)
+    budget = options.episodes or default_episodes(longest, alpha, epsilon, slip, options.method)
     if options.decay is not None:
         decay = options.decay
     else:  # SARSA learns the policy it follows: let exploration fade so that it ends near greedy
@@ -146,13 +146,16 @@ def plan_training(layout: Layout, options: TrainingOptions, memory_limit: int | 
     return Plan(layout, goals, rewards, slip, alpha, epsilon, decay, budget, auto_stop, longest, bytes_needed, options)
 
 
-def default_episodes(longest: int, alpha: float, epsilon: float, slip: float) -> int:
-    """Enough episodes for values to cross the longest route and settle, with room to spare."""
+def default_episodes(longest: int, alpha: float, epsilon: float, slip: float, method: str = "q-learning") -> int:
+    """Enough episodes for values to cross the longest route and settle, with room to spare.
+
+    Under slip ten times more, and twice that again for SARSA, whose targets also carry the noise
+    of its sampled next actions while its exploration fades."""
     episodes = 2 * longest + math.ceil(30.0 / alpha) + 10
     if epsilon < 1.0:
         episodes += math.ceil(5.0 / max(epsilon, 0.02))
     if slip > 0:
-        episodes *= 10
+        episodes *= 20 if method == "sarsa" else 10
     return episodes
 
 
@@ -169,12 +172,8 @@ def _gb(n: int) -> str:
 def _goal_ids(layout: Layout, names: tuple[str, ...] | None) -> np.ndarray:
     if not names:
         return np.arange(layout.size, dtype=np.int64)
-    ids = []
-    for name in names:
-        i = layout.index(name)
-        if i not in ids:
-            ids.append(i)
-    return np.array(ids, dtype=np.int64)
+    ids = dict.fromkeys(layout.index(name) for name in names)  # in order, each once
+    return np.array(list(ids), dtype=np.int64)
 
 
 def train(plan: Plan, progress: Callable[[Progress], None] | None = None) -> Model:
@@ -219,6 +218,10 @@ class _Block:
     table: MoveTable | None
 
 
+# Under slip, this many robots try each move in an episode and their TD targets are averaged into
+# one update (a mini-batch): the sampled slips' noise shrinks eightfold, so the greedy policy settles
+# on the optimal one in the default budget instead of flickering between near-equal moves.
+ROBOTS_PER_MOVE = 8
 BAND_VALUES = 1 << 16  # Q-values per band that make band-by-band updates pay for their overhead
 
 
@@ -292,7 +295,7 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
     explore_all_moves = sarsa or (opts.explore == "epsilon" and epsilon >= 1.0 and plan.decay == 1.0)
     # When robots choose what to try, unknown moves must look promising or they are never tried:
     # start from the best value any route could have (optimism), and let experience lower it.
-    q, q_stay = env.new_q(optimistic=sarsa or not explore_all_moves)
+    q, q_stay = env.new_q(optimistic=not explore_all_moves)
     alpha = Q_DTYPE(plan.alpha)
     tolerance = _tolerance(env, plan)
     # With every move tried and no slip, an episode's own TD errors are the full check.
@@ -316,13 +319,18 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
             chosen = moves if tried is None else moves[tried[moves]]
             whole = block.moves is None and tried is None
             if len(chosen):
-                made = env.executed(chosen, rng)
-                arrived = layout.targets[made]
-                if sarsa:
-                    next_values = _next_action_values(env, q, v, arrived, opts.explore, epsilon, temperature, rng)
-                else:
-                    next_values = v[arrived]
-                delta = env.td_targets(made, next_values)  # a fresh array, updated in place
+                delta = None
+                for _ in range(ROBOTS_PER_MOVE if plan.slip > 0 else 1):
+                    made = env.executed(chosen, rng)
+                    arrived = layout.targets[made]
+                    if sarsa:
+                        next_values = _next_action_values(env, q, v, arrived, opts.explore, epsilon, temperature, rng)
+                    else:
+                        next_values = v[arrived]
+                    target = env.td_targets(made, next_values)  # a fresh array, updated in place
+                    delta = target if delta is None else np.add(delta, target, out=delta)
+                if plan.slip > 0 and ROBOTS_PER_MOVE > 1:
+                    delta /= ROBOTS_PER_MOVE
                 current = q if whole else q[chosen]
                 delta -= current
                 episode_td = max(episode_td, float(delta.max(initial=0.0)), float(-delta.min(initial=0.0)))
