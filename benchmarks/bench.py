@@ -356,7 +356,7 @@ def main() -> None:
 
     batch = batch_routes(str(ROOT / "layouts/large-warehouse.yaml"), 20_000 if not args.quick else 5_000)
 
-    lines = [f"# qroute benchmark", "", f"Machine: {machine()}.", f"Run: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, `python benchmarks/bench.py{' --quick' if args.quick else ''}`.", ""]
+    lines = ["# qroute benchmark", "", f"Machine: {machine()}.", f"Run: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, `python benchmarks/bench.py{' --quick' if args.quick else ''}`.", ""]
     lines += ["Wall time to 100% shortest routes for all goals listed (share reached when a peer never got there), "
               "peak memory of the process, and each peer's time as a multiple of qroute's trainer. "
               "`qroute train` is the whole command: Python start-up, imports, loading, training, the check, saving. "

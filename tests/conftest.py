@@ -7,12 +7,15 @@ model in the user's home.
 
 from __future__ import annotations
 
+import csv
+import io
 import textwrap
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+import networkx as nx
 import pytest
 from typer.testing import CliRunner
 
@@ -103,3 +106,51 @@ def trained_guitar(run, model_path: Path) -> Path:
     assert result.exit_code == 0, result.stderr
     assert model_path.is_file()
     return model_path
+
+
+# Assertions shared by the CLI tests
+
+
+def assert_clean_error(result, exit_code: int, message: str | None = None, startswith: str | None = None):
+    """An error as the CLI promises it: exit code, nothing on stdout, one 'error:' line on stderr."""
+    assert result.exit_code == exit_code, (result.exit_code, result.stderr)
+    assert result.stdout == ""
+    assert "Traceback" not in result.stderr
+    assert "\x1b" not in result.stderr
+    if message is not None:
+        assert result.stderr == f"error: {message}\n"
+    if startswith is not None:
+        assert result.stderr.startswith(f"error: {startswith}")
+        assert result.stderr.endswith("\n") and result.stderr.count("\n") == 1
+
+
+def assert_routes_are_shortest(run, model, graph: nx.DiGraph, goals: list[str]) -> int:
+    """Ask `qroute route --pairs` for every (start, goal) pair networkx can connect; every route must
+    be a walk along the graph's moves with the breadth-first hop count. Returns the pair count."""
+    reverse = graph.reverse(copy=True)
+    pairs, expected = [], []
+    for goal in goals:
+        for start, hops in sorted(nx.single_source_shortest_path_length(reverse, goal).items()):
+            if start != goal:
+                pairs.append((start, goal))
+                expected.append(hops)
+    text = "".join(f"{start}\t{goal}\n" for start, goal in pairs)
+    result = run(["route", "--pairs", "-", "--format", "csv", "--model", model], input=text)
+    assert result.exit_code == 0, result.stderr[-2000:]
+    rows = list(csv.DictReader(io.StringIO(result.stdout)))
+    assert len(rows) == len(pairs)
+    wrong = []
+    for (start, goal), hops, row in zip(pairs, expected, rows):
+        stops = row["route"].split(">")
+        ok = (
+            (row["start"], row["goal"]) == (start, goal)
+            and stops[0] == start
+            and stops[-1] == goal
+            and all(graph.has_edge(a, b) for a, b in zip(stops, stops[1:]))
+            and len(stops) - 1 == hops
+            and row["hops"] == str(hops)
+        )
+        if not ok:
+            wrong.append((start, goal, hops, row["route"]))
+    assert not wrong, f"{len(wrong)} of {len(pairs)} routes are not shortest walks, e.g. {wrong[:3]}"
+    return len(pairs)

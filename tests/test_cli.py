@@ -15,7 +15,7 @@ import pytest
 from qroute.layout import load_layout
 from qroute.model import load_model
 
-from conftest import GUITAR, ROOT
+from conftest import GUITAR, ROOT, assert_clean_error
 
 ISLANDS = """
     name: islands
@@ -29,19 +29,6 @@ GUITAR_MOVES = [
     ("L1", "L2"), ("L2", "L1"), ("L2", "L3"), ("L2", "L5"), ("L3", "L2"), ("L3", "L6"), ("L4", "L7"), ("L5", "L2"),
     ("L5", "L8"), ("L6", "L3"), ("L7", "L4"), ("L7", "L8"), ("L8", "L5"), ("L8", "L7"), ("L8", "L9"), ("L9", "L8"),
 ]
-
-
-def assert_clean_error(result, exit_code: int, message: str | None = None, startswith: str | None = None):
-    """An error as the CLI promises it: exit code, nothing on stdout, one 'error:' line on stderr."""
-    assert result.exit_code == exit_code, (result.exit_code, result.stderr)
-    assert result.stdout == ""
-    assert "Traceback" not in result.stderr
-    assert "\x1b" not in result.stderr
-    if message is not None:
-        assert result.stderr == f"error: {message}\n"
-    if startswith is not None:
-        assert result.stderr.startswith(f"error: {startswith}")
-        assert result.stderr.endswith("\n") and result.stderr.count("\n") == 1
 
 
 @pytest.fixture

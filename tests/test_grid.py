@@ -7,8 +7,6 @@ from the drawn rows, so the oracle shares no code with qroute's grid reader.
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import os
 import re
@@ -22,7 +20,7 @@ from qroute.errors import LayoutError, ResourceError, UnknownLocationError
 from qroute.layout import load_layout
 from qroute.learning import TrainingOptions, plan_training
 
-from conftest import GUITAR, LAYOUTS, ROOT
+from conftest import GUITAR, LAYOUTS, ROOT, assert_clean_error, assert_routes_are_shortest
 
 ARROW_STEP = {"^": (-1, 0), ">": (0, 1), "v": (1, 0), "<": (0, -1)}
 FOUR_STEPS = ((-1, 0), (0, 1), (1, 0), (0, -1))
@@ -64,46 +62,6 @@ def yaml_grid_rows(path) -> list[str]:
             break
         rows.append(line.strip())
     return rows
-
-
-def assert_routes_are_shortest(run, model, graph: nx.DiGraph, goals: list[str]) -> int:
-    """Ask `qroute route --pairs` for every (start, goal) pair networkx can connect; every route must
-    be a walk along the graph's moves with the breadth-first hop count. Returns the pair count."""
-    reverse = graph.reverse(copy=True)
-    pairs, expected = [], []
-    for goal in goals:
-        for start, hops in sorted(nx.single_source_shortest_path_length(reverse, goal).items()):
-            if start != goal:
-                pairs.append((start, goal))
-                expected.append(hops)
-    text = "".join(f"{start}\t{goal}\n" for start, goal in pairs)
-    result = run(["route", "--pairs", "-", "--format", "csv", "--model", model], input=text)
-    assert result.exit_code == 0, result.stderr[-2000:]
-    rows = list(csv.DictReader(io.StringIO(result.stdout)))
-    assert len(rows) == len(pairs)
-    wrong = []
-    for (start, goal), hops, row in zip(pairs, expected, rows):
-        stops = row["route"].split(">")
-        ok = (
-            (row["start"], row["goal"]) == (start, goal)
-            and stops[0] == start
-            and stops[-1] == goal
-            and all(graph.has_edge(a, b) for a, b in zip(stops, stops[1:]))
-            and len(stops) - 1 == hops
-            and row["hops"] == str(hops)
-        )
-        if not ok:
-            wrong.append((start, goal, hops, row["route"]))
-    assert not wrong, f"{len(wrong)} of {len(pairs)} routes are not shortest walks, e.g. {wrong[:3]}"
-    return len(pairs)
-
-
-def assert_clean_error(result, exit_code: int, message: str):
-    """One `error:` line on stderr, nothing on stdout, the documented exit code."""
-    assert result.exit_code == exit_code, (result.exit_code, result.stderr)
-    assert result.stdout == ""
-    assert "Traceback" not in result.stderr
-    assert result.stderr == f"error: {message}\n"
 
 
 def train_ok(run, *args):

@@ -7,8 +7,6 @@ raw map text, so the oracle shares no code with qroute's map reader.
 
 from __future__ import annotations
 
-import csv
-import io
 import random
 from pathlib import Path
 
@@ -18,7 +16,7 @@ import pytest
 from qroute.errors import LayoutError
 from qroute.layout import load_layout
 
-from conftest import GUITAR, LAYOUTS
+from conftest import GUITAR, LAYOUTS, assert_clean_error, assert_routes_are_shortest
 
 CROSS_DOCK = LAYOUTS / "cross-dock.map"
 SHARED_MAPS = Path(__file__).resolve().parents[2] / "shared" / "maps"  # shared/ lies beside the checkout
@@ -62,45 +60,6 @@ def train_goals(run, path, goals, model, *extra):
     result = run(args)
     assert result.exit_code == 0, result.stderr
     return result
-
-
-def assert_routes_are_shortest(run, model, graph: nx.DiGraph, goals: list[str]) -> int:
-    """Every start that networkx can connect to a goal gets, from `qroute route --pairs`, a walk along
-    the graph's moves with the breadth-first hop count. Returns the number of pairs checked."""
-    reverse = graph.reverse(copy=True)
-    pairs, expected = [], []
-    for goal in goals:
-        for start, hops in sorted(nx.single_source_shortest_path_length(reverse, goal).items()):
-            if start != goal:
-                pairs.append((start, goal))
-                expected.append(hops)
-    text = "".join(f"{start}\t{goal}\n" for start, goal in pairs)
-    result = run(["route", "--pairs", "-", "--format", "csv", "--model", model], input=text)
-    assert result.exit_code == 0, result.stderr[-2000:]
-    rows = list(csv.DictReader(io.StringIO(result.stdout)))
-    assert len(rows) == len(pairs)
-    wrong = []
-    for (start, goal), hops, row in zip(pairs, expected, rows):
-        stops = row["route"].split(">")
-        ok = (
-            (row["start"], row["goal"]) == (start, goal)
-            and stops[0] == start
-            and stops[-1] == goal
-            and all(graph.has_edge(a, b) for a, b in zip(stops, stops[1:]))
-            and len(stops) - 1 == hops
-            and row["hops"] == str(hops)
-        )
-        if not ok:
-            wrong.append((start, goal, hops, row["route"]))
-    assert not wrong, f"{len(wrong)} of {len(pairs)} routes are not shortest walks, e.g. {wrong[:3]}"
-    return len(pairs)
-
-
-def assert_clean_error(result, exit_code: int, message: str):
-    assert result.exit_code == exit_code, (result.exit_code, result.stderr)
-    assert result.stdout == ""
-    assert "Traceback" not in result.stderr
-    assert result.stderr == f"error: {message}\n"
 
 
 @pytest.fixture
