@@ -97,7 +97,8 @@ class Streams:
 
     def console(self, err: bool = False) -> Console:
         stream, terminal = (self.err, self.err_is_terminal) if err else (self.out, self.out_is_terminal)
-        return Console(file=stream, force_terminal=terminal, no_color=self.no_color or not terminal,
+        plain = self.no_color or not terminal  # no ANSI codes at all: no colour, no bold
+        return Console(file=stream, force_terminal=terminal, no_color=plain, color_system=None if plain else "auto",
                        highlight=False, soft_wrap=not terminal, width=None if terminal else 10_000)
 
     def note(self, message: str) -> None:

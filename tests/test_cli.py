@@ -635,3 +635,21 @@ def test_subprocess_session_matches(tmp_path):
     assert route.returncode == 0
     assert route.stdout.decode("utf-8") == "L9 → L8 → L5 → L2 → L1\n"
     assert b"\x1b" not in route.stdout + route.stderr
+
+
+def test_no_color_on_a_terminal_means_no_escape_codes_at_all():
+    """A terminal gets styles; NO_COLOR (or a pipe) gets none, not even bold."""
+    import io as _io
+
+    from rich.text import Text
+
+    from qroute.cli import Streams
+
+    def shown(terminal: bool, no_color: bool) -> str:
+        out = _io.StringIO()
+        Streams(out, _io.StringIO(), terminal, False, no_color).console().print(Text("G", style="bold red"))
+        return out.getvalue()
+
+    assert "\x1b[" in shown(terminal=True, no_color=False)
+    assert shown(terminal=True, no_color=True) == "G\n"
+    assert shown(terminal=False, no_color=False) == "G\n"
