@@ -209,7 +209,7 @@ def train(
     try:
         with _progress_bar(streams, plan.budget if plan.options.method != "value-iteration" else None) as update:
             trained = run_training(plan, progress=update)
-        quality = check_model(trained)
+        quality = check_model(trained, hops=plan.hops)
         save_model(trained, path)
     except KeyboardInterrupt:
         raise Interrupted(f"interrupted; the model at {path} was left as it was") from None

@@ -44,13 +44,6 @@ def shortest_distances(layout: Layout, goals: np.ndarray, hops: bool = False) ->
     return dist
 
 
-def longest_route(layout: Layout, goals: np.ndarray) -> int:
-    """The most moves any shortest route to one of ``goals`` takes (0 if none is reachable)."""
-    dist = shortest_distances(layout, goals, hops=True)
-    finite = dist[np.isfinite(dist)]
-    return int(finite.max()) if finite.size else 0
-
-
 def expected_move_values(env: Environment, v: np.ndarray) -> np.ndarray:
     """E[R + gamma V(s')] of choosing each move, for every goal, under the slip model: (M, G) float64.
 

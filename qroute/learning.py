@@ -32,7 +32,7 @@ import numpy as np
 
 from qroute.environment import Q_DTYPE, Environment, Rewards, choose_rewards, route_values
 from qroute.errors import OptionError, ResourceError
-from qroute.exact import bellman_values, longest_route
+from qroute.exact import bellman_values, shortest_distances
 from qroute.layout import REWARD_SCHEMES, Layout
 from qroute.model import Model
 from qroute.moves import MoveTable
@@ -89,7 +89,7 @@ class Chunk:
 
     first: int
     last: int
-    td_error: float          # the largest |TD error| of the episodes' updates
+    td_error: float          # the largest |TD error| measured (every 4th episode and the chunk's last)
     policy_changed: float    # share of (location, goal) greedy moves that changed in the chunk
 
 
@@ -116,6 +116,7 @@ class Plan:
     longest_route: int
     bytes_needed: int
     options: TrainingOptions
+    hops: np.ndarray  # (N, G) shortest route in moves from every location to every goal; inf if none
 
 
 def plan_training(layout: Layout, options: TrainingOptions, memory_limit: int | None = None) -> Plan:
@@ -132,7 +133,8 @@ def plan_training(layout: Layout, options: TrainingOptions, memory_limit: int | 
         if fits < 1:
             raise ResourceError(f"{needs}; even one goal needs about {_gb(fixed + per_goal)}, so this layout is too large for this machine")
         raise ResourceError(f"{needs}; train at most about {fits:,} goals at a time with --goal")
-    longest = longest_route(layout, goals)
+    hops = shortest_distances(layout, goals, hops=True)
+    longest = int(hops[np.isfinite(hops)].max(initial=0))
     goal_reward = max((abs(layout.goal_reward(g)) for g in goals), default=layout.rewards["goal"])
     rewards = choose_rewards(layout, options.rewards, options.gamma, longest, goal_reward)
     alpha = options.alpha if options.alpha is not None else (0.1 if slip > 0 else 0.9)
@@ -143,7 +145,7 @@ def plan_training(layout: Layout, options: TrainingOptions, memory_limit: int | 
         decay = options.decay
     else:  # SARSA learns the policy it follows: let exploration fade so that it ends near greedy
         decay = 1e-4 ** (1.0 / budget) if options.method == "sarsa" else 1.0
-    return Plan(layout, goals, rewards, slip, alpha, epsilon, decay, budget, auto_stop, longest, bytes_needed, options)
+    return Plan(layout, goals, rewards, slip, alpha, epsilon, decay, budget, auto_stop, longest, bytes_needed, options, hops)
 
 
 def default_episodes(longest: int, alpha: float, epsilon: float, slip: float, method: str = "q-learning") -> int:
@@ -301,7 +303,7 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
     # With every move tried and no slip, an episode's own TD errors are the full check.
     check_convergence = plan.auto_stop and plan.slip == 0 and not sarsa
     full_check_needed = not explore_all_moves
-    chunk_size = max(1, min(10, plan.budget // 20))
+    chunk_size = max(1, plan.budget // 12)
     orders = sweep_orders(layout, env.goal_count)
     history: list[Chunk] = []
     previous_best = table.best_moves(q)
@@ -313,6 +315,8 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
         tried = None
         if not explore_all_moves:
             tried = table.is_greedy(q, v) | _explored(env, q, v, opts.explore, epsilon, temperature, rng)
+        # TD errors cost two passes over Q: measure them every 4th episode and at a chunk's end.
+        measure = chunk_ends or episode % 4 == 0
         episode_td = 0.0
         for block in orders[(episode - 1) % len(orders)]:
             moves = np.arange(layout.move_count) if block.moves is None else block.moves
@@ -333,7 +337,8 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
                     delta /= ROBOTS_PER_MOVE
                 current = q if whole else q[chosen]
                 delta -= current
-                episode_td = max(episode_td, float(delta.max(initial=0.0)), float(-delta.min(initial=0.0)))
+                if measure:
+                    episode_td = max(episode_td, float(delta.max(initial=0.0)), float(-delta.min(initial=0.0)))
                 if alpha != 1.0:
                     delta *= alpha
                 current += delta
@@ -349,7 +354,7 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
             epsilon *= plan.decay
         else:
             temperature = max(temperature * plan.decay, 1e-6)
-        if check_convergence and not full_check_needed:
+        if check_convergence and not full_check_needed and measure:
             converged = episode_td <= tolerance
         if chunk_ends or converged:
             if check_convergence and full_check_needed:

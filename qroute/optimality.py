@@ -42,11 +42,12 @@ def default_tolerance(model: Model) -> float:
     return 0.5 * float(np.abs(env.move_reward).min(initial=1.0))
 
 
-def check_model(model: Model, worst: int = 5, tolerance: float | None = None) -> CheckReport:
+def check_model(model: Model, worst: int = 5, tolerance: float | None = None, hops: np.ndarray | None = None) -> CheckReport:
     """Compare the greedy policy with the exact optimum for every trained pair (module docstring).
 
     A pair is optimal when its gap is at most ``tolerance`` (default: ``default_tolerance``), plus
-    float rounding (a millionth of the value)."""
+    float rounding (a millionth of the value). ``hops``: the shortest route in moves from every
+    location to every trained goal, if already known (training computes it)."""
     tolerance = default_tolerance(model) if tolerance is None else tolerance
     layout = model.layout
     goals = model.goals
@@ -55,7 +56,7 @@ def check_model(model: Model, worst: int = 5, tolerance: float | None = None) ->
     at_goal[goals, columns] = True
     if model.slip == 0:
         measure = "hops" if not layout.weighted else "distance"
-        best = shortest_distances(layout, goals, hops=not layout.weighted)
+        best = hops if hops is not None and not layout.weighted else shortest_distances(layout, goals, hops=not layout.weighted)
         learned = route_lengths(model)
         reachable = np.isfinite(best)
         with np.errstate(invalid="ignore"):
@@ -70,7 +71,7 @@ def check_model(model: Model, worst: int = 5, tolerance: float | None = None) ->
             best_q = np.where(policy[goals, columns] >= 0, model.q[np.maximum(policy[goals, columns], 0), columns], -np.inf)
             policy[goals, columns] = np.where(model.q_stay >= best_q, STAY, policy[goals, columns])
         learned = policy_values(env, policy)
-        reachable = np.isfinite(shortest_distances(layout, goals, hops=True))
+        reachable = np.isfinite(hops if hops is not None else shortest_distances(layout, goals, hops=True))
         gap = np.where(learned <= env.stuck_value, np.inf, best - learned)
     pairs = reachable & ~at_goal
     tolerance = tolerance + RELATIVE_TOLERANCE * np.maximum(1.0, np.abs(np.where(np.isfinite(best), best, 0.0)))
@@ -102,9 +103,10 @@ def route_lengths(model: Model) -> np.ndarray:
     n, g = layout.size, len(goals)
     columns = np.arange(g)
     step_length = np.ones(layout.move_count) if not layout.weighted else layout.distances
-    length = np.append(step_length, np.inf)[model.best_moves]  # no move (-1) reads the inf
-    length[goals, columns] = 0.0
-    pointer = np.where(model.next_hops >= 0, model.next_hops, np.arange(n)[:, None])
+    # float32 holds whole hop counts exactly; distances keep float64
+    length = np.append(step_length, np.inf).astype(np.float64 if layout.weighted else np.float32)[model.best_moves]
+    length[goals, columns] = 0.0  # (no move, -1, read the inf at the end)
+    pointer = np.where(model.next_hops >= 0, model.next_hops, np.arange(n)[:, None]).astype(np.int32)
     for _ in range(max(1, int(np.ceil(np.log2(max(n, 2))))) + 1):
         length = length + length[pointer, columns]
         pointer = pointer[pointer, columns]
