@@ -10,15 +10,19 @@ location's current best move for every goal (exploitation) and each of its other
 probability epsilon (``--explore epsilon``) or with its Boltzmann weight exp((Q - V) / T), the
 largest over the goals (``--explore softmax``). With epsilon = 1 every allowed move is tried in
 every episode, which is the seed's "random location, random move" iteration done for all of them.
+SARSA always tries every move (exploring starts) and uses the rule for its next action a'.
 Each tried move is one sampled transition (s, a, r, s'): under slip, s' is where the robot actually
-ended up. All of an episode's transitions are applied at once, as numpy arrays, with the TD update
+ended up, and ``ROBOTS_PER_MOVE`` robots try each move, their targets averaged. An episode's
+transitions are applied at once, as numpy arrays (band by band across the floor in large
+trainings, see ``sweep_orders``), with the TD update
 
     Q(s,a) <- Q(s,a) + alpha * (r + gamma * max_a' Q(s',a') - Q(s,a))      (Q-learning)
     Q(s,a) <- Q(s,a) + alpha * (r + gamma * Q(s',a') - Q(s,a)),  a' ~ the exploration rule (SARSA)
 
-Values travel one move per episode, so a layout whose longest route has D moves needs a little
-more than D episodes. When ``episodes`` is not given, qroute sizes the budget from the layout and
-stops once a full check finds every TD error below the gap between neighbouring route values.
+Values travel about one move per episode, so a layout whose longest route has D moves needs a
+little more than D episodes. When ``episodes`` is not given, qroute sizes the budget from the
+layout and, for deterministic Q-learning, stops once every TD error is below a quarter of the gap
+between neighbouring route values.
 """
 
 from __future__ import annotations
