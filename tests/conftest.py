@@ -154,3 +154,15 @@ def assert_routes_are_shortest(run, model, graph: nx.DiGraph, goals: list[str]) 
             wrong.append((start, goal, hops, row["route"]))
     assert not wrong, f"{len(wrong)} of {len(pairs)} routes are not shortest walks, e.g. {wrong[:3]}"
     return len(pairs)
+
+
+def assert_layout_refused(run, path, expected: str, model_path: Path) -> None:
+    """A broken layout: the loader's exact message, the same one-line CLI error, no model written."""
+    from qroute.errors import LayoutError
+    from qroute.layout import load_layout
+
+    with pytest.raises(LayoutError) as err:
+        load_layout(path)
+    assert str(err.value) == expected
+    assert_clean_error(run(["train", path]), 2, expected)
+    assert not model_path.exists()

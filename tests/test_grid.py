@@ -20,7 +20,7 @@ from qroute.errors import LayoutError, ResourceError, UnknownLocationError
 from qroute.layout import load_layout
 from qroute.learning import TrainingOptions, plan_training
 
-from conftest import GUITAR, LAYOUTS, ROOT, assert_clean_error, assert_routes_are_shortest
+from conftest import GUITAR, LAYOUTS, ROOT, assert_clean_error, assert_layout_refused, assert_routes_are_shortest
 
 ARROW_STEP = {"^": (-1, 0), ">": (0, 1), "v": (1, 0), "<": (0, -1)}
 FOUR_STEPS = ((-1, 0), (0, 1), (1, 0), (0, -1))
@@ -367,12 +367,7 @@ GRID_ERRORS = {
 def test_grid_layout_error_names_file_and_line(name, run, write_layout, model_path):
     text, message = GRID_ERRORS[name]
     path = write_layout(text)
-    expected = message.format(path=path)
-    with pytest.raises(LayoutError) as err:
-        load_layout(path)
-    assert str(err.value) == expected
-    assert_clean_error(run(["train", path]), 2, expected)
-    assert not model_path.exists()
+    assert_layout_refused(run, path, message.format(path=path), model_path)
 
 
 def test_locations_in_a_grid_layout_is_refused_with_its_line(write_layout):

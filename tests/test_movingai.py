@@ -16,7 +16,7 @@ import pytest
 from qroute.errors import LayoutError
 from qroute.layout import load_layout
 
-from conftest import GUITAR, LAYOUTS, assert_clean_error, assert_routes_are_shortest
+from conftest import GUITAR, LAYOUTS, assert_clean_error, assert_layout_refused, assert_routes_are_shortest
 
 CROSS_DOCK = LAYOUTS / "cross-dock.map"
 SHARED_MAPS = Path(__file__).resolve().parents[2] / "shared" / "maps"  # shared/ lies beside the checkout
@@ -154,12 +154,7 @@ MAP_ERRORS = {
 def test_map_error_names_its_line(name, run, write_map, model_path):
     text, message = MAP_ERRORS[name]
     path = write_map(text)
-    expected = message.format(path=path)
-    with pytest.raises(LayoutError) as err:
-        load_layout(path)
-    assert str(err.value) == expected
-    assert_clean_error(run(["train", path]), 2, expected)
-    assert not model_path.exists()
+    assert_layout_refused(run, path, message.format(path=path), model_path)
 
 
 @pytest.mark.parametrize("rows, found", [("...\n.@.\n...\n", "3 rows"), ("...\n", "1 row")], ids=["more-rows", "fewer-rows"])
