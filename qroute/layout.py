@@ -133,9 +133,6 @@ class Layout:
             hint = f"; known locations: {', '.join(known)}"
         raise UnknownLocationError(f"unknown location '{key}' in layout '{self.name}'{hint}")
 
-    def label(self, location: int) -> str:
-        return self.names[location]
-
 
 def spec_hash(spec: dict) -> str:
     text = json.dumps(spec, sort_keys=True, separators=(",", ":"), ensure_ascii=False)

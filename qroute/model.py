@@ -84,10 +84,6 @@ class Model:
         nxt[self.goals, np.arange(len(self.goals))] = self.goals
         return nxt
 
-    def values(self) -> np.ndarray:
-        """V(s) = max_a Q(s, a) for every location and trained goal, (N, G)."""
-        return self.environment.values(self.q, self.q_stay)
-
 
 # ----------------------------------------------------------------------------------------------
 

@@ -113,10 +113,7 @@ def plan_routes(model: Model, pairs: list[tuple[int, int]]) -> list[Route | Rout
         if arrived_at[i] < 0:
             results[i] = _checked_single(model, int(starts[i]), int(goals[i]))
             continue
-        stops = walked[: arrived_at[i] + 1, i].tolist()
-        if len(set(stops)) != len(stops):  # cannot arrive through a loop, but keep the promise
-            results[i] = _checked_single(model, int(starts[i]), int(goals[i]))
-            continue
+        stops = walked[: arrived_at[i] + 1, i].tolist()  # the policy is deterministic: no repeats
         results[i] = Route(int(starts[i]), int(goals[i]), (), tuple(stops), _distance_fast(model, stops))
     return results  # type: ignore[return-value]
 
