@@ -9,9 +9,10 @@ from enum import IntEnum
 
 class ExitCode(IntEnum):
     OK = 0
-    FAILED = 1        # the work itself failed: no route, a check below its bar
+    FAILED = 1        # the work itself failed: no route, a check below its bar, disk full
     BAD_INPUT = 2     # a broken layout, an unknown name, a bad option, a corrupt model
-    INTERRUPTED = 130
+    INTERRUPTED = 130  # Ctrl-C (SIGINT)
+    TERMINATED = 143   # SIGTERM
 
 
 class QrouteError(Exception):
@@ -31,11 +32,11 @@ class UnknownLocationError(QrouteError):
 
 
 class ModelError(QrouteError):
-    """A model file that is missing, corrupt, truncated or not qroute's."""
+    """A model file that is missing, corrupt, truncated or not qroute's, or a model path that must not be written."""
 
 
 class InputError(QrouteError):
-    """Malformed input data: a pairs file, a trip log."""
+    """Malformed input data: a pairs file, a trip log, a scenario file."""
 
 
 class RouteError(QrouteError):
@@ -44,13 +45,50 @@ class RouteError(QrouteError):
     exit_code = ExitCode.FAILED
 
 
+class StorageError(QrouteError):
+    """Writing failed for a reason that is not the input's fault: disk full, an I/O error."""
+
+    exit_code = ExitCode.FAILED
+
+
 class Interrupted(QrouteError):
-    """The user stopped the work (Ctrl-C)."""
+    """The user stopped the work (Ctrl-C, or SIGTERM with ``exit_code`` TERMINATED)."""
 
     exit_code = ExitCode.INTERRUPTED
 
+    def __init__(self, message: str, exit_code: int = ExitCode.INTERRUPTED):
+        super().__init__(message)
+        self.exit_code = ExitCode(exit_code)
+
 
 class ResourceError(QrouteError):
-    """The work would need more memory than the machine has."""
+    """The work would need more memory (or time) than the machine has."""
 
     exit_code = ExitCode.FAILED
+
+
+_SHOWN_LIMIT = 60
+
+
+def shown(value: object, limit: int = _SHOWN_LIMIT) -> str:
+    """A user's value as it may appear in a one-line message: quoted, control characters, NUL,
+    BOM and line separators escaped, and cut to ``limit`` characters with the full length said."""
+    text = str(value)
+    cut = len(text) > limit
+    if cut:
+        text = text[:limit]
+    out = []
+    for ch in text:
+        code = ord(ch)
+        if ch == "'":
+            out.append("\\'")
+        elif ch == "\\":
+            out.append("\\\\")
+        elif code < 0x20 or code == 0x7F or 0x80 <= code < 0xA0 or ch in "\u2028\u2029\ufeff\u200b" or 0xD800 <= code < 0xE000:
+            out.append(repr(ch)[1:-1] if ch not in "\ufeff\u200b" else f"\\u{code:04x}")
+        else:
+            out.append(ch)
+    result = "'" + "".join(out) + "'"
+    if cut:
+        result += f" (cut; {len(str(value)):,} characters)"
+    return result
