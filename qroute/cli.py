@@ -21,11 +21,12 @@ from rich.console import Console
 from typer.core import TyperGroup
 
 from qroute import __version__, formats, render
-from qroute.errors import ExitCode, InputError, Interrupted, OptionError, QrouteError, RouteError
+from qroute.errors import ExitCode, InputError, OptionError, QrouteError, RouteError
 from qroute.layout import Layout, load_layout
-from qroute.model import Model, check_writable, default_model_path, load_model, save_model
+from qroute.model import Model, default_model_path, load_model, open_model, save_model
 from qroute.exact import shortest_distances
 from qroute.routes import Route, plan_route, plan_routes
+from qroute.store import interruption_error, interrupts_raised, model_target
 
 
 class QrouteGroup(TyperGroup):
@@ -173,7 +174,7 @@ def train(
     epsilon: Optional[float] = typer.Option(None, help="Exploration probability, in [0, 1]. [default: 1 for q-learning, 0.1 for sarsa]", show_default=False),
     seed: int = typer.Option(0, help="Seed of the random generator; the same seed gives the same model."),
     goal: Optional[list[str]] = typer.Option(None, "--goal", help="Train for this goal (repeatable). [default: every location]", show_default=False),
-    model: Optional[Path] = ModelOption,
+    model: Optional[str] = ModelOption,  # a str keeps a trailing '/', which is refused
     rewards: Optional[str] = typer.Option(None, help="Reward scheme: auto, destination-bonus or living-penalty. [default: the layout's, else auto]", show_default=False),
     method: str = typer.Option("q-learning", help="q-learning, sarsa or value-iteration."),
     explore: str = typer.Option("epsilon", help="Exploration rule: epsilon (epsilon-greedy) or softmax (Boltzmann)."),
@@ -197,7 +198,8 @@ def train(
         method=method, alpha=alpha, gamma=gamma, episodes=episodes, epsilon=epsilon, explore=explore,
         temperature=temperature, decay=decay, seed=seed, rewards=rewards, slip=slip, goals=tuple(goal) if goal else None,
     )
-    path = check_writable(_model_path(model))
+    target = model_target(model)  # refuses devices, folders, non-models, read-only files, missing folders
+    path = target.path
     plan = plan_training(layout, options, memory_limit=_available_memory())
     streams.note(
         f"training '{layout.name}': {layout.size:,} locations, {len(plan.goals):,} goals, {plan.options.method}, "
@@ -207,12 +209,13 @@ def train(
     )
     started = time.perf_counter()
     try:
-        with _progress_bar(streams, plan.budget if plan.options.method != "value-iteration" else None) as update:
-            trained = run_training(plan, progress=update)
-        quality = check_model(trained, hops=plan.hops)
-        save_model(trained, path)
-    except KeyboardInterrupt:
-        raise Interrupted(f"interrupted; the model at {path} was left as it was") from None
+        with interrupts_raised():  # SIGTERM cleans up like Ctrl-C
+            with _progress_bar(streams, plan.budget if plan.options.method != "value-iteration" else None) as update:
+                trained = run_training(plan, progress=update)
+            quality = check_model(trained, hops=plan.hops)
+            save_model(trained, target)
+    except KeyboardInterrupt as stop:
+        raise interruption_error(stop, target) from None  # says whether the model was replaced
     elapsed = time.perf_counter() - started
     _training_summary(streams, trained, quality, elapsed, path)
 
@@ -304,11 +307,11 @@ def route(
     if pairs is not None:
         if start is not None or goal is not None:
             raise OptionError("give either START [GOAL] or --pairs FILE, not both")
-        _route_batch(streams, load_model(_model_path(model)), pairs, fmt, tuple(via or ()))
+        _route_batch(streams, open_model(_model_path(model)), pairs, fmt, tuple(via or ()))
         return
     if start is None:
         raise OptionError("missing START: say where the robot starts (or give --pairs FILE)")
-    trained = load_model(_model_path(model))
+    trained = open_model(_model_path(model))  # reads only the goals the route goes to
     layout = trained.layout
     origin = layout.index(start)
     target = _goal_or_default(layout, goal)
@@ -433,16 +436,18 @@ def show_qtable(
 ) -> None:
     """Print the learned Q-values."""
     streams = Streams.current()
-    trained = load_model(_model_path(model))
+    trained = open_model(_model_path(model))  # reads the goals shown, one at a time
     layout = trained.layout
     fmt = _table_format(streams, fmt)
     if fmt is TableFormat.table:
         streams.console().print(render.qtable(trained, _shown_goal(trained, goal)))
         return
     goals = [trained.column(layout.index(goal))] if goal is not None else range(len(trained.goals))
+    if goal is None:
+        trained.verify()  # every goal is shown: refuse a damaged one before printing any
     writer = formats.TableWriter(streams.out, fmt.value, ("goal", "from", "to", "q"))
     for column in goals:
-        writer.rows(_long_rows(layout, int(trained.goals[column]), trained.q[:, column],
+        writer.rows(_long_rows(layout, int(trained.goals[column]), trained.q_column(column),
                                None if trained.rewards.terminal else float(trained.q_stay[column])))
 
 
@@ -481,7 +486,7 @@ def show_rewards(
     else:
         if rewards is not None:
             raise OptionError("--rewards goes with --layout; a model keeps the scheme it was trained with")
-        trained = load_model(_model_path(model))
+        trained = open_model(_model_path(model))  # no Q-values needed
         layout, env = trained.layout, trained.environment
         goals = [layout.index(goal)] if goal is not None else trained.goals.tolist()
         if goal is not None:
@@ -506,11 +511,11 @@ def show_policy(
 ) -> None:
     """Show the best move from every location toward a goal."""
     streams = Streams.current()
-    trained = load_model(_model_path(model))
+    trained = open_model(_model_path(model))
     layout = trained.layout
     target = _shown_goal(trained, goal)
     column = trained.column(target)
-    next_hops = trained.next_hops[:, column]
+    next_hops = trained.next_hops_for(column)  # reads this goal only
     if fmt is None:
         fmt = PolicyFormat.map if streams.out_is_terminal and layout.grid is not None else PolicyFormat.csv
     # A location that cannot reach the goal at all has no next step worth showing.
@@ -602,7 +607,7 @@ def simulate(
         raise OptionError(f"--seed must be 0 or more, got {seed}")
     if max_steps is not None and max_steps < 1:
         raise OptionError(f"--max-steps must be at least 1, got {max_steps}")
-    trained = load_model(_model_path(model))
+    trained = open_model(_model_path(model))  # reads the one goal simulated
     layout = trained.layout
     origin, target = layout.index(start), layout.index(goal)
     cap = max_steps or max(1000, 20 * layout.size)

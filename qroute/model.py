@@ -1,53 +1,54 @@
-"""The trained model and its file.
+"""The trained model, and its file.
 
-A model holds the Q-values (one per allowed move per trained goal, moves x goals), the layout's
-spec (so ``route`` needs no layout file) and its content hash, the reward scheme, the options and
-seed, and the qroute version. The file is a numpy ``.npz`` archive read with
-``allow_pickle=False``: plain arrays plus one JSON document. It is written to a temporary file
-beside the target and renamed over it, so a failed or interrupted run never leaves half a model.
+A model holds the Q-values (one per allowed move per trained goal), the layout (rebuilt from the
+spec the file stores, so ``route`` needs no layout file), the reward scheme, the slip, the options
+and seed, what the training did, and the qroute version that wrote it.
+
+The Q-values are in memory after a training (``q``, moves x goals), or read from a model file one
+goal at a time as they are asked for (``open_model``): ``q_column``, ``best_moves_for`` and
+``next_hops_for`` read and check only that goal's row, so a route on a model of thousands of goals
+reads one of them. ``q``, ``best_moves`` and ``next_hops`` give every goal at once, reading them
+all. The file format is ``qroute.store``'s.
 """
 
 from __future__ import annotations
 
-import json
 import os
-import tempfile
-import zipfile
-from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 
 from qroute import __version__
-from qroute.environment import Q_DTYPE, Environment, Rewards
-from qroute.errors import LayoutError, ModelError, RouteError
-from qroute.layout import Layout, build_layout, spec_hash
+from qroute.environment import Environment, Rewards
+from qroute.errors import RouteError
+from qroute.layout import Layout
+from qroute.store import ModelFile, ModelTarget, ModelWriter, default_model_path, model_metadata  # noqa: F401 (default_model_path: re-exported)
+from qroute.store.meta import ROW_DTYPE
 
-FORMAT = "qroute-model"
-FORMAT_VERSION = 1
-MODEL_ENV = "QROUTE_MODEL"
-
-
-def default_model_path() -> Path:
-    """``$QROUTE_MODEL``, else ``$XDG_DATA_HOME/qroute/model.npz`` (``~/.local/share`` by default)."""
-    if os.environ.get(MODEL_ENV):
-        return Path(os.environ[MODEL_ENV])
-    data_home = os.environ.get("XDG_DATA_HOME") or str(Path.home() / ".local" / "share")
-    return Path(data_home) / "qroute" / "model.npz"
+_CACHED_ROWS = 8          # rows of a file-backed model kept after reading (a route with stops reads a few)
+_WRITE_CHUNK = 16 << 20   # bytes of rows handed to the writer at a time
 
 
-@dataclass(eq=False)
 class Model:
-    layout: Layout
-    goals: np.ndarray      # (G,) location ids, one Q column each
-    q: np.ndarray          # (M, G) float32: Q(s, move) for each goal
-    q_stay: np.ndarray     # (G,) float32: Q(goal, stay); 0 under living-penalty rewards
-    rewards: Rewards
-    slip: float
-    options: dict          # what the user asked for: method, alpha, episodes, epsilon, seed, ...
-    training: dict = field(default_factory=dict)  # what happened: episodes run, seconds, history
-    version: str = __version__
+    def __init__(self, layout: Layout, goals: np.ndarray, q: np.ndarray | None, q_stay: np.ndarray, rewards: Rewards,
+                 slip: float, options: dict, training: dict | None = None, version: str = __version__, source: ModelFile | None = None):
+        """``q``: (M, G) float32 Q(s, move) for each goal, or None with ``source``, the open file
+        whose rows are read as asked. ``q_stay``: (G,) Q(goal, stay), 0 under living-penalty rewards."""
+        if q is None and source is None:
+            raise ValueError("a model needs its Q-values or the file to read them from")
+        self.layout = layout
+        self.goals = np.asarray(goals, dtype=np.int64)
+        self.q_stay = q_stay
+        self.rewards = rewards
+        self.slip = slip
+        self.options = options        # what the user asked for: method, alpha, episodes, epsilon, seed, ...
+        self.training = training if training is not None else {}  # what happened: episodes run, seconds, history
+        self.version = version
+        self.source = source
+        self._q = q
+        self._rows: dict[int, np.ndarray] = {}
+        self._best: dict[int, np.ndarray] = {}
 
     @cached_property
     def environment(self) -> Environment:
@@ -68,6 +69,58 @@ class Model:
             )
         return self._columns[goal]
 
+    # One goal at a time
+
+    def q_column(self, column: int) -> np.ndarray:
+        """Q(s, move) of every move for the goal in ``column``, (M,) float32."""
+        if self._q is not None:
+            return self._q[:, column]
+        row = self._rows.get(column)
+        if row is None:
+            row = self.source.read_rows([column])[0]
+            if len(self._rows) >= _CACHED_ROWS:
+                self._rows.pop(next(iter(self._rows)))
+            self._rows[column] = row
+        return row
+
+    def q_columns(self, columns) -> np.ndarray:
+        """The Q-values of these goal columns, (M, k), as ``q[:, columns]`` (reading only those)."""
+        columns = np.asarray(columns, dtype=np.int64).reshape(-1)
+        if self._q is not None:
+            return self._q[:, columns]
+        return self.source.read_rows(columns).T
+
+    def best_moves_for(self, column: int) -> np.ndarray:
+        """The greedy move from every location toward the goal in ``column``, (N,); -1 at the goal
+        (where the route ends) and where there is no move."""
+        if "best_moves" in self.__dict__:
+            return self.best_moves[:, column]
+        best = self._best.get(column)
+        if best is None:
+            best = self.layout.move_table.best_moves(self.q_column(column))
+            best[self.goals[column]] = -1
+            if len(self._best) >= _CACHED_ROWS:
+                self._best.pop(next(iter(self._best)))
+            self._best[column] = best
+        return best
+
+    def next_hops_for(self, column: int) -> np.ndarray:
+        """Where the greedy policy goes next from every location, (N,); the goal maps to itself, -1 where stuck."""
+        targets = np.append(self.layout.targets, -1)  # best == -1 (no move) reads the -1 at the end
+        nxt = targets[self.best_moves_for(column)]
+        nxt[self.goals[column]] = self.goals[column]
+        return nxt
+
+    # Every goal at once
+
+    @property
+    def q(self) -> np.ndarray:
+        """Q(s, move) for every goal, (M, G) float32 (a file-backed model reads and checks every row)."""
+        if self._q is None:
+            self._q = self.source.read_all().T
+            self._rows.clear()
+        return self._q
+
     @cached_property
     def best_moves(self) -> np.ndarray:
         """The greedy move from every location for every goal, (N, G); -1 where none."""
@@ -79,138 +132,59 @@ class Model:
     def next_hops(self) -> np.ndarray:
         """Where the greedy policy goes next, (N, G); the goal maps to itself, -1 where stuck."""
         best = self.best_moves
-        targets = np.append(self.layout.targets, -1)  # best == -1 (no move) reads the -1 at the end
+        targets = np.append(self.layout.targets, -1)
         nxt = targets[best]
         nxt[self.goals, np.arange(len(self.goals))] = self.goals
         return nxt
+
+    def verify(self) -> None:
+        """Check every goal's row now, keeping none (a file-backed model), so that a command that
+        goes through all goals fails before it prints anything rather than halfway."""
+        if self._q is None:
+            self.source.verify()
+
+    def close(self) -> None:
+        """Close the file a file-backed model reads from (what was read stays usable)."""
+        if self.source is not None:
+            self.source.close()
+
+    def __enter__(self) -> "Model":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 # ----------------------------------------------------------------------------------------------
 
 
-def save_model(model: Model, path: str | Path) -> Path:
-    """Write ``model`` to ``path`` atomically (temporary file, fsync, rename)."""
-    path = Path(path)
-    if path.is_dir():
-        raise ModelError(f"{path}: is a directory; give a file path for the model")
-    meta = {
-        "format": FORMAT,
-        "format_version": FORMAT_VERSION,
-        "qroute_version": model.version,
-        "layout": model.layout.spec,
-        "layout_hash": model.layout.content_hash,
-        "layout_source": model.layout.source,
-        "rewards": model.rewards.as_dict(),
-        "slip": model.slip,
-        "options": model.options,
-        "training": model.training,
-    }
-    arrays = {
-        "q": np.ascontiguousarray(model.q, dtype=Q_DTYPE),
-        "q_stay": np.ascontiguousarray(model.q_stay, dtype=Q_DTYPE),
-        "goals": model.goals.astype(np.int64),
-        "indptr": model.layout.indptr.astype(np.int64),
-        "targets": model.layout.targets.astype(np.int32),
-        "metadata": np.frombuffer(json.dumps(meta, ensure_ascii=False).encode("utf-8"), dtype=np.uint8),
-    }
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    except OSError as exc:
-        raise ModelError(f"{path}: cannot write the model there: {exc.strerror}") from None
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, _file_mode(path))
-        os.replace(tmp, path)
-    except BaseException as exc:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        if isinstance(exc, OSError):
-            raise ModelError(f"{path}: cannot write the model: {exc.strerror}") from None
-        raise
-    return path
+def open_model(path: str | os.PathLike) -> Model:
+    """The model at ``path``, checked, its Q-values read one goal at a time as they are asked for.
+    A missing, corrupt, truncated, altered or foreign file is refused with one line (ModelError)."""
+    source = ModelFile(path)
+    return Model(source.layout, source.goals, None, source.q_stay, source.rewards, source.slip, source.options,
+                 source.training, source.version, source=source)
 
 
-def _file_mode(path: Path) -> int:
-    """The mode a rewritten model keeps: the old file's, else what the umask allows (not mkstemp's 0600)."""
-    try:
-        return path.stat().st_mode & 0o777
-    except OSError:
-        umask = os.umask(0)
-        os.umask(umask)
-        return 0o666 & ~umask
+def load_model(path: str | os.PathLike) -> Model:
+    """The model at ``path`` with every goal read and checked now (for ``check``, which needs them all)."""
+    model = open_model(path)
+    model.q  # noqa: B018 (reads every row)
+    model.close()
+    return model
 
 
-def check_writable(path: str | Path) -> Path:
-    """Refuse, before any work is done, a model path that cannot be written."""
-    path = Path(path)
-    if path.is_dir():
-        raise ModelError(f"{path}: is a directory; give a file path for the model")
-    parent = path.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if not os.access(parent, os.W_OK):
-        raise ModelError(f"{path}: cannot write the model there: permission denied")
-    return path
+def save_model(model: Model, path: str | os.PathLike | ModelTarget) -> Path:
+    """Write ``model`` to ``path`` atomically, a few goals at a time (``qroute.store.ModelWriter``).
 
-
-def load_model(path: str | Path) -> Model:
-    """Read and check a model file; refuse a missing, corrupt, truncated or foreign one."""
-    path = Path(path)
-    if not path.exists():
-        raise ModelError(f"{path}: no model there; train one first with 'qroute train LAYOUT'")
-    if path.is_dir():
-        raise ModelError(f"{path}: is a directory, not a model file")
-    try:
-        with np.load(path, allow_pickle=False) as archive:
-            arrays = {name: archive[name] for name in archive.files}
-    except (zipfile.BadZipFile, ValueError, EOFError, KeyError):
-        raise ModelError(f"{path}: not a qroute model file, or a damaged one") from None
-    except OSError as exc:
-        raise ModelError(f"{path}: cannot read the model: {exc.strerror or _short(exc)}") from None
-    required = {"q", "q_stay", "goals", "indptr", "targets", "metadata"}
-    if not required <= set(arrays):
-        raise ModelError(f"{path}: not a qroute model file (it lacks {', '.join(sorted(required - set(arrays)))})")
-    try:
-        meta = json.loads(arrays["metadata"].tobytes().decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError):
-        raise ModelError(f"{path}: the model's metadata is damaged") from None
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        raise ModelError(f"{path}: not a qroute model file")
-    if meta.get("format_version") != FORMAT_VERSION:
-        raise ModelError(f"{path}: model format version {meta.get('format_version')} is not supported by qroute {__version__} (it reads version {FORMAT_VERSION}); train the model again")
-    try:
-        if spec_hash(meta["layout"]) != meta["layout_hash"]:
-            raise ModelError(f"{path}: the layout stored in the model does not match its hash; the file was altered or damaged")
-        layout = build_layout(meta["layout"], source=meta.get("layout_source", str(path)))
-        rewards = Rewards(**meta["rewards"])
-        slip = float(meta["slip"])
-    except (KeyError, TypeError, ValueError, LayoutError) as exc:
-        raise ModelError(f"{path}: the model's metadata is damaged ({_short(exc)})") from None
-    q, q_stay, goals = arrays["q"], arrays["q_stay"], arrays["goals"]
-    consistent = (
-        np.array_equal(arrays["indptr"], layout.indptr)
-        and np.array_equal(arrays["targets"], layout.targets)
-        and q.dtype == Q_DTYPE and q_stay.dtype == Q_DTYPE
-        and goals.ndim == 1 and q.shape == (layout.move_count, len(goals)) and q_stay.shape == (len(goals),)
-        and (len(goals) == 0 or (goals.min() >= 0 and goals.max() < layout.size))
-        and len(np.unique(goals)) == len(goals)
-    )
-    if not consistent:
-        raise ModelError(f"{path}: the model's Q-values do not fit its layout; the file was altered or damaged")
-    if not (np.isfinite(q).all() and np.isfinite(q_stay).all()):
-        raise ModelError(f"{path}: the model holds Q-values that are not finite numbers; train it again")
-    return Model(
-        layout=layout, goals=goals.astype(np.int64), q=q, q_stay=q_stay, rewards=rewards, slip=slip,
-        options=meta.get("options", {}), training=meta.get("training", {}), version=meta.get("qroute_version", "?"),
-    )
-
-
-def _short(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()
-    return text[0] if text else type(exc).__name__
+    ``path`` may be a ``ModelTarget`` from ``qroute.store.model_target``, which says whether the
+    model was saved if the write is interrupted, and whether folders may be created."""
+    meta = model_metadata(model.layout, model.rewards, model.slip, model.options, model.training)
+    goals = len(model.goals)
+    step = max(1, _WRITE_CHUNK // max(1, model.layout.move_count * ROW_DTYPE.itemsize))
+    with ModelWriter(path, meta, model.goals, model.layout.move_count, layout=model.layout) as writer:
+        for first in range(0, goals, step):
+            stop = min(first + step, goals)
+            rows = model.q[:, first:stop].T if model.source is None else model.q_columns(np.arange(first, stop)).T
+            writer.write(rows, model.q_stay[first:stop])
+    return writer.target.path

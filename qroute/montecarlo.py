@@ -49,7 +49,7 @@ def simulate(model: Model, start: int, goal: int, trips: int, rng: np.random.Gen
     layout = model.layout
     env = model.environment
     column = model.column(goal)
-    best = model.best_moves[:, column]
+    best = model.best_moves_for(column)
     here = np.full(trips, start, dtype=np.int64)
     going = np.full(trips, start != goal)
     steps = np.zeros(trips, dtype=np.int64)

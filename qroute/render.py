@@ -67,9 +67,9 @@ def move_table(layout: Layout, per_move: np.ndarray, stay: float | None, goal: i
 def qtable(model: Model, goal: int) -> Table:
     column = model.column(goal)
     stay = None if model.rewards.terminal else float(model.q_stay[column])
-    best = model.best_moves[:, column].copy()
+    best = model.best_moves_for(column).copy()
     title = f"Q-values for goal {model.layout.names[goal]} ({model.rewards.scheme} rewards, gamma {model.rewards.gamma:g})"
-    return move_table(model.layout, model.q[:, column], stay, goal, title, best)
+    return move_table(model.layout, model.q_column(column), stay, goal, title, best)
 
 
 def rewards_table(layout: Layout, per_move: np.ndarray, stay: float | None, goal: int, scheme: str) -> Table:

@@ -41,7 +41,7 @@ def plan_route(model: Model, start: int, goal: int, via: tuple[int, ...] = ()) -
 
 def _leg(model: Model, start: int, goal: int) -> list[int]:
     column = model.column(goal)
-    next_hops = model.next_hops[:, column]
+    next_hops = model.next_hops_for(column)
     path = [start]
     seen = {start}
     here = start
@@ -77,35 +77,45 @@ def _distance(model: Model, stops: list[int]) -> float:
 
 
 def plan_routes(model: Model, pairs: list[tuple[int, int]]) -> list[Route | RouteError]:
-    """Many routes at once: all walkers step together as numpy arrays. Each entry is the route,
-    or the error that the single-route path would raise for that pair."""
+    """Many routes at once: all walkers step together as numpy arrays, each step taking the best of
+    its location's moves for its goal (the first on a tie, as ``best_moves``). Only the goals the
+    pairs name are read. Each entry is the route, or the error the single-route path would raise."""
     if not pairs:
         return []
+    layout = model.layout
     starts = np.array([p[0] for p in pairs], dtype=np.int64)
     goals = np.array([p[1] for p in pairs], dtype=np.int64)
     columns = np.empty(len(pairs), dtype=np.int64)
     results: list[Route | RouteError | None] = [None] * len(pairs)
-    for i, g in enumerate(goals):
+    for i, g in enumerate(goals.tolist()):
         try:
-            columns[i] = model.column(int(g))
+            columns[i] = model.column(g)
         except RouteError as exc:
             results[i] = exc
             columns[i] = -1
-    active = columns >= 0
-    next_hops = model.next_hops
-    size = model.layout.size
-    steps = [starts.copy()]
+    needed, slot = np.unique(columns[columns >= 0], return_inverse=True)
+    q = model.q_columns(needed)  # (M, k): only the goals asked for
+    slots = np.full(len(pairs), -1, dtype=np.int64)
+    slots[columns >= 0] = slot.reshape(-1)
+    indptr, targets = layout.indptr, layout.targets
     here = starts.copy()
+    distance = np.zeros(len(pairs))
+    steps = [here.copy()]
     arrived_at = np.where(here == goals, 0, -1)
-    for step in range(1, size):
-        moving = active & (arrived_at < 0)
-        if not moving.any():
+    going = np.flatnonzero((slots >= 0) & (arrived_at < 0))
+    for step in range(1, layout.size):
+        if not len(going):
             break
-        nxt = here.copy()
-        nxt[moving] = next_hops[here[moving], columns[moving]]
-        here = nxt
-        steps.append(here.copy())
-        arrived_at[moving & (here == goals)] = step
+        move = _best_moves_at(indptr, q, here[going], slots[going])
+        stuck = move < 0
+        going, move = going[~stuck], move[~stuck]
+        here = here.copy()
+        here[going] = targets[move]
+        distance[going] += layout.distances[move]
+        steps.append(here)
+        arrived = here[going] == goals[going]
+        arrived_at[going[arrived]] = step
+        going = going[~arrived]
     walked = np.stack(steps)
     for i in range(len(pairs)):
         if results[i] is not None:
@@ -114,8 +124,31 @@ def plan_routes(model: Model, pairs: list[tuple[int, int]]) -> list[Route | Rout
             results[i] = _checked_single(model, int(starts[i]), int(goals[i]))
             continue
         stops = walked[: arrived_at[i] + 1, i].tolist()  # the policy is deterministic: no repeats
-        results[i] = Route(int(starts[i]), int(goals[i]), (), tuple(stops), _distance_fast(model, stops))
+        hops = len(stops) - 1
+        results[i] = Route(int(starts[i]), int(goals[i]), (), tuple(stops), float(distance[i]) if layout.weighted else float(hops))
     return results  # type: ignore[return-value]
+
+
+def _best_moves_at(indptr: np.ndarray, q: np.ndarray, locations: np.ndarray, slots: np.ndarray) -> np.ndarray:
+    """The best move out of each of ``locations`` for the goal in that walker's column of ``q``
+    (M, k); the first on a tie; -1 where the location has no move."""
+    first = indptr[locations]
+    degree = indptr[locations + 1] - first
+    best = np.full(len(locations), -1, dtype=np.int64)
+    has = np.flatnonzero(degree > 0)
+    if not len(has):
+        return best
+    # every move of every walker's location, flat, walker after walker
+    counts = degree[has]
+    owner = np.repeat(np.arange(len(has)), counts)
+    offsets = np.arange(len(owner)) - np.repeat(np.cumsum(counts) - counts, counts)
+    moves = first[has][owner] + offsets
+    values = q[moves, slots[has][owner]]
+    bounds = np.cumsum(counts) - counts
+    top = np.maximum.reduceat(values, bounds)
+    position = np.where(values == top[owner], np.arange(len(owner)), len(owner))
+    best[has] = moves[np.minimum.reduceat(position, bounds)]
+    return best
 
 
 def _checked_single(model: Model, start: int, goal: int) -> Route | RouteError:
@@ -123,9 +156,3 @@ def _checked_single(model: Model, start: int, goal: int) -> Route | RouteError:
         return plan_route(model, start, goal)
     except RouteError as exc:
         return exc
-
-
-def _distance_fast(model: Model, stops: list[int]) -> float:
-    if not model.layout.weighted:
-        return float(len(stops) - 1)
-    return _distance(model, stops)

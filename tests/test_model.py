@@ -1,22 +1,29 @@
-"""The model file: exact round trip, refusal of damaged or foreign files, atomic writes."""
+"""The model file: exact round trip, refusal of damaged or foreign files, atomic writes.
+
+Deeper checks of the format (per-goal reads, crafted files, byte flips) are in test_store.py, the
+rules for model paths, temporary files, signals and concurrent trains in test_model_path.py.
+"""
 
 from __future__ import annotations
 
 import json
 import os
+import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import qroute.model
-from qroute.errors import ModelError
-from qroute.layout import load_layout, spec_hash
+from qroute.errors import ModelError, StorageError
+from qroute.layout import load_layout, parse_layout_yaml, spec_hash
 from qroute.learning import TrainingOptions, plan_training, train
-from qroute.model import load_model, save_model
+from qroute.model import load_model, open_model, save_model
 from qroute.routes import plan_route
+from qroute.store import check_target
 
 from conftest import GUITAR
+from crafting import encoded, members, rewrite
 
 
 @pytest.fixture(scope="module")
@@ -27,30 +34,14 @@ def guitar_model():
 @pytest.fixture
 def saved(tmp_path, guitar_model) -> Path:
     path = tmp_path / "models" / "guitar.npz"
+    path.parent.mkdir()
     save_model(guitar_model, path)
     return path
-
-
-def rewrite(source: Path, target: Path, **changes) -> Path:
-    """Copy a model file with some of its arrays replaced (or, with value None, removed)."""
-    with np.load(source, allow_pickle=False) as archive:
-        arrays = {name: archive[name] for name in archive.files}
-    for name, value in changes.items():
-        if value is None:
-            arrays.pop(name)
-        else:
-            arrays[name] = value
-    np.savez(target, **arrays)
-    return target
 
 
 def metadata(path: Path) -> dict:
     with np.load(path, allow_pickle=False) as archive:
         return json.loads(archive["metadata"].tobytes().decode("utf-8"))
-
-
-def encoded(meta: dict) -> np.ndarray:
-    return np.frombuffer(json.dumps(meta).encode("utf-8"), dtype=np.uint8)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -81,13 +72,37 @@ def test_round_trip_gives_the_same_routes(saved, guitar_model):
             assert plan_route(loaded, start, goal).stops == plan_route(guitar_model, start, goal).stops
 
 
-def test_model_file_is_plain_arrays_without_pickles(saved):
+def test_model_file_is_plain_arrays_without_pickles(saved, guitar_model):
     with np.load(saved, allow_pickle=False) as archive:
-        assert set(archive.files) >= {"q", "q_stay", "goals", "indptr", "targets", "metadata"}
+        assert set(archive.files) == {"q", "q_stay", "goals", "digests", "metadata"}
         assert all(archive[name].dtype != object for name in archive.files)
+        assert archive["q"].shape == (9, guitar_model.layout.move_count)  # goal-major: one row per goal
+        assert archive["q"].tobytes() == np.ascontiguousarray(guitar_model.q.T).tobytes()
+    with zipfile.ZipFile(saved) as archive:
+        assert {info.compress_type for info in archive.infolist()} == {zipfile.ZIP_STORED}
+        assert archive.testzip() is None  # every CRC right
     meta = metadata(saved)
     assert meta["format"] == "qroute-model"
+    assert meta["format_version"] == 2
+    assert meta["qroute_version"] == "0.2.0"
     assert meta["layout_hash"] == spec_hash(meta["layout"])
+    assert (meta["goal_count"], meta["move_count"], meta["location_count"]) == (9, 16, 9)
+
+
+def test_move_order_survives_the_file_when_the_layout_lists_neighbours_unsorted(tmp_path):
+    # The Q rows follow the layout's CSR move order, which follows the order the spec lists things:
+    # a file that sorted the spec's keys would pair the values with the wrong moves.
+    layout = parse_layout_yaml("""
+        locations: [S, H, G, A, B]
+        adjacency: {S: [H, A], H: [G], A: [B], B: [G]}
+        priorities: {G: 10}
+    """.replace("        ", ""))
+    model = train(plan_training(layout, TrainingOptions(method="value-iteration")))
+    path = tmp_path / "unsorted.npz"
+    save_model(model, path)
+    loaded = open_model(path)
+    assert loaded.layout.targets.tolist() == layout.targets.tolist()
+    assert [loaded.layout.names[s] for s in plan_route(loaded, 0, layout.index("G")).stops] == ["S", "H", "G"]
 
 
 def test_saving_twice_gives_identical_q(tmp_path, guitar_model):
@@ -160,7 +175,7 @@ def test_zip_that_is_not_a_qroute_model_is_refused(tmp_path):
     np.savez(path, weights=np.arange(6).reshape(2, 3), bias=np.zeros(3))
     with pytest.raises(ModelError) as err:
         load_model(path)
-    assert str(err.value) == f"{path}: not a qroute model file (it lacks goals, indptr, metadata, q, q_stay, targets)"
+    assert str(err.value) == f"{path}: not a qroute model file (it lacks digests, goals, metadata, q, q_stay)"
 
 
 def test_npz_with_qroute_arrays_but_foreign_metadata_is_refused(saved, tmp_path):
@@ -174,7 +189,7 @@ def test_damaged_metadata_is_refused(saved, tmp_path):
     path = rewrite(saved, tmp_path / "meta.npz", metadata=np.frombuffer(b"\xff\xfe{not json", dtype=np.uint8))
     with pytest.raises(ModelError) as err:
         load_model(path)
-    assert str(err.value) == f"{path}: the model's metadata is damaged"
+    assert str(err.value) == f"{path}: the model's metadata is damaged (not JSON)"
 
 
 def test_edited_layout_json_is_refused_by_its_hash(saved, tmp_path):
@@ -186,30 +201,47 @@ def test_edited_layout_json_is_refused_by_its_hash(saved, tmp_path):
     assert str(err.value) == f"{path}: the layout stored in the model does not match its hash; the file was altered or damaged"
 
 
-def test_edited_layout_with_matching_hash_is_refused_as_not_fitting(saved, tmp_path):
+def test_edited_layout_with_matching_layout_hash_is_refused_by_the_content_hash(saved, tmp_path):
     meta = metadata(saved)
     meta["layout"]["adjacency"]["L1"] = {"L2": None, "L4": None}
     meta["layout_hash"] = spec_hash(meta["layout"])
     path = rewrite(saved, tmp_path / "rehashed.npz", metadata=encoded(meta))
     with pytest.raises(ModelError) as err:
         load_model(path)
+    assert str(err.value) == f"{path}: the model's contents do not match its content hash; the file was altered or damaged"
+
+
+def test_edited_layout_with_every_hash_redone_is_refused_as_not_fitting(saved, tmp_path):
+    meta = metadata(saved)
+    meta["layout"]["adjacency"]["L1"] = {"L2": None, "L4": None}
+    meta["layout_hash"] = spec_hash(meta["layout"])
+    path = rewrite(saved, tmp_path / "resealed.npz", reseal=True, meta=meta)
+    with pytest.raises(ModelError) as err:
+        load_model(path)
     assert str(err.value) == f"{path}: the model's Q-values do not fit its layout; the file was altered or damaged"
 
 
 def test_q_of_the_wrong_shape_is_refused(saved, tmp_path):
-    with np.load(saved) as archive:
-        q = archive["q"]
+    q = members(saved)["q"]
     path = rewrite(saved, tmp_path / "shape.npz", q=q[:, :-1].copy())
     with pytest.raises(ModelError) as err:
         load_model(path)
     assert str(err.value) == f"{path}: the model's Q-values do not fit its layout; the file was altered or damaged"
 
 
+def test_changed_q_is_refused_by_its_digest(saved, tmp_path):
+    q = members(saved)["q"].copy()
+    q[3, 2] += 1.0
+    path = rewrite(saved, tmp_path / "edited.npz", q=q)
+    with pytest.raises(ModelError) as err:
+        load_model(path)
+    assert str(err.value) == f"{path}: the Q-values for goal 'L4' do not match their digest; the file was altered or damaged"
+
+
 def test_non_finite_q_is_refused(saved, tmp_path):
-    with np.load(saved) as archive:
-        q = archive["q"].copy()
+    q = members(saved)["q"].copy()
     q[3, 2] = np.nan
-    path = rewrite(saved, tmp_path / "nan.npz", q=q)
+    path = rewrite(saved, tmp_path / "nan.npz", reseal=True, q=q)
     with pytest.raises(ModelError) as err:
         load_model(path)
     assert str(err.value) == f"{path}: the model holds Q-values that are not finite numbers; train it again"
@@ -322,10 +354,10 @@ def test_write_failure_leaves_existing_model_and_no_temp_file(existing, models_d
     def disk_full(*args, **kwargs):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(qroute.model.np, "savez", disk_full)
-    with pytest.raises(ModelError) as err:
+    monkeypatch.setattr(qroute.model.os, "fsync", disk_full)
+    with pytest.raises(StorageError) as err:
         save_model(guitar_model, existing)
-    assert str(err.value) == f"{existing}: cannot write the model: No space left on device"
+    assert str(err.value) == f"{existing}: cannot write the model: No space left on device; the model there was left as it was"
     assert existing.read_bytes() == before
     assert sorted(os.listdir(models_dir)) == ["model.npz"]
 
@@ -338,9 +370,9 @@ def test_write_failure_through_the_cli(run, existing, models_dir, monkeypatch):
 
     monkeypatch.setattr(qroute.model.os, "fsync", disk_full)
     result = run(["train", GUITAR, "--model", existing, "--seed", "3"])
-    assert result.exit_code == 2
+    assert result.exit_code == 1  # the work failed; the input was fine
     assert result.stdout == ""
-    assert result.stderr.endswith(f"error: {existing}: cannot write the model: No space left on device\n")
+    assert result.stderr.endswith(f"error: {existing}: cannot write the model: No space left on device; the model there was left as it was\n")
     assert "Traceback" not in result.stderr
     assert existing.read_bytes() == before
     assert sorted(os.listdir(models_dir)) == ["model.npz"]
@@ -395,8 +427,9 @@ def test_first_write_failure_leaves_no_file_at_all(models_dir, guitar_model, mon
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(qroute.model.os, "replace", disk_full)
-    with pytest.raises(ModelError):
+    with pytest.raises(StorageError) as err:
         save_model(guitar_model, models_dir / "new.npz")
+    assert str(err.value) == f"{models_dir / 'new.npz'}: cannot write the model: No space left on device; no model was saved"
     assert os.listdir(models_dir) == []
 
 
@@ -407,9 +440,18 @@ def test_model_path_that_is_a_directory_is_refused_on_save(guitar_model, models_
     assert os.listdir(models_dir) == []
 
 
-def test_save_creates_missing_directories(guitar_model, tmp_path):
+def test_save_to_a_missing_folder_is_refused(guitar_model, tmp_path):
     path = tmp_path / "deep" / "er" / "model.npz"
-    save_model(guitar_model, path)
+    with pytest.raises(ModelError) as err:
+        save_model(guitar_model, path)
+    assert str(err.value) == (f"{path}: the folder {path.parent} does not exist; create it first "
+                              "(qroute creates folders only for its default model location)")
+    assert not (tmp_path / "deep").exists()
+
+
+def test_save_creates_missing_folders_where_allowed(guitar_model, tmp_path):
+    path = tmp_path / "deep" / "er" / "model.npz"
+    save_model(guitar_model, check_target(path, create_folders=True))
     assert os.listdir(path.parent) == ["model.npz"]
     assert load_model(path).q.tobytes() == guitar_model.q.tobytes()
 
