@@ -94,11 +94,11 @@ def plan_routes(model: Model, pairs: list[tuple[int, int]]) -> list[Route | Rout
             results[i] = exc
             columns[i] = -1
     needed, slot = np.unique(columns[columns >= 0], return_inverse=True)
-    q = model.q_columns(needed)  # (M, k): only the goals asked for
+    rows = np.ascontiguousarray(model.q_columns(needed).T).reshape(-1)  # the goals asked for only, row after row
     slots = np.full(len(pairs), -1, dtype=np.int64)
     slots[columns >= 0] = slot.reshape(-1)
     indptr, targets = layout.indptr, layout.targets
-    here = starts.copy()
+    here = starts.astype(np.int32)
     distance = np.zeros(len(pairs))
     steps = [here.copy()]
     arrived_at = np.where(here == goals, 0, -1)
@@ -106,7 +106,7 @@ def plan_routes(model: Model, pairs: list[tuple[int, int]]) -> list[Route | Rout
     for step in range(1, layout.size):
         if not len(going):
             break
-        move = _best_moves_at(indptr, q, here[going], slots[going])
+        move = _best_moves_at(indptr, rows, layout.move_count, here[going], slots[going])
         stuck = move < 0
         going, move = going[~stuck], move[~stuck]
         here = here.copy()
@@ -116,38 +116,39 @@ def plan_routes(model: Model, pairs: list[tuple[int, int]]) -> list[Route | Rout
         arrived = here[going] == goals[going]
         arrived_at[going[arrived]] = step
         going = going[~arrived]
-    walked = np.stack(steps)
-    for i in range(len(pairs)):
+    walked = np.stack(steps, axis=1)  # (pairs, steps): each walk one contiguous row
+    for i, last in enumerate(arrived_at.tolist()):
         if results[i] is not None:
             continue
-        if arrived_at[i] < 0:
+        if last < 0:
             results[i] = _checked_single(model, int(starts[i]), int(goals[i]))
             continue
-        stops = walked[: arrived_at[i] + 1, i].tolist()  # the policy is deterministic: no repeats
+        stops = walked[i, : last + 1].tolist()  # the policy is deterministic: no repeats
         hops = len(stops) - 1
         results[i] = Route(int(starts[i]), int(goals[i]), (), tuple(stops), float(distance[i]) if layout.weighted else float(hops))
     return results  # type: ignore[return-value]
 
 
-def _best_moves_at(indptr: np.ndarray, q: np.ndarray, locations: np.ndarray, slots: np.ndarray) -> np.ndarray:
-    """The best move out of each of ``locations`` for the goal in that walker's column of ``q``
-    (M, k); the first on a tie; -1 where the location has no move."""
+def _best_moves_at(indptr: np.ndarray, rows: np.ndarray, move_count: int, locations: np.ndarray, slots: np.ndarray) -> np.ndarray:
+    """The best move out of each of ``locations`` for the goal whose row is ``slots`` in ``rows``
+    (k x M, flat); the first on a tie; -1 where the location has no move. One pass per move slot,
+    each over the walkers whose location has that many moves."""
     first = indptr[locations]
     degree = indptr[locations + 1] - first
-    best = np.full(len(locations), -1, dtype=np.int64)
-    has = np.flatnonzero(degree > 0)
-    if not len(has):
+    best = np.where(degree > 0, first, -1)
+    walkers = np.flatnonzero(degree > 1)
+    if not len(walkers):
         return best
-    # every move of every walker's location, flat, walker after walker
-    counts = degree[has]
-    owner = np.repeat(np.arange(len(has)), counts)
-    offsets = np.arange(len(owner)) - np.repeat(np.cumsum(counts) - counts, counts)
-    moves = first[has][owner] + offsets
-    values = q[moves, slots[has][owner]]
-    bounds = np.cumsum(counts) - counts
-    top = np.maximum.reduceat(values, bounds)
-    position = np.where(values == top[owner], np.arange(len(owner)), len(owner))
-    best[has] = moves[np.minimum.reduceat(position, bounds)]
+    base = slots * move_count
+    best_value = np.full(len(locations), -np.inf, dtype=rows.dtype)
+    best_value[walkers] = rows[base[walkers] + first[walkers]]
+    for j in range(1, int(degree.max())):
+        walkers = walkers[degree[walkers] > j]
+        move = first[walkers] + j
+        value = rows[base[walkers] + move]
+        better = value > best_value[walkers]
+        best_value[walkers[better]] = value[better]
+        best[walkers[better]] = move[better]
     return best
 
 

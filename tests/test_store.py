@@ -544,3 +544,73 @@ def test_a_reader_keeps_reading_the_model_it_opened_when_it_is_replaced(run, tra
     """)
     assert run(["train", other]).exit_code == 0
     assert reader.layout.names[0] == "L1" and reader.read_all().shape == (9, 16)
+
+
+def test_an_unknown_compression_method_is_refused(saved, tmp_path):
+    # qroute 0.1 let numpy open such a member: NotImplementedError, a traceback
+    data = bytearray(saved.read_bytes())
+    central = data.index(b"PK\x01\x02")
+    data[central + 10 : central + 12] = (99).to_bytes(2, "little")  # q.npy's method in the central directory
+    path = tmp_path / "method-99.npz"
+    path.write_bytes(bytes(data))
+    refused(path, f"{DAMAGED} (member 'q.npy' is compressed)")
+
+
+# ----------------------------------------------------------------------------------------------
+# The streaming writer (what a sharded training streams its goals into)
+
+
+def stream(path: Path, model, pieces: list[int], layout=None):
+    from qroute.store import ModelWriter, model_metadata
+
+    meta = model_metadata(model.layout, model.rewards, model.slip, model.options, model.training)
+    rows = np.ascontiguousarray(model.q.T)
+    with ModelWriter(path, meta, model.goals, model.layout.move_count, layout=layout) as writer:
+        first = 0
+        for size in pieces:
+            writer.write(rows[first : first + size], model.q_stay[first : first + size])
+            first += size
+    return path
+
+
+def test_rows_streamed_in_uneven_pieces_make_the_same_model(tmp_path, warehouse_model):
+    whole = tmp_path / "whole.npz"
+    save_model(warehouse_model, whole)
+    goals = len(warehouse_model.goals)
+    pieces = stream(tmp_path / "pieces.npz", warehouse_model, [1, 0, 5, goals - 7, 1])  # no layout given: rebuilt from the spec
+    a, b = members(whole), members(pieces)
+    for name in ("q", "q_stay", "goals", "digests"):
+        assert a[name].tobytes() == b[name].tobytes()
+    assert open_model(pieces).q.tobytes() == warehouse_model.q.tobytes()
+
+
+def test_a_writer_that_misses_goals_saves_nothing(tmp_path, saved, guitar_model):
+    before = saved.read_bytes()
+    with pytest.raises(ValueError, match="the writer got 8 of 9 goals' rows; nothing was saved"):
+        stream(saved, guitar_model, [8])
+    assert saved.read_bytes() == before
+    assert sorted(os.listdir(tmp_path)) == ["guitar.npz", "home", "xdg-data"]
+
+
+def test_a_failure_while_streaming_leaves_the_old_model_and_no_temporary_file(tmp_path, saved, guitar_model):
+    from qroute.store import ModelWriter, model_metadata
+
+    before = saved.read_bytes()
+    meta = model_metadata(guitar_model.layout, guitar_model.rewards, guitar_model.slip, guitar_model.options, guitar_model.training)
+    with pytest.raises(RuntimeError, match="a worker died"):
+        with ModelWriter(saved, meta, guitar_model.goals, guitar_model.layout.move_count) as writer:
+            writer.write(np.ascontiguousarray(guitar_model.q.T)[:4], guitar_model.q_stay[:4])
+            raise RuntimeError("a worker died")
+    assert saved.read_bytes() == before
+    assert sorted(os.listdir(tmp_path)) == ["guitar.npz", "home", "xdg-data"]
+
+
+def test_metadata_that_would_not_load_is_refused_before_any_row_is_written(tmp_path, guitar_model):
+    from qroute.store import ModelWriter, model_metadata
+
+    meta = model_metadata(guitar_model.layout, guitar_model.rewards, float("nan"), guitar_model.options, guitar_model.training)
+    path = tmp_path / "nan.npz"
+    with pytest.raises(ModelError) as err:
+        ModelWriter(path, meta, guitar_model.goals, guitar_model.layout.move_count)
+    assert str(err.value) == f"{path}: not saved: its metadata would not load (slip is nan)"
+    assert not path.exists()

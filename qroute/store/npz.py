@@ -14,6 +14,7 @@ import math
 import os
 import struct
 import time
+import warnings
 import zipfile
 import zlib
 from dataclasses import dataclass
@@ -101,7 +102,9 @@ def _array_header(fd: int, name: str, start: int, size: int) -> StoredArray:
     head = io.BytesIO(os.pread(fd, min(size, 12 + _NPY_HEADER_LIMIT), start))
     try:
         readers = {(1, 0): npy.read_array_header_1_0, (2, 0): npy.read_array_header_2_0}
-        shape, fortran_order, dtype = readers[npy.read_magic(head)](head, max_header_size=_NPY_HEADER_LIMIT)
+        with warnings.catch_warnings():  # a damaged header can make Python warn about its escapes
+            warnings.simplefilter("ignore")
+            shape, fortran_order, dtype = readers[npy.read_magic(head)](head, max_header_size=_NPY_HEADER_LIMIT)
     except Exception:  # numpy reports a bad header as ValueError, but a crafted one can raise more
         raise ArchiveError(f"member {name!r} is not a readable .npy array") from None
     if dtype.hasobject or dtype.fields is not None or dtype.subdtype is not None or fortran_order:

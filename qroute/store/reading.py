@@ -13,6 +13,7 @@ import json
 import os
 import re
 import stat
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +27,8 @@ from qroute.store.meta import FORMAT, FORMAT_VERSION, MEMBERS, ROW_DTYPE, Metada
 from qroute.store.npz import ArchiveError, StoredArray, list_arrays, read_array, read_into
 
 _CHUNK_BYTES = 64 << 20  # ``verify`` reads rows in pieces of about this size
+_PIECE_BYTES = 8 << 20   # ... and ``read_rows`` in pieces of about this size, on
+_THREADS = min(4, os.cpu_count() or 1)  # this many threads
 
 
 def place(path: Path | str) -> str:
@@ -213,32 +216,44 @@ class ModelFile:
         return self._q.shape[1]
 
     def read_rows(self, columns) -> np.ndarray:
-        """The Q rows of these goal columns, (k, M) float32, each checked against its digest."""
+        """The Q rows of these goal columns, (k, M) float32, each checked against its digest.
+
+        Rows are read in runs of consecutive columns, one pread per piece; many pieces are read
+        and hashed by a few threads at once (both release the GIL)."""
         columns = np.asarray(columns, dtype=np.int64).reshape(-1)
         unique, inverse = np.unique(columns, return_inverse=True)
         block = np.empty((len(unique), self.move_count), dtype=ROW_DTYPE)
         row_bytes = self.move_count * ROW_DTYPE.itemsize
-        starts = np.flatnonzero(np.diff(unique, prepend=-2) != 1)  # runs of consecutive columns: one read each
-        for first, stop in zip(starts, np.append(starts[1:], len(unique))):
-            self._read_into(self._q.offset + int(unique[first]) * row_bytes, block[first:stop])
-        self._verify(unique, block)
+        per_piece = max(1, _PIECE_BYTES // max(1, row_bytes))
+        run_starts = np.flatnonzero(np.diff(unique, prepend=-2) != 1)
+        pieces = [(first, min(first + per_piece, stop))
+                  for start, stop in zip(run_starts.tolist(), np.append(run_starts[1:], len(unique)).tolist())
+                  for first in range(start, stop, per_piece)]
+
+        def read_piece(piece: tuple[int, int]) -> int | None:
+            first, stop = piece
+            read_into(self._fd, self._q.offset + int(unique[first]) * row_bytes, block[first:stop])
+            for i in range(first, stop):
+                if hashlib.sha256(block[i]).digest() != self._digests[unique[i]].tobytes():
+                    return int(unique[i])
+            return None
+
+        try:
+            if len(pieces) > 1 and _THREADS > 1:
+                with ThreadPoolExecutor(min(_THREADS, len(pieces))) as pool:
+                    damaged = [c for c in pool.map(read_piece, pieces) if c is not None]
+            else:
+                damaged = [c for c in map(read_piece, pieces) if c is not None]
+        except (ArchiveError, OSError) as exc:
+            raise self._refuse(f"cannot read the model's Q-values ({exc})") from None
+        if damaged:
+            name = shown(self.layout.names[int(self.goals[damaged[0]])])
+            raise self._refuse(f"the Q-values for goal {name} do not match their digest; the file was altered or damaged")
+        if block.size and not (np.isfinite(block.min()) and np.isfinite(block.max())):  # min/max carry any NaN
+            raise self._refuse("the model holds Q-values that are not finite numbers; train it again")
         if len(unique) == len(columns) and np.array_equal(unique, columns):
             return block
         return block[inverse.reshape(-1)]
-
-    def _read_into(self, offset: int, out: np.ndarray) -> None:
-        try:
-            read_into(self._fd, offset, out)
-        except (ArchiveError, OSError) as exc:
-            raise self._refuse(f"cannot read the model's Q-values ({exc})") from None
-
-    def _verify(self, columns: np.ndarray, block: np.ndarray) -> None:
-        for column, row in zip(columns.tolist(), block):
-            if hashlib.sha256(row).digest() != self._digests[column].tobytes():
-                name = shown(self.layout.names[int(self.goals[column])])
-                raise self._refuse(f"the Q-values for goal {name} do not match their digest; the file was altered or damaged")
-        if block.size and not (np.isfinite(block.min()) and np.isfinite(block.max())):  # min/max carry any NaN
-            raise self._refuse("the model holds Q-values that are not finite numbers; train it again")
 
     def read_all(self) -> np.ndarray:
         """Every row, (G, M), each checked."""

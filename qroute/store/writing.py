@@ -19,7 +19,7 @@ import numpy as np
 from qroute import __version__
 from qroute.errors import LayoutError, ModelError, StorageError, shown
 from qroute.layout import Layout, build_layout
-from qroute.store.meta import FORMAT, FORMAT_VERSION, MEMBERS, ROW_DTYPE, content_hash
+from qroute.store.meta import FORMAT, FORMAT_VERSION, MEMBERS, ROW_DTYPE, MetadataError, check_metadata, content_hash
 from qroute.store.npz import ArchiveWriter
 from qroute.store.paths import ModelTarget, check_target, create_temp_file, release_temp_file, remove_stale_temp_files
 from qroute.store.reading import ModelFile, place
@@ -47,6 +47,10 @@ class ModelWriter:
         if not (g and self.move_count == self.layout.move_count and self.goals.min() >= 0 and self.goals.max() < self.layout.size
                 and len(np.unique(self.goals)) == g):
             raise ModelError(f"{self.where}: not saved: the goals or moves do not fit the layout")
+        try:  # fail now, not after every row was streamed, if the metadata would not load
+            check_metadata(self._final_metadata(content_hash="0" * 64))
+        except MetadataError as exc:
+            raise ModelError(f"{self.where}: not saved: its metadata would not load ({exc})") from None
         self.q_stay = np.zeros(g, dtype=ROW_DTYPE)
         self.digests = np.zeros((g, 32), dtype=np.uint8)
         self.rows_written = 0
@@ -121,11 +125,7 @@ class ModelWriter:
 
     def _finish(self) -> None:
         self._rows.close()
-        meta = dict(self.metadata)
-        meta.update(format=FORMAT, format_version=FORMAT_VERSION, qroute_version=__version__,
-                    written_at=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-                    goal_count=len(self.goals), move_count=self.move_count, location_count=self.layout.size)
-        meta.pop("content_hash", None)
+        meta = self._final_metadata()
         meta["content_hash"] = content_hash(meta, self.goals, self.q_stay, self.digests)
         for name, array in (("q_stay", self.q_stay), ("goals", self.goals), ("digests", self.digests)):
             self._archive.add(name, array)
@@ -136,6 +136,13 @@ class ModelWriter:
         os.fsync(self._file.fileno())
         self._file.close()
         os.chmod(self._temp, _file_mode(self.target.file))
+
+    def _final_metadata(self, **extra) -> dict:
+        meta = {k: v for k, v in self.metadata.items() if k != "content_hash"}
+        meta.update(format=FORMAT, format_version=FORMAT_VERSION, qroute_version=__version__,
+                    written_at=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+                    goal_count=len(self.goals), move_count=self.move_count, location_count=self.layout.size, **extra)
+        return meta
 
     def _check_written(self) -> None:
         """The last line of defence: the file must load, every row, before it replaces anything."""
