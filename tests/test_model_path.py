@@ -115,6 +115,10 @@ def test_a_path_ending_in_a_slash_is_refused(run, tmp_path):
     assert not (tmp_path / "new").exists()
 
 
+def test_an_empty_path_is_refused(run):
+    assert_clean_error(run(["train", GUITAR, "--model", ""]), 2, "the model path is empty; give a file path for the model")
+
+
 def test_the_layout_being_trained_is_never_overwritten(run, tmp_path):
     layout = tmp_path / "lay.yaml"
     layout.write_text(GUITAR.read_text())

@@ -294,26 +294,26 @@ def test_metadata_nested_100000_deep_inside_a_field_is_refused(saved, tmp_path):
     refused(rewrite(saved, tmp_path / "deep.npz", metadata=np.frombuffer(raw.encode(), np.uint8)), "the model's metadata is damaged (nested too deeply)")
 
 
-@pytest.mark.parametrize("meta_json", ["[1, 2, 3]", '"qroute-model"', "null", '{"format": "qroute-model"}'],
-                         ids=["list", "string", "null", "no-version"])
-def test_metadata_of_the_wrong_shape_is_refused(saved, tmp_path, meta_json):
-    path = rewrite(saved, tmp_path / "shape.npz", metadata=np.frombuffer(meta_json.encode(), np.uint8))
-    with pytest.raises(ModelError) as err:
-        load_model(path)
-    assert str(err.value) in (f"{path}: not a qroute model file",
-                              f"{path}: model format version None is not supported by qroute 0.2.0 (it reads version 2); train the model again")
+@pytest.mark.parametrize("meta_json, message", [
+    ("[1, 2, 3]", "not a qroute model file"),
+    ('"qroute-model"', "not a qroute model file"),
+    ("null", "not a qroute model file"),
+    ('{"format": "qroute-model"}', "model format version None is not supported by qroute 0.2.0 (it reads version 2); train the model again"),
+], ids=["list", "string", "null", "no-version"])
+def test_metadata_of_the_wrong_shape_is_refused(saved, tmp_path, meta_json, message):
+    refused(rewrite(saved, tmp_path / "shape.npz", metadata=np.frombuffer(meta_json.encode(), np.uint8)), message)
 
 
 FIELD_CASES = {
-    "slip-nan": (("slip",), float("nan"), "slip is nan"),
+    "slip-nan": (("slip",), float("nan"), "slip is NaN"),
     "slip-text": (("slip",), "0.1", "slip is '0.1'"),
-    "slip-one": (("slip",), 1.0, "slip is 1"),
+    "slip-one": (("slip",), 1.0, "slip is 1.0"),
     "slip-negative": (("slip",), -0.1, "slip is -0.1"),
     "slip-bool": (("slip",), True, "slip is true"),
     "gamma-text": (("rewards", "gamma"), "0.75", "rewards.gamma is '0.75'"),
     "gamma-big": (("rewards", "gamma"), 1.5, "rewards.gamma is 1.5"),
     "gamma-one-bonus": (("rewards", "gamma"), 1.0, "rewards.gamma is 1 with destination-bonus rewards, whose values it makes infinite"),
-    "goal-infinite": (("rewards", "goal"), float("inf"), "rewards.goal is inf"),
+    "goal-infinite": (("rewards", "goal"), float("inf"), "rewards.goal is Infinity"),
     "scheme-unknown": (("rewards", "scheme"), "bonus", "rewards.scheme is 'bonus'"),
     "rewards-list": (("rewards",), [1, 2], "rewards is a JSON list"),
     "episodes-negative": (("training", "episodes"), -1, "training.episodes is -1"),
@@ -322,7 +322,7 @@ FIELD_CASES = {
     "converged-text": (("training", "converged"), "yes", "training.converged is 'yes'"),
     "training-list": (("training",), [], "training is a JSON list"),
     "seed-text": (("options", "seed"), "x", "options.seed is 'x'"),
-    "alpha-nan": (("options", "alpha"), float("nan"), "options.alpha is nan"),
+    "alpha-nan": (("options", "alpha"), float("nan"), "options.alpha is NaN"),
     "goals-numbers": (("options", "goals"), [1, 2], "options.goals is a JSON list"),
     "options-string": (("options",), "fast", "options is 'fast'"),
     "layout-list": (("layout",), [], "layout is a JSON list"),
@@ -357,7 +357,7 @@ def test_a_nan_slip_is_refused_before_check_can_spend_minutes_on_it(run, saved, 
     meta = metadata_of(members(saved))
     meta["slip"] = float("nan")
     path = write_members(tmp_path / "nan-slip.npz", resealed(members(saved), meta))
-    assert_clean_error(run(["check", "--model", path]), 2, f"{path}: the model's metadata is damaged (slip is nan); {ALTERED}")
+    assert_clean_error(run(["check", "--model", path]), 2, f"{path}: the model's metadata is damaged (slip is NaN); {ALTERED}")
 
 
 def test_missing_metadata_fields_are_refused(saved, tmp_path):
@@ -612,5 +612,5 @@ def test_metadata_that_would_not_load_is_refused_before_any_row_is_written(tmp_p
     path = tmp_path / "nan.npz"
     with pytest.raises(ModelError) as err:
         ModelWriter(path, meta, guitar_model.goals, guitar_model.layout.move_count)
-    assert str(err.value) == f"{path}: not saved: its metadata would not load (slip is nan)"
+    assert str(err.value) == f"{path}: not saved: its metadata would not load (slip is NaN)"
     assert not path.exists()

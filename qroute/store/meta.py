@@ -110,14 +110,16 @@ _TRAINING = {  # what a training did
 def _check_fields(section: dict, checks: dict, what: str) -> None:
     for key, ok in checks.items():
         if key in section and not ok(section[key]):
-            value = section[key]
-            if isinstance(value, str):
-                described = shown(value)
-            elif isinstance(value, (int, float, bool)) or value is None:
-                described = "null" if value is None else str(value).lower() if isinstance(value, bool) else f"{value:g}" if isinstance(value, float) else str(value)
-            else:
-                described = f"a JSON {'list' if isinstance(value, list) else 'object'}"
-            raise MetadataError(f"{what}{key} is {described}")
+            raise MetadataError(f"{what}{key} is {_described(section[key])}")
+
+
+def _described(value: Any) -> str:
+    """A JSON value as a message shows it: strings quoted, numbers as JSON writes them."""
+    if isinstance(value, str):
+        return shown(value)
+    if isinstance(value, (list, dict)):
+        return f"a JSON {'list' if isinstance(value, list) else 'object'}"
+    return json.dumps(value)  # null, true, 1.5, NaN, Infinity
 
 
 def check_metadata(meta: dict) -> None:

@@ -58,6 +58,8 @@ def check_target(path: str | os.PathLike, create_folders: bool = False) -> Model
     """Refuse, before any work, a model path that must not be written (module docstring)."""
     text = os.fspath(path)
     where = place(text)
+    if not text:
+        raise ModelError("the model path is empty; give a file path for the model")
     if text.endswith(("/", os.sep)):
         raise ModelError(f"{where}: ends with '/', so it names a folder; give a file path for the model")
     path = Path(text)
