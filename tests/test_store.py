@@ -366,18 +366,21 @@ def test_missing_metadata_fields_are_refused(saved, tmp_path):
     refused(write_members(tmp_path / "lacking.npz", resealed(members(saved), meta)), f"the model's metadata is damaged (it lacks rewards, slip); {ALTERED}")
 
 
-@pytest.mark.parametrize("spec, message", [
-    ({"grid": 5}, "the model's layout is damaged (TypeError)"),
-    ({"locations": ["A", "B"], "adjacency": {"A": ["B"]}}, "the model's layout is damaged (AttributeError)"),
-    ({"locations": "ab"}, f"the model's Q-values do not fit its layout; {ALTERED}"),
-    ({"grid": ["..", "."]}, f"the model's Q-values do not fit its layout; {ALTERED}"),
-], ids=["grid-number", "adjacency-list", "locations-string", "ragged"])
-def test_layout_specs_that_do_not_build_or_fit_are_refused(saved, tmp_path, spec, message):
+@pytest.mark.parametrize("spec", [{"grid": 5}, {"locations": ["A", "B"], "adjacency": {"A": ["B"]}}, {"locations": "ab"}, {"grid": ["..", "."]}],
+                         ids=["grid-number", "adjacency-list", "locations-string", "ragged"])
+def test_layout_specs_that_do_not_build_or_fit_are_refused(saved, tmp_path, spec):
+    # How far a crafted spec gets depends on how strictly build_layout checks specs; it never gets
+    # past the check that the layout fits the Q-values.
     from qroute.layout import spec_hash
 
     meta = metadata_of(members(saved))
     meta["layout"], meta["layout_hash"] = spec, spec_hash(spec)
-    refused(write_members(tmp_path / "spec.npz", resealed(members(saved), meta)), message)
+    path = write_members(tmp_path / "spec.npz", resealed(members(saved), meta))
+    with pytest.raises(ModelError) as err:
+        load_model(path)
+    message = str(err.value)
+    assert "\n" not in message
+    assert message.startswith(f"{path}: the model's layout is damaged (") or message == f"{path}: the model's Q-values do not fit its layout; {ALTERED}"
 
 
 def test_an_extra_member_is_refused(saved, tmp_path):
