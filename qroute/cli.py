@@ -2,6 +2,10 @@
 
 Results go to stdout, everything else (progress, summaries, warnings, errors) to stderr. Errors are
 one line, ``error: ...``, with exit code 2 for bad input or usage and 1 when the work itself fails.
+
+Start-up time matters (``qroute route`` is called from scripts thousands of times), so this module
+imports only typer and the standard library at the top; numpy, yaml, rich and the core modules are
+imported inside the commands that need them.
 """
 
 from __future__ import annotations
@@ -9,29 +13,33 @@ from __future__ import annotations
 import math
 import os
 import sys
-import time
-from dataclasses import dataclass
+import warnings
 from enum import Enum
 from pathlib import Path
-from typing import IO, Optional
+from typing import TYPE_CHECKING, Optional
 
-import numpy as np
 import typer
-from rich.console import Console
 from typer.core import TyperGroup
 
-from qroute import __version__, formats, render
-from qroute.errors import ExitCode, InputError, Interrupted, OptionError, QrouteError, RouteError
-from qroute.layout import Layout, load_layout
-from qroute.model import Model, check_writable, default_model_path, load_model, save_model
-from qroute.exact import shortest_distances
-from qroute.routes import Route, plan_route, plan_routes
+from qroute import __version__
+from qroute.errors import ExitCode, InputError, Interrupted, OptionError, QrouteError, RouteError, shown
+from qroute.paths import MODEL_ENV, default_model_path
+from qroute.terminal import Progress, Streams, make_output_safe
+
+if TYPE_CHECKING:
+    from qroute.layout import Layout
+    from qroute.model import Model
+
+__all__ = ["app", "main", "Streams"]
 
 
 class QrouteGroup(TyperGroup):
     """Turns every user mistake into one ``error:`` line and a documented exit code."""
 
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        make_output_safe()
+        # numpy's floating-point RuntimeWarnings are the core's business, never a user's message
+        warnings.simplefilter("ignore", RuntimeWarning)
         try:
             code = super().main(args=args, prog_name=prog_name or "qroute", complete_var=complete_var, standalone_mode=False, **extra)
         except typer.TyperException as exc:  # typer's own usage errors: bad option, missing argument
@@ -52,14 +60,30 @@ class QrouteGroup(TyperGroup):
             _error("interrupted")
             code = ExitCode.INTERRUPTED
         except BrokenPipeError:
-            # The reader of our stdout went away (``qroute ... | head``): stop quietly.
-            sys.stdout = None  # type: ignore[assignment]
-            code = ExitCode.OK
+            code = _reader_went_away()
         if code == ExitCode.INTERRUPTED and not isinstance(code, ExitCode):
             _error("interrupted")  # typer turned a Ctrl-C into a bare exit code
+        try:
+            sys.stdout.flush()
+        except BrokenPipeError:
+            code = _reader_went_away()
+        except (AttributeError, ValueError):
+            pass
         if standalone_mode:
             sys.exit(int(code or 0))
         return code
+
+
+def _reader_went_away() -> int:
+    """The reader of our stdout went away (``qroute ... | head``): stop quietly, as ``cat`` does.
+
+    stdout is pointed at /dev/null so that Python's final flush does not complain either."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, AttributeError, ValueError):
+        pass
+    return ExitCode.OK
 
 
 def _error(message: str) -> None:
@@ -68,57 +92,13 @@ def _error(message: str) -> None:
 
 app = typer.Typer(
     cls=QrouteGroup,
-    add_completion=False,
+    add_completion=True,
     no_args_is_help=True,
     pretty_exceptions_enable=False,
+    context_settings={"help_option_names": ["-h", "--help"]},
     help="Route planner for warehouse robots that learns its routes with tabular Q-learning.",
+    epilog="Start with: qroute train layouts/guitar.yaml, then qroute route L9 L1. Every command has --help.",
 )
-
-
-@dataclass
-class Streams:
-    """The standard streams and what they are, looked up when a command runs."""
-
-    out: IO[str]
-    err: IO[str]
-    out_is_terminal: bool
-    err_is_terminal: bool
-    no_color: bool
-
-    @classmethod
-    def current(cls) -> "Streams":
-        def tty(stream) -> bool:
-            try:
-                return stream.isatty()
-            except (AttributeError, ValueError):
-                return False
-
-        return cls(sys.stdout, sys.stderr, tty(sys.stdout), tty(sys.stderr), bool(os.environ.get("NO_COLOR")))
-
-    def console(self, err: bool = False) -> Console:
-        stream, terminal = (self.err, self.err_is_terminal) if err else (self.out, self.out_is_terminal)
-        plain = self.no_color or not terminal  # no ANSI codes at all: no colour, no bold
-        return Console(file=stream, force_terminal=terminal, no_color=plain, color_system=None if plain else "auto",
-                       highlight=False, soft_wrap=not terminal, width=None if terminal else 10_000)
-
-    def note(self, message: str) -> None:
-        print(message, file=self.err)
-
-    def _unicode(self) -> bool:
-        encoding = getattr(self.out, "encoding", None) or "utf-8"
-        try:
-            "→↑↓←".encode(encoding)
-            return True
-        except (UnicodeEncodeError, LookupError):
-            return False
-
-    def arrow(self) -> str:
-        """What joins the stops of a route: an arrow, or ``->`` where stdout cannot show one."""
-        return " → " if self._unicode() else " -> "
-
-    def arrows(self) -> dict:
-        """The arrows for drawing moves on a map, in ASCII where stdout cannot show others."""
-        return render.ARROWS if self._unicode() else render.ASCII_ARROWS
 
 
 class RouteFormat(str, Enum):
@@ -142,7 +122,57 @@ class PolicyFormat(str, Enum):
     json = "json"
 
 
-ModelOption = typer.Option(None, "--model", help="Model file [default: $QROUTE_MODEL, else ~/.local/share/qroute/model.npz].", show_default=False)
+class ReportFormat(str, Enum):
+    text = "text"
+    json = "json"
+
+
+class PairsFormat(str, Enum):
+    auto = "auto"
+    lines = "lines"
+    csv = "csv"
+    tsv = "tsv"
+    json = "json"
+
+
+class Method(str, Enum):
+    q_learning = "q-learning"
+    sarsa = "sarsa"
+    value_iteration = "value-iteration"
+
+
+class RewardScheme(str, Enum):
+    auto = "auto"
+    destination_bonus = "destination-bonus"
+    living_penalty = "living-penalty"
+
+
+class Explore(str, Enum):
+    epsilon = "epsilon"
+    softmax = "softmax"
+
+
+def _model_help() -> str:
+    try:
+        resolved = str(default_model_path())
+    except RuntimeError:  # no home directory to resolve
+        resolved = "~/.local/share/qroute/model.npz"
+    return f"Model file. [default: ${MODEL_ENV}, else $XDG_DATA_HOME/qroute/model.npz; here: {resolved}]"
+
+
+def _complete_location(ctx: typer.Context, incomplete: str) -> list[str]:
+    """Shell completion of location names from the model the command would read."""
+    try:
+        from qroute.model import load_model
+
+        path = ctx.params.get("model") or default_model_path()
+        names = load_model(path).layout.names
+    except Exception:  # completion must never fail loudly
+        return []
+    return [n for n in names if n.startswith(incomplete)][:500]
+
+
+ModelOption = typer.Option(None, "--model", help=_model_help(), show_default=False)
 
 
 def _model_path(model: Optional[Path]) -> Path:
@@ -156,15 +186,19 @@ def _version(value: bool) -> None:
 
 
 @app.callback()
-def _root(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True, help="Show the version and exit.")) -> None:
+def _root(version: bool = typer.Option(False, "--version", "-V", callback=_version, is_eager=True, help="Show the version and exit.")) -> None:
     """Route planner for warehouse robots that learns its routes with tabular Q-learning."""
+
+
+def _plural(count: int, word: str) -> str:
+    return f"{count:,} {word}" if count == 1 else f"{count:,} {word}s"
 
 
 # ----------------------------------------------------------------------------------------------
 # train
 
 
-@app.command()
+@app.command(epilog="Examples:  qroute train layouts/guitar.yaml  ·  qroute train layouts/large-warehouse.yaml --goal Dock1 --goal Packing  ·  qroute train maze.map --slip 0.1 --episodes 5000")
 def train(
     layout_file: Path = typer.Argument(..., metavar="LAYOUT", help="A YAML layout or a MovingAI .map file."),
     alpha: Optional[float] = typer.Option(None, help="Learning rate, in (0, 1]. [default: 0.9; 0.1 under slip]", show_default=False),
@@ -174,47 +208,78 @@ def train(
     seed: int = typer.Option(0, help="Seed of the random generator; the same seed gives the same model."),
     goal: Optional[list[str]] = typer.Option(None, "--goal", help="Train for this goal (repeatable). [default: every location]", show_default=False),
     model: Optional[Path] = ModelOption,
-    rewards: Optional[str] = typer.Option(None, help="Reward scheme: auto, destination-bonus or living-penalty. [default: the layout's, else auto]", show_default=False),
-    method: str = typer.Option("q-learning", help="q-learning, sarsa or value-iteration."),
-    explore: str = typer.Option("epsilon", help="Exploration rule: epsilon (epsilon-greedy) or softmax (Boltzmann)."),
+    rewards: Optional[RewardScheme] = typer.Option(None, help="Reward scheme. [default: the layout's, else auto]", show_default=False),
+    method: Method = typer.Option(Method.q_learning, help="Learning (or planning) method."),
+    explore: Explore = typer.Option(Explore.epsilon, help="Exploration rule: epsilon-greedy or softmax (Boltzmann)."),
     temperature: float = typer.Option(1.0, help="Softmax temperature."),
     decay: Optional[float] = typer.Option(None, help="Epsilon or temperature is multiplied by this after every episode, in (0, 1]. [default: 1 for q-learning; for sarsa, down to 1/10,000 of the start over the episodes]", show_default=False),
     slip: Optional[float] = typer.Option(None, help="Probability that the robot makes another move than the one chosen, in [0, 1). [default: the layout's, else 0]", show_default=False),
-    passable: str = typer.Option("", help="MovingAI map characters to read as floor (for maps with non-standard characters)."),
-    blocked: str = typer.Option("", help="MovingAI map characters to read as blocked."),
+    passable: str = typer.Option("", help="MovingAI map characters to read as floor (for maps with non-standard characters).", show_default=False),
+    blocked: str = typer.Option("", help="MovingAI map characters to read as blocked.", show_default=False),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No summary (errors and warnings are still shown)."),
+    verbose: bool = typer.Option(False, "--verbose", "-v", help="The full convergence table in the summary."),
 ) -> None:
     """Learn every route of a layout with Q-learning and save the model."""
+    from qroute.layout import load_layout
     from qroute.learning import TrainingOptions, plan_training, train as run_training
+    from qroute.model import check_writable, save_model
     from qroute.optimality import check_model
 
     streams = Streams.current()
+    if quiet and verbose:
+        raise OptionError("--quiet and --verbose do not go together")
     both = sorted(set(passable) & set(blocked))
     if both:
         raise OptionError(f"map character '{both[0]}' is given to both --passable and --blocked")
     legend = {c: "floor" for c in passable} | {c: "blocked" for c in blocked}
-    layout = load_layout(layout_file, legend)
-    options = TrainingOptions(
-        method=method, alpha=alpha, gamma=gamma, episodes=episodes, epsilon=epsilon, explore=explore,
-        temperature=temperature, decay=decay, seed=seed, rewards=rewards, slip=slip, goals=tuple(goal) if goal else None,
-    )
     path = check_writable(_model_path(model))
-    plan = plan_training(layout, options, memory_limit=_available_memory())
-    streams.note(
-        f"training '{layout.name}': {layout.size:,} locations, {len(plan.goals):,} goals, {plan.options.method}, "
-        f"{plan.rewards.scheme} rewards, alpha {plan.alpha:g}, gamma {plan.rewards.gamma:g}"
-        + (f", slip {plan.slip:g}" if plan.slip else "")
-        + (f", up to {plan.budget:,} episodes" if plan.auto_stop else f", {plan.budget:,} episodes")
-    )
-    started = time.perf_counter()
-    try:
-        with _progress_bar(streams, plan.budget if plan.options.method != "value-iteration" else None) as update:
-            trained = run_training(plan, progress=update)
-        quality = check_model(trained, hops=plan.hops)
-        save_model(trained, path)
-    except KeyboardInterrupt:
-        raise Interrupted(f"interrupted; the model at {path} was left as it was") from None
-    elapsed = time.perf_counter() - started
-    _training_summary(streams, trained, quality, elapsed, path)
+    with Progress(streams) as progress:
+        progress.update("reading the layout")
+        layout = load_layout(layout_file, legend)
+        options = TrainingOptions(
+            method=method.value, alpha=alpha, gamma=gamma, episodes=episodes, epsilon=epsilon, explore=explore.value,
+            temperature=temperature, decay=decay, seed=seed, rewards=rewards.value if rewards else None, slip=slip,
+            goals=tuple(goal) if goal else None,
+        )
+        progress.update("planning")
+        plan = plan_training(layout, options, memory_limit=_available_memory())
+        if not quiet:
+            streams.note(
+                f"training '{layout.name}': {_plural(layout.size, 'location')}, {_plural(len(plan.goals), 'goal')}, {plan.options.method}, "
+                f"{plan.rewards.scheme} rewards, alpha {plan.alpha:g}, gamma {plan.rewards.gamma:.10g}"
+                + (f", slip {plan.slip:g}" if plan.slip else "")
+                + (f", up to {plan.budget:,} episodes" if plan.auto_stop else f", {plan.budget:,} episodes")
+            )
+        started = _now()
+        try:
+            if plan.options.method == "value-iteration":
+                progress.update("value iteration")
+                trained = run_training(plan)
+            else:
+                progress.update("training", 0, plan.budget, "episodes")
+                trained = run_training(plan, progress=lambda step: progress.update("training", step.episode, plan.budget, "episodes"))
+                ran = trained.training["episodes"]
+                progress.update("training", ran, ran, "episodes")  # an early stop ends the bar where it stopped
+            progress.update("checking routes against the exact optimum")
+            quality = check_model(trained, hops=plan.hops)
+            progress.update("saving the model")
+            save_model(trained, path)
+        except KeyboardInterrupt:
+            raise Interrupted(f"interrupted; the model at {path} was left as it was") from None
+        elapsed = _now() - started
+    if not quiet:
+        _training_summary(streams, trained, quality, elapsed, path, verbose)
+    if episodes is not None and quality.optimal < quality.pairs:
+        share = math.floor(1000 * quality.optimal_fraction) / 10
+        what = "optimal" if quality.measure == "value" else "shortest"
+        streams.warn(f"only {share:.1f}% of the trained pairs follow {'an optimal policy' if what == 'optimal' else 'a shortest route'} "
+                     f"after {episodes:,} episodes; train with more --episodes (or leave it out to size the training from the layout)")
+
+
+def _now() -> float:
+    import time
+
+    return time.perf_counter()
 
 
 def _available_memory() -> int | None:
@@ -231,46 +296,20 @@ def _available_memory() -> int | None:
         return None
 
 
-class _progress_bar:
-    """A rich progress bar on stderr, only when stderr is a terminal."""
-
-    def __init__(self, streams: Streams, total: int | None):
-        self.enabled = streams.err_is_terminal and total is not None
-        self.streams, self.total = streams, total
-
-    def __enter__(self):
-        if not self.enabled:
-            return None
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-        self.progress = Progress(TextColumn("training"), BarColumn(), MofNCompleteColumn(), TextColumn("episodes"),
-                                 TimeElapsedColumn(), console=self.streams.console(err=True), transient=True)
-        self.progress.start()
-        self.task = self.progress.add_task("train", total=self.total)
-        return self.update
-
-    def update(self, step) -> None:
-        self.progress.update(self.task, completed=step.episode)
-
-    def __exit__(self, *exc) -> None:
-        if self.enabled:
-            self.progress.stop()
-
-
-def _training_summary(streams: Streams, model: Model, quality, elapsed: float, path: Path) -> None:
+def _training_summary(streams: Streams, model: "Model", quality, elapsed: float, path: Path, verbose: bool) -> None:
     t = model.training
     if model.options.get("method") == "value-iteration":
-        ran = f"value iteration converged in {t['episodes']:,} sweeps"
+        ran = f"value iteration converged in {_plural(t['episodes'], 'sweep')}"
     else:
         stop = "converged" if t["converged"] else "budget used"
-        ran = f"{t['episodes']:,} episodes ({stop})"
-    streams.note(f"trained {ran} in {elapsed:.2f} s: {model.layout.size:,} locations, {len(model.goals):,} goals")
+        ran = f"{_plural(t['episodes'], 'episode')} ({stop})"
+    streams.note(f"trained {ran} in {elapsed:.2f} s: {_plural(model.layout.size, 'location')}, {_plural(len(model.goals), 'goal')}")
     history = t.get("history") or []
     if history:
-        shown = history if len(history) <= 6 else history[:3] + history[-3:]
+        shown_chunks = history if verbose or len(history) <= 6 else history[:3] + history[-3:]
         streams.note("convergence (per chunk of episodes: largest TD error, share of greedy moves that changed):")
-        for i, chunk in enumerate(shown):
-            if len(history) > 6 and i == 3:
+        for i, chunk in enumerate(shown_chunks):
+            if len(shown_chunks) < len(history) and i == 3:
                 streams.note("  ...")
             streams.note(f"  episodes {chunk['first']:>6,}-{chunk['last']:<6,} TD error {chunk['td_error']:<12.4g} changed {100 * chunk['policy_changed']:.1f}%")
     what = "an optimal policy (exact Bellman values under slip)" if quality.measure == "value" else f"a shortest route ({quality.measure})"
@@ -287,24 +326,29 @@ def _training_summary(streams: Streams, model: Model, quality, elapsed: float, p
 # route
 
 
-@app.command()
+@app.command(epilog="Examples:  qroute route L9 L1  ·  qroute route L9 L1 --via L3 --format json  ·  qroute route --pairs pairs.tsv --format csv  ·  qroute route Dock Packing --map")
 def route(
-    start: Optional[str] = typer.Argument(None, help="Where the robot starts."),
-    goal: Optional[str] = typer.Argument(None, help="Where it goes. [default: the layout's top-priority location]", show_default=False),
-    via: Optional[list[str]] = typer.Option(None, "--via", help="A stop on the way (repeatable, in order).", show_default=False),
+    start: Optional[str] = typer.Argument(None, help="Where the robot starts.", autocompletion=_complete_location, show_default=False),
+    goal: Optional[str] = typer.Argument(None, help="Where it goes. [default: the layout's top-priority location]", autocompletion=_complete_location, show_default=False),
+    via: Optional[list[str]] = typer.Option(None, "--via", help="A stop on the way (repeatable, in order).", autocompletion=_complete_location, show_default=False),
     model: Optional[Path] = ModelOption,
-    fmt: RouteFormat = typer.Option(RouteFormat.text, "--format", help="text, json, csv or tsv."),
-    pairs: Optional[str] = typer.Option(None, "--pairs", help="Route every 'START<TAB>GOAL' line of this file ('-' for stdin).", show_default=False),
+    fmt: RouteFormat = typer.Option(RouteFormat.text, "--format", help="Output format."),
+    pairs: Optional[str] = typer.Option(None, "--pairs", help="Route every pair of this file ('-' for stdin): START<TAB>GOAL lines, or what --format csv, tsv or json writes.", show_default=False),
+    pairs_format: PairsFormat = typer.Option(PairsFormat.auto, "--pairs-format", help="How --pairs is written; auto tells from its first line."),
     draw_map: bool = typer.Option(False, "--map", help="Draw the route over the grid (grid layouts)."),
 ) -> None:
     """Print the learned route from START to GOAL."""
+    from qroute import formats
+    from qroute.model import load_model
+    from qroute.routes import plan_route
+
     streams = Streams.current()
     if draw_map and (pairs is not None or fmt is not RouteFormat.text):
         raise OptionError("--map draws one route for people; use it without --pairs and with --format text")
     if pairs is not None:
         if start is not None or goal is not None:
             raise OptionError("give either START [GOAL] or --pairs FILE, not both")
-        _route_batch(streams, load_model(_model_path(model)), pairs, fmt, tuple(via or ()))
+        _route_batch(streams, load_model(_model_path(model)), pairs, pairs_format.value, fmt, tuple(via or ()))
         return
     if start is None:
         raise OptionError("missing START: say where the robot starts (or give --pairs FILE)")
@@ -315,14 +359,16 @@ def route(
     stops = tuple(layout.index(v) for v in via or ())
     found = plan_route(trained, origin, target, stops)
     if draw_map:
+        from qroute import render
+
         if layout.grid is None:
             raise OptionError("--map draws grid layouts only; this layout is a list of locations")
         marks = render.route_marks(layout, found.stops, streams.arrows())
         streams.console().print(render.grid_picture(layout, marks, set(found.stops)), end="")
-    _print_routes(streams, layout, [formats.route_record(layout, found)], fmt, single=True)
+    _print_routes(streams, [formats.route_record(layout, found)], fmt, single=True)
 
 
-def _goal_or_default(layout: Layout, goal: Optional[str]) -> int:
+def _goal_or_default(layout: "Layout", goal: Optional[str]) -> int:
     if goal is not None:
         return layout.index(goal)
     top = layout.top_priority
@@ -331,12 +377,14 @@ def _goal_or_default(layout: Layout, goal: Optional[str]) -> int:
     return top
 
 
-def _print_routes(streams: Streams, layout: Layout, records: list[dict], fmt: RouteFormat, single: bool = False) -> None:
+def _print_routes(streams: Streams, records: list[dict], fmt: RouteFormat, single: bool = False) -> None:
+    from qroute import formats
+
     out = streams.out
     if fmt is RouteFormat.text:
         arrow = streams.arrow()
         for record in records:
-            out.write((render.route_line(record["route"], arrow) if record.get("route") else "") + "\n")
+            out.write((arrow.join(record["route"]) if record.get("route") else "") + "\n")
         return
     if fmt is RouteFormat.json:
         if single:
@@ -347,58 +395,62 @@ def _print_routes(streams: Streams, layout: Layout, records: list[dict], fmt: Ro
     formats.TableWriter(out, fmt.value, formats.ROUTE_COLUMNS).rows(formats.route_row(record) for record in records)
 
 
-def _route_batch(streams: Streams, trained: Model, source: str, fmt: RouteFormat, via: tuple[str, ...]) -> None:
+def _route_batch(streams: Streams, trained: "Model", source: str, pairs_format: str, fmt: RouteFormat, via: tuple[str, ...]) -> None:
+    from qroute import formats
+    from qroute.readers import read_pairs
+    from qroute.routes import Route, plan_route, plan_routes
+
     layout = trained.layout
     label = "stdin" if source == "-" else source
-    lines = _read_lines(source)
-    pairs: list[tuple[int, int]] = []
-    names: list[tuple[str, str]] = []
-    for number, line in enumerate(lines, start=1):
-        text = line.rstrip("\r\n")
-        if not text.strip() or text.lstrip().startswith("#"):
-            continue
-        fields = text.split("\t") if "\t" in text else text.split()
-        fields = [f.strip() for f in fields]
-        if len(fields) != 2 or not all(fields):
-            raise InputError(f"{label}:{number}: expected 'START<TAB>GOAL', got '{text}'")
+    given = read_pairs(_read_text(source), label, pairs_format)
+    default_stops = tuple(layout.index(v) for v in via)
+    resolved: list[tuple[int, int, tuple[int, ...]]] = []
+    for pair in given:
         try:
-            pairs.append((layout.index(fields[0]), layout.index(fields[1])))
+            stops = tuple(layout.index(v) for v in pair.via) if pair.via else default_stops
+            resolved.append((layout.index(pair.start), layout.index(pair.goal), stops))
         except QrouteError as exc:
-            raise InputError(f"{label}:{number}: {exc}") from None
-        names.append((fields[0], fields[1]))
-    stops = tuple(layout.index(v) for v in via)
-    if stops:
-        results = []
-        for a, b in pairs:
+            raise InputError(f"{label}:{pair.line}: {exc}") from None
+    results: list = [None] * len(resolved)
+    direct = [i for i, (_, _, stops) in enumerate(resolved) if not stops]
+    for i, result in zip(direct, plan_routes(trained, [resolved[i][:2] for i in direct])):
+        results[i] = result
+    for i, (a, b, stops) in enumerate(resolved):
+        if stops:
             try:
-                results.append(plan_route(trained, a, b, stops))
+                results[i] = plan_route(trained, a, b, stops)
             except RouteError as exc:
-                results.append(exc)
-    else:
-        results = plan_routes(trained, pairs)
+                results[i] = exc
     records, failures = [], 0
-    for (start, goal), result in zip(names, results):
+    names = layout.names
+    for (a, b, stops), result in zip(resolved, results):
         if isinstance(result, Route):
             records.append(formats.route_record(layout, result))
         else:
             failures += 1
             streams.note(f"error: {result}")
-            records.append(formats.failed_route_record(start, goal, via, str(result)))
-    _print_routes(streams, layout, records, fmt)
+            records.append(formats.failed_route_record(names[a], names[b], [names[s] for s in stops], str(result)))
+    _print_routes(streams, records, fmt)
     if failures:
         raise typer.Exit(ExitCode.FAILED)
 
 
-def _read_lines(source: str) -> list[str]:
+def _read_text(source: str) -> str:
+    """The whole text of a file, or of stdin for ``-``."""
     if source == "-":
         try:
-            return sys.stdin.read().splitlines()
+            return sys.stdin.read()
         except UnicodeDecodeError:
-            raise InputError("stdin: the pairs are not UTF-8 text") from None
+            raise InputError("stdin: the input is not UTF-8 text") from None
+    path = Path(source)
     try:
-        return Path(source).read_text(encoding="utf-8").splitlines()
+        if path.exists() and not (path.is_file() or path.is_fifo()):
+            raise InputError(f"{source}: not a regular file")
+        return path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise InputError(f"{source}: no such file") from None
+    except IsADirectoryError:
+        raise InputError(f"{source}: is a directory") from None
     except UnicodeDecodeError:
         raise InputError(f"{source}: not UTF-8 text") from None
     except OSError as exc:
@@ -415,7 +467,7 @@ def _table_format(streams: Streams, fmt: Optional[TableFormat]) -> TableFormat:
     return TableFormat.table if streams.out_is_terminal else TableFormat.csv
 
 
-def _shown_goal(trained: Model, goal: Optional[str]) -> int:
+def _shown_goal(trained: "Model", goal: Optional[str]) -> int:
     layout = trained.layout
     if goal is not None:
         return layout.index(goal)
@@ -425,18 +477,23 @@ def _shown_goal(trained: Model, goal: Optional[str]) -> int:
     return int(trained.goals[0])
 
 
-@app.command("show-qtable")
+@app.command("show-qtable", epilog="Examples:  qroute show-qtable --goal L1  ·  qroute show-qtable --format csv > q.csv")
 def show_qtable(
-    goal: Optional[str] = typer.Option(None, help="The goal to show. [default: all goals in csv/tsv/json; the top-priority one in a table]", show_default=False),
+    goal: Optional[str] = typer.Option(None, help="The goal to show. [default: all goals in csv/tsv/json; the top-priority one in a table]", autocompletion=_complete_location, show_default=False),
     model: Optional[Path] = ModelOption,
-    fmt: Optional[TableFormat] = typer.Option(None, "--format", help="table, csv, tsv or json. [default: table on a terminal, else csv]", show_default=False),
+    fmt: Optional[TableFormat] = typer.Option(None, "--format", help="Output format. [default: table on a terminal, else csv]", show_default=False),
 ) -> None:
     """Print the learned Q-values."""
+    from qroute import formats
+    from qroute.model import load_model
+
     streams = Streams.current()
     trained = load_model(_model_path(model))
     layout = trained.layout
     fmt = _table_format(streams, fmt)
     if fmt is TableFormat.table:
+        from qroute import render
+
         streams.console().print(render.qtable(trained, _shown_goal(trained, goal)))
         return
     goals = [trained.column(layout.index(goal))] if goal is not None else range(len(trained.goals))
@@ -446,39 +503,45 @@ def show_qtable(
                                None if trained.rewards.terminal else float(trained.q_stay[column])))
 
 
-def _long_rows(layout: Layout, goal: int, per_move, stay: float | None):
+def _long_rows(layout: "Layout", goal: int, per_move, stay: float | None):
     names = layout.names
     g = names[goal]
     values = per_move.tolist()
     targets = layout.targets.tolist()
+    indptr = layout.indptr.tolist()
     for s in range(layout.size):
         here = names[s]
-        for m in layout.moves_from(s):
+        for m in range(indptr[s], indptr[s + 1]):
             yield g, here, names[targets[m]], float(values[m])
         if stay is not None and s == goal:
             yield g, here, here, stay
 
 
-@app.command("show-rewards")
+@app.command("show-rewards", epilog="Examples:  qroute show-rewards --goal L6  ·  qroute show-rewards --layout layouts/guitar.yaml --rewards living-penalty --format csv")
 def show_rewards(
-    goal: Optional[str] = typer.Option(None, help="The goal whose rewards to show. [default: as show-qtable]", show_default=False),
+    goal: Optional[str] = typer.Option(None, help="The goal whose rewards to show. [default: as show-qtable]", autocompletion=_complete_location, show_default=False),
     model: Optional[Path] = ModelOption,
     layout_file: Optional[Path] = typer.Option(None, "--layout", help="Show the rewards of this layout file instead of the model's.", show_default=False),
-    rewards: Optional[str] = typer.Option(None, help="With --layout: the reward scheme (auto, destination-bonus, living-penalty).", show_default=False),
-    fmt: Optional[TableFormat] = typer.Option(None, "--format", help="table, csv, tsv or json. [default: table on a terminal, else csv]", show_default=False),
+    rewards: Optional[RewardScheme] = typer.Option(None, help="With --layout: the reward scheme. [default: the layout's, else auto]", show_default=False),
+    fmt: Optional[TableFormat] = typer.Option(None, "--format", help="Output format. [default: table on a terminal, else csv]", show_default=False),
 ) -> None:
     """Print the reward table the layout builds for a goal."""
-    from qroute.environment import Environment
-    from qroute.learning import TrainingOptions, plan_training
+    from qroute import formats
 
     streams = Streams.current()
     if layout_file is not None:
+        from qroute.environment import Environment
+        from qroute.layout import load_layout
+        from qroute.learning import TrainingOptions, plan_training
+
         layout = load_layout(layout_file)
         goals = [layout.index(goal)] if goal is not None else list(range(layout.size))
-        plan = plan_training(layout, TrainingOptions(rewards=rewards, goals=tuple(layout.names[g] for g in goals)))
+        plan = plan_training(layout, TrainingOptions(rewards=rewards.value if rewards else None, goals=tuple(layout.names[g] for g in goals)))
         env = Environment(layout, plan.goals, plan.rewards, plan.slip)
-        shown = layout.index(goal) if goal is not None else (layout.top_priority if layout.top_priority is not None else 0)
+        shown_goal = layout.index(goal) if goal is not None else (layout.top_priority if layout.top_priority is not None else 0)
     else:
+        from qroute.model import load_model
+
         if rewards is not None:
             raise OptionError("--rewards goes with --layout; a model keeps the scheme it was trained with")
         trained = load_model(_model_path(model))
@@ -486,11 +549,13 @@ def show_rewards(
         goals = [layout.index(goal)] if goal is not None else trained.goals.tolist()
         if goal is not None:
             trained.column(goals[0])
-        shown = _shown_goal(trained, goal)
+        shown_goal = _shown_goal(trained, goal)
     fmt = _table_format(streams, fmt)
     if fmt is TableFormat.table:
-        per_move, stay = env.reward_table(shown)
-        streams.console().print(render.rewards_table(layout, per_move, stay, shown, env.rewards.scheme))
+        from qroute import render
+
+        per_move, stay = env.reward_table(shown_goal)
+        streams.console().print(render.rewards_table(layout, per_move, stay, shown_goal, env.rewards.scheme))
         return
     writer = formats.TableWriter(streams.out, fmt.value, ("goal", "from", "to", "reward"))
     for g in goals:
@@ -498,13 +563,19 @@ def show_rewards(
         writer.rows(_long_rows(layout, int(g), per_move, stay))
 
 
-@app.command("show-policy")
+@app.command("show-policy", epilog="Examples:  qroute show-policy --goal Packing  ·  qroute show-policy --goal L1 --format json")
 def show_policy(
-    goal: Optional[str] = typer.Option(None, help="The goal. [default: the top-priority location, else the first trained goal]", show_default=False),
+    goal: Optional[str] = typer.Option(None, help="The goal. [default: the top-priority location, else the first trained goal]", autocompletion=_complete_location, show_default=False),
     model: Optional[Path] = ModelOption,
-    fmt: Optional[PolicyFormat] = typer.Option(None, "--format", help="map, csv, tsv or json. [default: map for a grid on a terminal, else csv]", show_default=False),
+    fmt: Optional[PolicyFormat] = typer.Option(None, "--format", help="Output format. [default: map for a grid on a terminal, else csv]", show_default=False),
 ) -> None:
     """Show the best move from every location toward a goal."""
+    import numpy as np
+
+    from qroute import formats
+    from qroute.exact import shortest_distances
+    from qroute.model import load_model
+
     streams = Streams.current()
     trained = load_model(_model_path(model))
     layout = trained.layout
@@ -517,6 +588,8 @@ def show_policy(
     arrives = np.isfinite(shortest_distances(layout, np.array([target]), hops=True)[:, 0])
     next_hops = np.where(arrives, next_hops, -1)
     if fmt is PolicyFormat.map:
+        from qroute import render
+
         if layout.grid is None:
             raise OptionError("--format map draws grid layouts only; use csv, tsv or json")
         streams.console().print(render.grid_picture(layout, render.policy_marks(layout, next_hops, target, streams.arrows())), end="")
@@ -532,31 +605,30 @@ def show_policy(
 # check, simulate, values
 
 
-class ReportFormat(str, Enum):
-    text = "text"
-    json = "json"
-
-
-@app.command()
+@app.command(epilog="Examples:  qroute check  ·  qroute check --min-optimal 0.99 --format json  ·  qroute train site.yaml && qroute check || echo 'routes not optimal'")
 def check(
     model: Optional[Path] = ModelOption,
     min_optimal: float = typer.Option(1.0, "--min-optimal", help="Exit 1 when the optimal fraction is below this, in [0, 1]."),
     tolerance: Optional[float] = typer.Option(None, help="A gap up to this still counts as optimal. [default: 0 without slip; half a move's reward under slip]", show_default=False),
     worst: int = typer.Option(5, help="How many of the worst pairs to list."),
-    fmt: ReportFormat = typer.Option(ReportFormat.text, "--format", help="text or json."),
+    fmt: ReportFormat = typer.Option(ReportFormat.text, "--format", help="Output format."),
 ) -> None:
     """Compare the learned routes of every trained pair with the exact optimum."""
+    from qroute import formats
+    from qroute.model import load_model
     from qroute.optimality import check_model, default_tolerance
 
     streams = Streams.current()
     if not 0.0 <= min_optimal <= 1.0:
         raise OptionError(f"--min-optimal must be in [0, 1], got {min_optimal:g}")
-    if tolerance is not None and not tolerance >= 0.0:
-        raise OptionError(f"--tolerance must be 0 or more, got {tolerance:g}")
+    if tolerance is not None and not (tolerance >= 0.0 and math.isfinite(tolerance)):
+        raise OptionError(f"--tolerance must be a finite number, 0 or more, got {tolerance:g}")
     if worst < 0:
         raise OptionError(f"--worst must be 0 or more, got {worst}")
     trained = load_model(_model_path(model))
-    report = check_model(trained, worst=worst, tolerance=tolerance)
+    with Progress(streams) as progress:
+        progress.update("checking routes against the exact optimum")
+        report = check_model(trained, worst=worst, tolerance=tolerance)
     names = trained.layout.names
     used = default_tolerance(trained) if tolerance is None else tolerance
     worst_pairs = [{"start": names[s], "goal": names[g], "gap": None if gap is None else formats.number(gap)} for s, g, gap in report.worst_pairs]
@@ -570,29 +642,33 @@ def check(
         against = "the exact Bellman values under slip" if report.measure == "value" else f"shortest routes ({report.measure})"
         gap = "never arrives" if report.worst_gap is None else f"{report.worst_gap:.6g}"
         out = streams.out
+        arrow = streams.arrow()
         out.write(f"optimal_fraction {report.optimal_fraction:.6g} ({report.optimal:,} of {report.pairs:,} pairs optimal against {against}, tolerance {used:g})\n")
         out.write(f"worst_gap {gap}\n")
         for pair in worst_pairs:
-            out.write(f"  {pair['start']} -> {pair['goal']}: gap {'never arrives' if pair['gap'] is None else pair['gap']}\n")
+            out.write(f"  {pair['start']}{arrow}{pair['goal']}: gap {'never arrives' if pair['gap'] is None else pair['gap']}\n")
     if report.optimal_fraction < min_optimal:
         streams.note(f"error: optimal fraction {report.optimal_fraction:.6g} is below --min-optimal {min_optimal:g}")
         raise typer.Exit(ExitCode.FAILED)
 
 
-@app.command()
+@app.command(epilog="Examples:  qroute simulate L9 L1 --trips 1000  ·  qroute simulate L9 L1 --log - | qroute values - --first-visit")
 def simulate(
-    start: str = typer.Argument(..., help="Where the trips start."),
-    goal: str = typer.Argument(..., help="Where they go."),
+    start: str = typer.Argument(..., help="Where the trips start.", autocompletion=_complete_location),
+    goal: str = typer.Argument(..., help="Where they go.", autocompletion=_complete_location),
     trips: int = typer.Option(1000, help="How many trips."),
     seed: int = typer.Option(0, help="Seed of the random generator."),
     max_steps: Optional[int] = typer.Option(None, "--max-steps", help="A trip that has not arrived after this many moves stops. [default: 20 x locations, at least 1,000]", show_default=False),
     model: Optional[Path] = ModelOption,
-    fmt: ReportFormat = typer.Option(ReportFormat.text, "--format", help="text or json."),
+    fmt: ReportFormat = typer.Option(ReportFormat.text, "--format", help="Output format."),
     log: Optional[str] = typer.Option(None, "--log", help="Write every trip as CSV rows trip,location,reward to this file ('-': stdout, and the report goes to stderr).", show_default=False),
 ) -> None:
     """Monte Carlo trips under the model's slip, following its learned policy."""
     import numpy as np
 
+    from qroute import formats
+    from qroute.exact import shortest_distances
+    from qroute.model import load_model
     from qroute.montecarlo import LOG_COLUMNS, simulate as run_trips
 
     streams = Streams.current()
@@ -605,6 +681,10 @@ def simulate(
     trained = load_model(_model_path(model))
     layout = trained.layout
     origin, target = layout.index(start), layout.index(goal)
+    trained.column(target)
+    if not np.isfinite(shortest_distances(layout, np.array([target]), hops=True)[origin, 0]):
+        names = layout.names
+        raise RouteError(f"no route from {names[origin]} to {names[target]}: {names[target]} cannot be reached from {names[origin]} in this layout")
     cap = max_steps or max(1000, 20 * layout.size)
     result = run_trips(trained, origin, target, trips, np.random.default_rng(seed), cap)
     report_stream = streams.err if log == "-" else streams.out
@@ -612,8 +692,7 @@ def simulate(
         names = layout.names
         rows = zip(result.trip.tolist(), (names[i] for i in result.location.tolist()), result.reward.tolist())
         if log == "-":
-            writer = formats.TableWriter(streams.out, "csv", LOG_COLUMNS)
-            writer.rows(rows)
+            formats.TableWriter(streams.out, "csv", LOG_COLUMNS).rows(rows)
         else:
             try:
                 with open(log, "w", encoding="utf-8", newline="") as f:
@@ -630,28 +709,32 @@ def simulate(
         print(f"trips {stats.trips}\nsuccess_rate {stats.success_rate:.6g}\nmean_steps {stats.mean_steps:.6g}\n"
               f"p95_steps {stats.p95_steps:.6g}\nmean_return {stats.mean_return:.6g}", file=report_stream)
     if stats.success_rate < 1.0:
-        streams.note(f"warning: {100 * (1 - stats.success_rate):.1f}% of the trips did not arrive within {cap:,} moves")
+        streams.warn(f"{100 * (1 - stats.success_rate):.1f}% of the trips did not arrive within {cap:,} moves")
 
 
-@app.command("values")
+@app.command("values", epilog="Examples:  qroute values trips.csv  ·  qroute simulate L9 L1 --log - | qroute values - --every-visit --format json")
 def values_command(
     trips_log: str = typer.Argument(..., metavar="TRIPS", help="A trip log, CSV trip,location,reward ('-' for stdin)."),
     first_visit: bool = typer.Option(True, "--first-visit/--every-visit", help="Average the return after each location's first visit per trip, or after every visit."),
     gamma: float = typer.Option(1.0, help="Discount of the returns, in [0, 1]."),
-    fmt: Optional[TableFormat] = typer.Option(None, "--format", help="table, csv, tsv or json. [default: table on a terminal, else csv]", show_default=False),
+    fmt: Optional[TableFormat] = typer.Option(None, "--format", help="Output format. [default: table on a terminal, else csv]", show_default=False),
 ) -> None:
     """Monte Carlo prediction: each location's value from logged trips."""
-    from rich.table import Table
-
+    from qroute import formats
     from qroute.montecarlo import monte_carlo_values, read_trip_log
 
     streams = Streams.current()
     if not 0.0 <= gamma <= 1.0:
         raise OptionError(f"--gamma must be in [0, 1], got {gamma:g}")
     label = "stdin" if trips_log == "-" else trips_log
-    values = monte_carlo_values(read_trip_log(_read_lines(trips_log), label), gamma, first_visit)
+    values = monte_carlo_values(read_trip_log(_read_text(trips_log), label), gamma, first_visit)
+    overflowed = [v.location for v in values if not math.isfinite(v.value)]
+    if overflowed:
+        streams.warn(f"the returns of {len(overflowed):,} locations (first: {shown(overflowed[0])}) overflow a float64; they are written as empty (null in JSON)")
     fmt = _table_format(streams, fmt)
     if fmt is TableFormat.table:
+        from rich.table import Table
+
         table = Table(title=f"Monte Carlo values ({'first' if first_visit else 'every'}-visit, gamma {gamma:g})")
         table.add_column("location", style="bold")
         table.add_column("value", justify="right")

@@ -23,20 +23,10 @@ from qroute import __version__
 from qroute.environment import Q_DTYPE, Environment, Rewards
 from qroute.errors import LayoutError, ModelError, RouteError
 from qroute.layout import Layout, build_layout, spec_hash
+from qroute.paths import MODEL_ENV, default_model_path  # noqa: F401 (part of this module's API)
 
 FORMAT = "qroute-model"
 FORMAT_VERSION = 1
-MODEL_ENV = "QROUTE_MODEL"
-
-
-def default_model_path() -> Path:
-    """``$QROUTE_MODEL``, else ``$XDG_DATA_HOME/qroute/model.npz`` (``~/.local/share`` by default)."""
-    if os.environ.get(MODEL_ENV):
-        return Path(os.environ[MODEL_ENV])
-    data_home = os.environ.get("XDG_DATA_HOME") or str(Path.home() / ".local" / "share")
-    return Path(data_home) / "qroute" / "model.npz"
-
-
 @dataclass(eq=False)
 class Model:
     layout: Layout

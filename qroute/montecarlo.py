@@ -14,15 +14,15 @@ return G_t = r_t + gamma * G_{t+1} observed after visiting it, over its first vi
 
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import dataclass
 from typing import Iterable, Iterator
 
 import numpy as np
 
-from qroute.errors import InputError
+from qroute.errors import InputError, shown
 from qroute.model import Model
+from qroute.readers import csv_records
 
 LOG_COLUMNS = ("trip", "location", "reward")
 
@@ -104,34 +104,36 @@ class LocationValue:
     visits: int
 
 
-def read_trip_log(lines: Iterable[str], source: str) -> Iterator[tuple[str, list[tuple[str, float]]]]:
-    """The trips of a ``trip,location,reward`` log, in order, each as (trip, [(location, reward)])."""
-    rows = ((number, line) for number, line in enumerate(lines, start=1) if line.strip())
+def read_trip_log(text: str, source: str) -> Iterator[tuple[str, list[tuple[str, float]]]]:
+    """The trips of a ``trip,location,reward`` log, in order, each as (trip, [(location, reward)]).
+
+    The log is CSV as ``simulate --log`` writes it: a quoted field may hold commas, quotes and line
+    breaks, so any location name reads back; line numbers in messages count ``\\n`` only."""
+    rows = csv_records(text, ",", source)
     header = next(rows, None)
     if header is None:
         raise InputError(f"{source}: the trip log is empty")
-    if [h.strip() for h in _fields(header[1])] != list(LOG_COLUMNS):
-        raise InputError(f"{source}:{header[0]}: expected the header '{','.join(LOG_COLUMNS)}', got '{header[1].strip()}'")
+    if [h.strip().lstrip("\ufeff") for h in header[1]] != list(LOG_COLUMNS):
+        raise InputError(f"{source}:{header[0]}: expected the header '{','.join(LOG_COLUMNS)}', got {shown(','.join(header[1]))}")
     seen: set[str] = set()
     current: str | None = None
     moves: list[tuple[str, float]] = []
     any_row = False
-    for number, line in rows:
-        fields = [f.strip() for f in _fields(line)]
+    for number, fields in rows:
         if len(fields) != 3:
-            raise InputError(f"{source}:{number}: expected 3 fields (trip,location,reward), got {len(fields)}: '{line.strip()}'")
-        trip, location, text = fields
+            raise InputError(f"{source}:{number}: expected 3 fields (trip,location,reward), got {len(fields)}: {shown(','.join(fields))}")
+        trip, location, text_reward = fields[0].strip(), fields[1], fields[2].strip()
         try:
-            reward = float(text)
+            reward = float(text_reward)
         except ValueError:
-            raise InputError(f"{source}:{number}: reward '{text}' is not a number") from None
+            raise InputError(f"{source}:{number}: reward {shown(text_reward)} is not a number") from None
         if not math.isfinite(reward):
-            raise InputError(f"{source}:{number}: reward '{text}' is not a finite number")
+            raise InputError(f"{source}:{number}: reward {shown(text_reward)} is not a finite number")
         if not trip or not location:
             raise InputError(f"{source}:{number}: the trip and the location must not be empty")
         if trip != current:
             if trip in seen:
-                raise InputError(f"{source}:{number}: trip '{trip}' goes on after another trip started; a trip's rows must be together")
+                raise InputError(f"{source}:{number}: trip {shown(trip)} goes on after another trip started; a trip's rows must be together")
             if current is not None:
                 yield current, moves
             seen.add(trip)
@@ -141,11 +143,6 @@ def read_trip_log(lines: Iterable[str], source: str) -> Iterator[tuple[str, list
     if not any_row:
         raise InputError(f"{source}: the trip log has a header but no trips")
     yield current, moves  # type: ignore[misc]
-
-
-def _fields(line: str) -> list[str]:
-    """One CSV line's fields, quoting honoured (a location name may hold a comma)."""
-    return next(csv.reader([line.rstrip("\r\n")]), [])
 
 
 def monte_carlo_values(trips: Iterable[tuple[str, list[tuple[str, float]]]], gamma: float, first_visit: bool) -> list[LocationValue]:

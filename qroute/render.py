@@ -12,10 +12,9 @@ from rich.text import Text
 
 from qroute.layout import Layout
 from qroute.model import Model
+from qroute.terminal import ARROWS, ASCII_ARROWS  # noqa: F401 (drawn with either)
 
 MATRIX_LIMIT = 16  # above this many locations, a Q-table is a list of moves, not a matrix
-ARROWS = {(-1, 0): "↑", (1, 0): "↓", (0, -1): "←", (0, 1): "→"}
-ASCII_ARROWS = {(-1, 0): "^", (1, 0): "v", (0, -1): "<", (0, 1): ">"}
 
 
 def route_line(names: list[str], arrow: str = " → ") -> str:

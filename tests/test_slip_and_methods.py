@@ -511,7 +511,7 @@ def test_check_text_report(run, tmp_path):
     lines = text.stdout.splitlines()
     assert lines[0] == f"optimal_fraction {report['optimal_fraction']:.6g} ({report['optimal']} of 72 pairs optimal against shortest routes (hops), tolerance 0)"
     assert lines[1] == "worst_gap never arrives"
-    assert lines[2:] == [f"  {p['start']} -> {p['goal']}: gap never arrives" for p in report["worst_pairs"][:2]]
+    assert lines[2:] == [f"  {p['start']} → {p['goal']}: gap never arrives" for p in report["worst_pairs"][:2]]
 
 
 def test_check_min_optimal_lets_a_partly_trained_model_pass(run, tmp_path):

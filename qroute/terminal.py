@@ -1,0 +1,138 @@
+"""The standard streams, what they are, and what may be shown on them.
+
+Results go to stdout, everything else to stderr. Colour, styles and progress bars appear only on a
+terminal and never with NO_COLOR. Nothing here imports rich until something is actually drawn, so
+commands that only print plain results start fast.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from dataclasses import dataclass
+from typing import IO, TYPE_CHECKING, Callable
+
+if TYPE_CHECKING:
+    from rich.console import Console
+
+ARROWS = {(-1, 0): "↑", (1, 0): "↓", (0, -1): "←", (0, 1): "→"}
+ASCII_ARROWS = {(-1, 0): "^", (1, 0): "v", (0, -1): "<", (0, 1): ">"}
+
+
+def _is_terminal(stream) -> bool:
+    try:
+        return stream.isatty()
+    except (AttributeError, ValueError):
+        return False
+
+
+@dataclass
+class Streams:
+    """The standard streams and what they are, looked up when a command runs."""
+
+    out: IO[str]
+    err: IO[str]
+    out_is_terminal: bool
+    err_is_terminal: bool
+    no_color: bool
+
+    @classmethod
+    def current(cls) -> "Streams":
+        return cls(sys.stdout, sys.stderr, _is_terminal(sys.stdout), _is_terminal(sys.stderr), bool(os.environ.get("NO_COLOR")))
+
+    def console(self, err: bool = False) -> "Console":
+        from rich.console import Console
+
+        stream, terminal = (self.err, self.err_is_terminal) if err else (self.out, self.out_is_terminal)
+        plain = self.no_color or not terminal  # no ANSI codes at all: no colour, no bold
+        return Console(file=stream, force_terminal=terminal, no_color=plain, color_system=None if plain else "auto",
+                       highlight=False, soft_wrap=not terminal, width=None if terminal else 10_000)
+
+    def note(self, message: str) -> None:
+        print(message, file=self.err)
+
+    def warn(self, message: str) -> None:
+        print(f"warning: {message}", file=self.err)
+
+    def unicode(self) -> bool:
+        encoding = getattr(self.out, "encoding", None) or "utf-8"
+        try:
+            "→↑↓←↗↘↙↖".encode(encoding)
+            return True
+        except (UnicodeEncodeError, LookupError):
+            return False
+
+    def arrow(self) -> str:
+        """What joins the stops of a route: an arrow, or ``->`` where stdout cannot show one."""
+        return " → " if self.unicode() else " -> "
+
+    def arrows(self) -> dict:
+        """The arrows for drawing moves on a map, in ASCII where stdout cannot show others."""
+        return ARROWS if self.unicode() else ASCII_ARROWS
+
+
+def make_output_safe() -> None:
+    """Non-UTF-8 streams (``PYTHONIOENCODING=ascii``, a C locale) print what they cannot encode as
+    backslash escapes instead of failing with UnicodeEncodeError."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            if stream is not None and getattr(stream, "errors", None) == "strict":
+                stream.reconfigure(errors="backslashreplace")
+        except (AttributeError, ValueError):
+            pass
+
+
+class Progress:
+    """Progress of a long command on stderr: a bar (or a spinner when the total is unknown) per
+    phase, only when stderr is a terminal and NO_COLOR is not set. Otherwise it does nothing.
+
+    ``update(phase, done, total)`` moves to ``phase`` (a word such as "planning" or "training") and
+    shows ``done`` of ``total`` (None: unknown). The bar's total follows what the work says, so a
+    training that stops early ends its bar at the episode it stopped at."""
+
+    def __init__(self, streams: Streams, enabled: bool = True):
+        self.enabled = enabled and streams.err_is_terminal and not streams.no_color
+        self.streams = streams
+        self._progress = None
+        self._task = None
+        self._phase = None
+
+    def __enter__(self) -> "Progress":
+        return self
+
+    def update(self, phase: str, done: int = 0, total: int | None = None, unit: str = "") -> None:
+        if not self.enabled:
+            return
+        if self._progress is None:
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress as Bar, SpinnerColumn, TextColumn, TimeElapsedColumn
+
+            self._progress = Bar(SpinnerColumn(), TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                                 TextColumn("{task.fields[unit]}"), TimeElapsedColumn(),
+                                 console=self.streams.console(err=True), transient=True)
+            self._progress.start()
+        if phase != self._phase:
+            if self._task is not None:
+                self._progress.remove_task(self._task)
+            self._task = self._progress.add_task(phase, total=total, unit=unit)
+            self._phase = phase
+        self._progress.update(self._task, completed=done, total=total, unit=unit)
+
+    def __exit__(self, *exc) -> None:
+        if self._progress is not None:
+            self._progress.stop()
+            self._progress = None
+
+
+class Stopwatch:
+    """Seconds spent per phase, for summaries."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+
+    def time(self, phase: str, work: Callable):
+        started = time.perf_counter()
+        try:
+            return work()
+        finally:
+            self.seconds[phase] = self.seconds.get(phase, 0.0) + time.perf_counter() - started
