@@ -33,8 +33,18 @@ if TYPE_CHECKING:
 __all__ = ["app", "main", "Streams"]
 
 
+class _PipeClosed(Exception):
+    """stdout's reader went away; raised past click, which would turn EPIPE into exit 1."""
+
+
 class QrouteGroup(TyperGroup):
     """Turns every user mistake into one ``error:`` line and a documented exit code."""
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except BrokenPipeError:
+            raise _PipeClosed() from None
 
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
         make_output_safe()
@@ -59,7 +69,7 @@ class QrouteGroup(TyperGroup):
         except KeyboardInterrupt:
             _error("interrupted")
             code = ExitCode.INTERRUPTED
-        except BrokenPipeError:
+        except (BrokenPipeError, _PipeClosed):
             code = _reader_went_away()
         if code == ExitCode.INTERRUPTED and not isinstance(code, ExitCode):
             _error("interrupted")  # typer turned a Ctrl-C into a bare exit code
@@ -86,6 +96,11 @@ def _reader_went_away() -> int:
     return ExitCode.OK
 
 
+def _examples(*commands: str) -> str:
+    """A help epilog of example commands, one per line (``\\b`` keeps click from rewrapping them)."""
+    return "\b\nExamples:\n" + "\n".join(f"  {c}" for c in commands)
+
+
 def _error(message: str) -> None:
     print(f"error: {message}", file=sys.stderr)
 
@@ -95,6 +110,7 @@ app = typer.Typer(
     add_completion=True,
     no_args_is_help=True,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,
     context_settings={"help_option_names": ["-h", "--help"]},
     help="Route planner for warehouse robots that learns its routes with tabular Q-learning.",
     epilog="Start with: qroute train layouts/guitar.yaml, then qroute route L9 L1. Every command has --help.",
@@ -198,7 +214,7 @@ def _plural(count: int, word: str) -> str:
 # train
 
 
-@app.command(epilog="Examples:  qroute train layouts/guitar.yaml  ·  qroute train layouts/large-warehouse.yaml --goal Dock1 --goal Packing  ·  qroute train maze.map --slip 0.1 --episodes 5000")
+@app.command(epilog=_examples('qroute train layouts/guitar.yaml', 'qroute train layouts/large-warehouse.yaml --goal Dock1 --goal Packing', 'qroute train maze.map --slip 0.1 --episodes 5000'))
 def train(
     layout_file: Path = typer.Argument(..., metavar="LAYOUT", help="A YAML layout or a MovingAI .map file."),
     alpha: Optional[float] = typer.Option(None, help="Learning rate, in (0, 1]. [default: 0.9; 0.1 under slip]", show_default=False),
@@ -326,7 +342,7 @@ def _training_summary(streams: Streams, model: "Model", quality, elapsed: float,
 # route
 
 
-@app.command(epilog="Examples:  qroute route L9 L1  ·  qroute route L9 L1 --via L3 --format json  ·  qroute route --pairs pairs.tsv --format csv  ·  qroute route Dock Packing --map")
+@app.command(epilog=_examples('qroute route L9 L1', 'qroute route L9 L1 --via L3 --format json', 'qroute route --pairs pairs.tsv --format csv', 'qroute route Dock Packing --map'))
 def route(
     start: Optional[str] = typer.Argument(None, help="Where the robot starts.", autocompletion=_complete_location, show_default=False),
     goal: Optional[str] = typer.Argument(None, help="Where it goes. [default: the layout's top-priority location]", autocompletion=_complete_location, show_default=False),
@@ -477,7 +493,7 @@ def _shown_goal(trained: "Model", goal: Optional[str]) -> int:
     return int(trained.goals[0])
 
 
-@app.command("show-qtable", epilog="Examples:  qroute show-qtable --goal L1  ·  qroute show-qtable --format csv > q.csv")
+@app.command("show-qtable", epilog=_examples('qroute show-qtable --goal L1', 'qroute show-qtable --format csv > q.csv'))
 def show_qtable(
     goal: Optional[str] = typer.Option(None, help="The goal to show. [default: all goals in csv/tsv/json; the top-priority one in a table]", autocompletion=_complete_location, show_default=False),
     model: Optional[Path] = ModelOption,
@@ -517,7 +533,7 @@ def _long_rows(layout: "Layout", goal: int, per_move, stay: float | None):
             yield g, here, here, stay
 
 
-@app.command("show-rewards", epilog="Examples:  qroute show-rewards --goal L6  ·  qroute show-rewards --layout layouts/guitar.yaml --rewards living-penalty --format csv")
+@app.command("show-rewards", epilog=_examples('qroute show-rewards --goal L6', 'qroute show-rewards --layout layouts/guitar.yaml --rewards living-penalty --format csv'))
 def show_rewards(
     goal: Optional[str] = typer.Option(None, help="The goal whose rewards to show. [default: as show-qtable]", autocompletion=_complete_location, show_default=False),
     model: Optional[Path] = ModelOption,
@@ -563,7 +579,7 @@ def show_rewards(
         writer.rows(_long_rows(layout, int(g), per_move, stay))
 
 
-@app.command("show-policy", epilog="Examples:  qroute show-policy --goal Packing  ·  qroute show-policy --goal L1 --format json")
+@app.command("show-policy", epilog=_examples('qroute show-policy --goal Packing', 'qroute show-policy --goal L1 --format json'))
 def show_policy(
     goal: Optional[str] = typer.Option(None, help="The goal. [default: the top-priority location, else the first trained goal]", autocompletion=_complete_location, show_default=False),
     model: Optional[Path] = ModelOption,
@@ -605,7 +621,7 @@ def show_policy(
 # check, simulate, values
 
 
-@app.command(epilog="Examples:  qroute check  ·  qroute check --min-optimal 0.99 --format json  ·  qroute train site.yaml && qroute check || echo 'routes not optimal'")
+@app.command(epilog=_examples('qroute check', 'qroute check --min-optimal 0.99 --format json', "qroute train site.yaml && qroute check || echo 'routes not optimal'"))
 def check(
     model: Optional[Path] = ModelOption,
     min_optimal: float = typer.Option(1.0, "--min-optimal", help="Exit 1 when the optimal fraction is below this, in [0, 1]."),
@@ -652,7 +668,7 @@ def check(
         raise typer.Exit(ExitCode.FAILED)
 
 
-@app.command(epilog="Examples:  qroute simulate L9 L1 --trips 1000  ·  qroute simulate L9 L1 --log - | qroute values - --first-visit")
+@app.command(epilog=_examples('qroute simulate L9 L1 --trips 1000', 'qroute simulate L9 L1 --log - | qroute values - --first-visit'))
 def simulate(
     start: str = typer.Argument(..., help="Where the trips start.", autocompletion=_complete_location),
     goal: str = typer.Argument(..., help="Where they go.", autocompletion=_complete_location),
@@ -712,7 +728,7 @@ def simulate(
         streams.warn(f"{100 * (1 - stats.success_rate):.1f}% of the trips did not arrive within {cap:,} moves")
 
 
-@app.command("values", epilog="Examples:  qroute values trips.csv  ·  qroute simulate L9 L1 --log - | qroute values - --every-visit --format json")
+@app.command("values", epilog=_examples('qroute values trips.csv', 'qroute simulate L9 L1 --log - | qroute values - --every-visit --format json'))
 def values_command(
     trips_log: str = typer.Argument(..., metavar="TRIPS", help="A trip log, CSV trip,location,reward ('-' for stdin)."),
     first_visit: bool = typer.Option(True, "--first-visit/--every-visit", help="Average the return after each location's first visit per trip, or after every visit."),
