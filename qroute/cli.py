@@ -48,6 +48,10 @@ class QrouteGroup(TyperGroup):
 
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
         make_output_safe()
+        for command in self.commands.values():  # the default model path follows this run's environment
+            for param in command.params:
+                if param.name == "model":
+                    param.help = _model_help()
         # numpy's floating-point RuntimeWarnings are the core's business, never a user's message
         warnings.simplefilter("ignore", RuntimeWarning)
         try:
@@ -452,17 +456,19 @@ def _route_batch(streams: Streams, trained: "Model", source: str, pairs_format: 
 
 
 def _read_text(source: str) -> str:
-    """The whole text of a file, or of stdin for ``-``."""
+    """The whole text of a file, or of stdin for ``-``, line ends as they are (a quoted CSV field may
+    hold a ``\\r`` that universal-newline reading would turn into ``\\n``)."""
     if source == "-":
         try:
-            return sys.stdin.read()
+            stdin = getattr(sys.stdin, "buffer", None)
+            return stdin.read().decode("utf-8") if stdin is not None else sys.stdin.read()
         except UnicodeDecodeError:
             raise InputError("stdin: the input is not UTF-8 text") from None
     path = Path(source)
     try:
         if path.exists() and not (path.is_file() or path.is_fifo()):
             raise InputError(f"{source}: not a regular file")
-        return path.read_text(encoding="utf-8")
+        return path.read_bytes().decode("utf-8")
     except FileNotFoundError:
         raise InputError(f"{source}: no such file") from None
     except IsADirectoryError:
