@@ -1,0 +1,69 @@
+"""Start-up time of everyday commands against the import floor (issue 10, section 3).
+
+Side by side in one run, interleaved round-robin so that load on the machine falls on all alike:
+``python -c "import numpy"`` (the floor), ``qroute route L9 L1`` on the guitar model,
+``qroute --version`` and ``qroute --help``. Prints the median and the spread of each, and the
+targets: route within the floor + 60 ms, --version and --help within 150 ms.
+
+    python benchmarks/bench_startup.py [--runs 21]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def qroute_command() -> list[str]:
+    """The installed ``qroute`` script beside this Python, as a user runs it."""
+    script = Path(sys.executable).with_name("qroute")
+    return [str(script)] if script.exists() else [sys.executable, "-m", "qroute"]
+
+
+def timed(argv: list[str], env: dict) -> float:
+    started = time.perf_counter()
+    subprocess.run(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, check=True)
+    return time.perf_counter() - started
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=21)
+    args = parser.parse_args()
+    qroute = qroute_command()
+    with tempfile.TemporaryDirectory() as tmp:
+        env = {**os.environ, "QROUTE_MODEL": str(Path(tmp) / "guitar.npz")}
+        subprocess.run([*qroute, "train", str(ROOT / "layouts" / "guitar.yaml"), "--quiet"], env=env, check=True)
+        cases = {
+            "python -c 'import numpy'": [sys.executable, "-c", "import numpy"],
+            "qroute route L9 L1": [*qroute, "route", "L9", "L1"],
+            "qroute --version": [*qroute, "--version"],
+            "qroute --help": [*qroute, "--help"],
+        }
+        for argv in cases.values():  # warm the file cache
+            timed(argv, env)
+        times: dict[str, list[float]] = {name: [] for name in cases}
+        for _ in range(args.runs):
+            for name, argv in cases.items():
+                times[name].append(timed(argv, env))
+    median = {name: statistics.median(t) for name, t in times.items()}
+    print(f"start-up, median of {args.runs} interleaved runs ({os.cpu_count()} cores, Python {sys.version.split()[0]}):")
+    for name, t in times.items():
+        print(f"  {name:<28} {1000 * median[name]:7.1f} ms   (min {1000 * min(t):.1f}, max {1000 * max(t):.1f})")
+    floor = median["python -c 'import numpy'"]
+    route = median["qroute route L9 L1"]
+    print(f"route over the numpy floor: +{1000 * (route - floor):.1f} ms (target +60 ms): {'met' if route - floor <= 0.060 else 'NOT met'}")
+    for name in ("qroute --version", "qroute --help"):
+        print(f"{name}: {1000 * median[name]:.1f} ms (target 150 ms): {'met' if median[name] <= 0.150 else 'NOT met'}")
+
+
+if __name__ == "__main__":
+    main()
