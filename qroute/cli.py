@@ -694,8 +694,6 @@ def simulate(
     from qroute.montecarlo import LOG_COLUMNS, simulate as run_trips
 
     streams = Streams.current()
-    if trips < 1:
-        raise OptionError(f"--trips must be at least 1, got {trips}")
     if seed < 0:
         raise OptionError(f"--seed must be 0 or more, got {seed}")
     if max_steps is not None and max_steps < 1:
@@ -708,20 +706,24 @@ def simulate(
         names = layout.names
         raise RouteError(f"no route from {names[origin]} to {names[target]}: {names[target]} cannot be reached from {names[origin]} in this layout")
     cap = max_steps or max(1000, 20 * layout.size)
-    result = run_trips(trained, origin, target, trips, np.random.default_rng(seed), cap)
     report_stream = streams.err if log == "-" else streams.out
-    if log is not None:
-        names = layout.names
-        rows = zip(result.trip.tolist(), (names[i] for i in result.location.tolist()), result.reward.tolist())
-        if log == "-":
-            formats.TableWriter(streams.out, "csv", LOG_COLUMNS).rows(rows)
-        else:
-            try:
-                with open(log, "w", encoding="utf-8", newline="") as f:
-                    formats.TableWriter(f, "csv", LOG_COLUMNS).rows(rows)
-            except OSError as exc:
-                raise InputError(f"{log}: cannot write the trip log: {exc.strerror}") from None
-    stats = result.stats
+    names = layout.names
+
+    def trip_rows(writer):
+        return lambda trip, location, reward: writer.rows(zip(trip.tolist(), (names[i] for i in location.tolist()), reward.tolist()))
+
+    if log is None:
+        stats = run_trips(trained, origin, target, trips, np.random.default_rng(seed), cap)
+    elif log == "-":
+        stats = run_trips(trained, origin, target, trips, np.random.default_rng(seed), cap,
+                          trip_rows(formats.TableWriter(streams.out, "csv", LOG_COLUMNS)))
+    else:
+        try:
+            with open(log, "w", encoding="utf-8", newline="") as f:
+                stats = run_trips(trained, origin, target, trips, np.random.default_rng(seed), cap,
+                                  trip_rows(formats.TableWriter(f, "csv", LOG_COLUMNS)))
+        except OSError as exc:
+            raise InputError(f"{log}: cannot write the trip log: {exc.strerror}") from None
     if fmt is ReportFormat.json:
         formats.write_json(report_stream, {
             "trips": stats.trips, "success_rate": stats.success_rate, "mean_steps": stats.mean_steps,

@@ -16,11 +16,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Iterable, Iterator
+from typing import Callable, Iterable, Iterator
 
 import numpy as np
 
-from qroute.errors import InputError, shown
+from qroute.errors import InputError, OptionError, shown
 from qroute.model import Model
 from qroute.readers import csv_records
 
@@ -36,62 +36,90 @@ class TripStats:
     mean_return: float       # discounted with the model's gamma
 
 
-@dataclass(frozen=True)
-class Trips:
-    stats: TripStats
-    trip: np.ndarray         # the log, one row per move: trip number (1-based) ...
-    location: np.ndarray     # ... the location left ...
-    reward: np.ndarray       # ... and the reward received for leaving it
+TRIPS_PER_BATCH = 1 << 16  # trips stepped together; the log of one batch is what is held in memory
+MAX_TRIPS = 1_000_000_000
+
+LogRows = Callable[[np.ndarray, np.ndarray, np.ndarray], None]
 
 
-def simulate(model: Model, start: int, goal: int, trips: int, rng: np.random.Generator, max_steps: int) -> Trips:
-    """Run ``trips`` trips at once, as numpy arrays, each step one move of every trip still going."""
+def simulate(model: Model, start: int, goal: int, trips: int, rng: np.random.Generator, max_steps: int,
+             log: LogRows | None = None) -> TripStats:
+    """Run ``trips`` trips, a batch of them at a time as numpy arrays, each step one move of every
+    trip still going. ``log(trip, location, reward)`` receives each batch's moves, trip by trip
+    (trip numbers 1-based), in order; nothing is kept when there is no log. Memory is bounded by one
+    batch whatever ``trips`` is; the batches use one generator in turn, so the figures do not
+    depend on whether a log is written."""
+    if trips < 1:
+        raise OptionError(f"--trips must be at least 1, got {trips}")
+    if trips > MAX_TRIPS:
+        raise OptionError(f"--trips must be at most {MAX_TRIPS:,}, got {trips:,}")
     layout = model.layout
     env = model.environment
     column = model.column(goal)
     best = model.best_moves[:, column]
-    here = np.full(trips, start, dtype=np.int64)
-    going = np.full(trips, start != goal)
-    steps = np.zeros(trips, dtype=np.int64)
-    returns = np.zeros(trips)
-    discount = np.ones(trips)
     bonus = float(env.goal_bonus[column]) if env.rewards.terminal else 0.0
-    logged: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-    for _ in range(max_steps):
-        ids = np.flatnonzero(going)
-        if not len(ids):
-            break
-        chosen = best[here[ids]]
-        stuck = chosen < 0
-        if stuck.any():  # no move out of here: the trip cannot go on
-            going[ids[stuck]] = False
-            ids, chosen = ids[~stuck], chosen[~stuck]
+    arrived = 0
+    total_return = 0.0
+    step_counts: dict[int, int] = {}
+    for first in range(0, trips, TRIPS_PER_BATCH):
+        size = min(TRIPS_PER_BATCH, trips - first)
+        here = np.full(size, start, dtype=np.int64)
+        going = np.full(size, start != goal)
+        steps = np.zeros(size, dtype=np.int64)
+        returns = np.zeros(size)
+        discount = np.ones(size)
+        logged: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        for _ in range(max_steps):
+            ids = np.flatnonzero(going)
             if not len(ids):
                 break
-        made = env.executed(chosen, rng)
-        arrived_at = layout.targets[made]
-        reward = env.move_reward[made].astype(np.float64) + np.where(arrived_at == goal, bonus, 0.0)
-        logged.append((ids, here[ids].copy(), reward))
-        returns[ids] += discount[ids] * reward
-        discount[ids] *= env.rewards.gamma
-        steps[ids] += 1
-        here[ids] = arrived_at
-        going[ids] = arrived_at != goal
-    arrived = here == goal
-    if logged:
-        trip = np.concatenate([t for t, _, _ in logged])
-        order = np.argsort(trip, kind="stable")  # steps were logged in time order: keep it per trip
-        log = (trip[order] + 1, np.concatenate([loc for _, loc, _ in logged])[order], np.concatenate([r for _, _, r in logged])[order])
-    else:
-        log = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
-    stats = TripStats(
+            chosen = best[here[ids]]
+            stuck = chosen < 0
+            if stuck.any():  # no move out of here: the trip cannot go on
+                going[ids[stuck]] = False
+                ids, chosen = ids[~stuck], chosen[~stuck]
+                if not len(ids):
+                    break
+            made = env.executed(chosen, rng)
+            arrived_at = layout.targets[made]
+            reward = env.move_reward[made].astype(np.float64) + np.where(arrived_at == goal, bonus, 0.0)
+            if log is not None:
+                logged.append((ids, here[ids].copy(), reward))
+            returns[ids] += discount[ids] * reward
+            discount[ids] *= env.rewards.gamma
+            steps[ids] += 1
+            here[ids] = arrived_at
+            going[ids] = arrived_at != goal
+        arrived += int((here == goal).sum())
+        total_return += float(returns.sum())
+        values, counts = np.unique(steps, return_counts=True)
+        for v, c in zip(values.tolist(), counts.tolist()):
+            step_counts[v] = step_counts.get(v, 0) + c
+        if log is not None and logged:
+            trip = np.concatenate([t for t, _, _ in logged])
+            order = np.argsort(trip, kind="stable")  # steps were logged in time order: keep it per trip
+            log(trip[order] + first + 1, np.concatenate([loc for _, loc, _ in logged])[order],
+                np.concatenate([r for _, _, r in logged])[order])
+    lengths = np.array(sorted(step_counts), dtype=np.float64)
+    counts = np.array([step_counts[v] for v in sorted(step_counts)], dtype=np.int64)
+    return TripStats(
         trips=trips,
-        success_rate=float(arrived.mean()) if trips else 0.0,
-        mean_steps=float(steps.mean()) if trips else 0.0,
-        p95_steps=float(np.percentile(steps, 95)) if trips else 0.0,
-        mean_return=float(returns.mean()) if trips else 0.0,
+        success_rate=arrived / trips,
+        mean_steps=float((lengths * counts).sum() / trips),
+        p95_steps=_percentile(lengths, counts, 95.0),
+        mean_return=total_return / trips,
     )
-    return Trips(stats, *log)
+
+
+def _percentile(values: np.ndarray, counts: np.ndarray, q: float) -> float:
+    """``np.percentile`` (linear interpolation) of the sample that holds ``counts[i]`` of ``values[i]``."""
+    n = int(counts.sum())
+    position = q / 100.0 * (n - 1)
+    below = int(np.floor(position))
+    ends = np.cumsum(counts)  # the sample's sorted order: values[i] fills ranks ends[i-1] .. ends[i]-1
+    low = values[np.searchsorted(ends, below, side="right")]
+    high = values[np.searchsorted(ends, min(below + 1, n - 1), side="right")]
+    return float(low + (position - below) * (high - low))
 
 
 # ----------------------------------------------------------------------------------------------

@@ -32,7 +32,7 @@ class MoveTable:
         self.sparse: list[tuple[np.ndarray, np.ndarray]] = []  # (locations, their j-th move)
         for j in range(int(degrees.max(initial=0))):
             has = degrees > j
-            if has.mean() >= 0.25:
+            if j == 0 or has.mean() >= 0.25:  # slot 0 dense: every reduction starts from a full array
                 self.dense.append(np.where(has, starts + j, first))
             else:
                 rows = np.flatnonzero(has)
