@@ -1,4 +1,5 @@
-"""Output for people at a terminal: rich tables, the map with a route, the policy as arrows.
+"""Output for people at a terminal: rich tables, the map with a route, the policy as arrows, and
+heat maps of values (``value_heatmap``, colours from ``qroute.palette``).
 
 Nothing here decides anything; it only draws what the core computed. Colour and styles are rich's
 to drop when the stream is not a terminal or NO_COLOR is set.
@@ -6,10 +7,14 @@ to drop when the stream is not a terminal or NO_COLOR is set.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from rich.style import Style
 from rich.table import Table
 from rich.text import Text
 
+from qroute import palette
 from qroute.layout import Layout
 from qroute.model import Model
 from qroute.terminal import ARROWS, ASCII_ARROWS  # noqa: F401 (drawn with either)
@@ -121,3 +126,106 @@ def policy_marks(layout: Layout, next_hops: np.ndarray, goal: int, arrows: dict 
         else:
             marks[s] = arrows.get(tuple(int(x) for x in (cells[n] - cells[s])), "?")
     return marks
+
+
+# ----------------------------------------------------------------------------------------------
+# Heat maps on the terminal
+
+
+def shows_colour(streams) -> bool:
+    """Whether stdout shows colours (a terminal, NO_COLOR unset): heat maps need them, and the
+    plain forms (the map of numbers, the arrows) are printed instead where it does not."""
+    return bool(streams.out_is_terminal and not streams.no_color)
+
+
+def value_heatmap(
+    layout: Layout,
+    values: np.ndarray,
+    goal: int | None = None,
+    hazards=(),
+    marks: dict[int, str] | None = None,
+    numbers: bool = False,
+    digits: int = 3,
+    label: str = "value",
+) -> Text:
+    """A grid with every floor cell's background shaded by its value (viridis: dark purple low,
+    yellow high), and a legend line with the value range and the marks.
+
+    ``values``: (N,) floats, NaN where a cell has none (it cannot reach the goal: drawn ``?`` on
+    grey). The goal (``G`` on red) and ``hazards`` (location ids, ``X`` on brown) do not stretch
+    the range. ``marks`` (location -> character, e.g. ``policy_marks``) are written in their cells;
+    ``numbers`` writes each value instead, with ``digits`` significant digits on the largest.
+    Walls are ``#``. Without colour (NO_COLOR, a pipe) only the characters remain."""
+    assert layout.grid is not None
+    values = np.asarray(values, dtype=np.float64)
+    hazard_ids = {int(h) for h in hazards}
+    ranged = np.isfinite(values)
+    ranged[list(hazard_ids)] = False
+    if goal is not None:
+        ranged[goal] = False
+    low, high = (float(values[ranged].min()), float(values[ranged].max())) if ranged.any() else (0.0, 1.0)
+    spread = high - low if high > low else 1.0
+    shares = np.where(ranged, (np.nan_to_num(values) - low) / spread, 0.0)
+    backgrounds = palette.ramp_colours(shares)
+    decimals = _decimals(values[ranged], digits)
+    width = 2
+    if numbers:
+        width = 1 + max([len(_fixed(v, decimals)) for v in values[ranged]] + [1])
+    text = Text()
+    cells = layout.grid.cell_location
+    for r in range(cells.shape[0]):
+        for c in range(cells.shape[1]):
+            loc = int(cells[r, c])
+            text.append(*_heat_cell(loc, values, ranged, backgrounds, goal, hazard_ids, marks, numbers, decimals, width))
+        text.append("\n")
+    text.append_text(_heat_legend(low, high, decimals, label, goal is not None, bool(hazard_ids), bool((~np.isfinite(values)).any())))
+    text.append("\n")
+    return text
+
+
+def _heat_cell(loc, values, ranged, backgrounds, goal, hazard_ids, marks, numbers, decimals, width) -> tuple[str, Style]:
+    if loc < 0:
+        return "#" * width, _style(palette.hex_colour(80, 80, 80), palette.WALL)
+    if loc == goal:
+        return "G".rjust(width) if numbers else "G ", _style("#ffffff", palette.GOAL, bold=True)
+    if loc in hazard_ids:
+        return "X".rjust(width) if numbers else "X ", _style("#ffffff", palette.HAZARD, bold=True)
+    if not ranged[loc]:
+        return "?".rjust(width) if numbers else "? ", _style("#000000", palette.NO_VALUE)
+    red, green, blue = backgrounds[loc]
+    style = _style(palette.readable_text_colour(red, green, blue), palette.hex_colour(red, green, blue))
+    if numbers:
+        return _fixed(values[loc], decimals).rjust(width), style
+    mark = marks.get(loc, " ") if marks else " "
+    return mark + " ", style
+
+
+def _heat_legend(low: float, high: float, decimals: int, label: str, goal: bool, hazards: bool, unreachable: bool) -> Text:
+    legend = Text(f"{label}: {_fixed(low, decimals)} ")
+    for red, green, blue in palette.ramp_colours(np.linspace(0.0, 1.0, 12)):
+        legend.append("  ", style=_style(None, palette.hex_colour(red, green, blue)))
+    legend.append(f" {_fixed(high, decimals)}")
+    for shown_, char, colour, meaning in ((goal, "G", palette.GOAL, "goal"), (hazards, "X", palette.HAZARD, "hazard"),
+                                          (unreachable, "?", palette.NO_VALUE, "cannot reach the goal")):
+        if shown_:
+            legend.append("   ")
+            legend.append(char, style=_style("#000000" if char == "?" else "#ffffff", colour, bold=True))
+            legend.append(f" {meaning}")
+    return legend
+
+
+def _style(colour: str | None, background: str, bold: bool = False) -> Style:
+    return Style(color=colour, bgcolor=background, bold=bold or None)
+
+
+def _decimals(values: np.ndarray, digits: int) -> int:
+    """Decimals that give the largest magnitude ``digits`` significant digits (0 to 6)."""
+    biggest = float(np.abs(values).max(initial=0.0))
+    if biggest == 0.0:
+        return 0
+    return int(min(6, max(0, digits - 1 - math.floor(math.log10(biggest)))))
+
+
+def _fixed(value: float, decimals: int) -> str:
+    text = f"{value:.{decimals}f}"
+    return f"{0.0:.{decimals}f}" if text.lstrip("-").strip("0.") == "" else text
