@@ -1,13 +1,24 @@
 """Warehouse layouts: the locations, the moves allowed between them, priorities and rewards.
 
-A layout comes from a YAML file (a list of locations with their connections, or a ``grid:``
-of floor and shelving), or from a MovingAI ``.map`` file. Whatever the source, it is first turned
-into a *spec*: a plain, JSON-ready dict in one canonical shape. ``build_layout`` validates a spec
-and builds the ``Layout`` the rest of qroute works with. The model file stores the spec, so a model
-rebuilds exactly the layout it was trained on.
+A layout comes from a YAML file (a list of locations with their connections, or a ``grid:`` of
+floor and shelving), or from a MovingAI ``.map`` file. Whatever the source, it is first turned into
+a *spec*: a plain, JSON-ready dict in one canonical shape,
+
+- graph layouts: ``locations`` (names), ``adjacency`` and ``one_way`` (origin -> {target: distance
+  or None}), ``priorities`` (name -> number), ``rewards``, optional ``name`` and ``slip``;
+- grid layouts: ``grid`` (text rows), ``stations`` (name -> [row, column]), ``priorities`` (a
+  station or cell name -> number), ``rewards``, optional ``name`` and ``slip``.
+
+``build_layout`` validates a spec and builds the ``Layout`` the rest of qroute works with. The model
+file stores the spec, so a model rebuilds exactly the layout it was trained on; this module and
+what it imports at start-up never import yaml (only reading a YAML file does).
 
 Moves are kept as CSR arrays: the moves out of location ``s`` are ``indptr[s]:indptr[s+1]``, each
 with a target location and a distance. Nothing here is ever a dense locations x locations matrix.
+
+Limits, so that no input can exhaust the machine: a layout or map file of at most
+``MAX_LAYOUT_BYTES`` (64 MiB), at most ``yamlfile.MAX_VALUES`` YAML values after alias expansion,
+nested at most ``yamlfile.MAX_DEPTH`` deep, and grids of at most ``grid.MAX_CELLS`` cells.
 """
 
 from __future__ import annotations
@@ -16,57 +27,62 @@ import difflib
 import hashlib
 import json
 import math
-import re
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
-import yaml
 
-from qroute.errors import LayoutError, UnknownLocationError
+from qroute.errors import LayoutError, UnknownLocationError, shown
+from qroute.graph import build_graph, count_graph
+from qroute.grid import Grid, GridNames, build_grid, count_grid, parse_cell_name, place_stations
+from qroute.inputfile import MIB, read_text_file
+from qroute.layoutspec import DEFAULT_REWARDS, GRAPH_KEYS, GRID_KEYS, REWARD_SCHEMES
 from qroute.moves import MoveTable
+from qroute.suggest import did_you_mean
 
-REWARD_SCHEMES = ("auto", "destination-bonus", "living-penalty")
-DEFAULT_REWARDS = {"scheme": "auto", "move": 1.0, "goal": 999.0, "living_penalty": 1.0}
+__all__ = ["Layout", "LayoutSize", "build_layout", "estimate", "load_layout", "parse_layout_yaml", "read_spec",
+           "spec_hash", "Grid", "REWARD_SCHEMES", "DEFAULT_REWARDS", "MAX_LAYOUT_BYTES"]
 
-GRID_FLOOR = "."
-GRID_BLOCKED = "#@"
-GRID_ONE_WAY = {">": (0, 1), "<": (0, -1), "^": (-1, 0), "v": (1, 0)}
-GRID_STEPS = ((-1, 0), (0, 1), (1, 0), (0, -1))  # north, east, south, west
+MAX_LAYOUT_BYTES = 64 * MIB
 
-Where = Callable[[tuple], str]
-
-
-def cell_name(row: int, col: int) -> str:
-    return f"r{row}c{col}"
+Where = Callable[..., str]
 
 
 @dataclass(frozen=True)
-class Grid:
-    """The drawing of a grid layout: its rows, and which location each floor cell is."""
+class LayoutSize:
+    """How big a layout is, known before building it: for memory checks ahead of any big array.
 
-    rows: tuple[str, ...]
-    cell_location: np.ndarray  # (height, width) int32, -1 where blocked
-    location_cell: np.ndarray  # (N, 2) int32: row, column of each location
+    ``size`` and ``move_count`` are named as on ``Layout``, so functions that only look at those
+    two (such as the training's memory estimate) accept either."""
+
+    locations: int
+    moves: int  # exact for grids; for graph layouts an upper bound (a pair listed twice counts twice)
 
     @property
-    def shape(self) -> tuple[int, int]:
-        return self.cell_location.shape
+    def size(self) -> int:
+        return self.locations
+
+    @property
+    def move_count(self) -> int:
+        return self.moves
 
 
 @dataclass(frozen=True, eq=False)
 class Layout:
     """A validated warehouse layout.
 
-    Locations are numbered 0..N-1 in ``names`` order. Moves are CSR arrays: the moves out of
-    location ``s`` are ``indptr[s]:indptr[s+1]``; ``targets[m]`` is where move ``m`` leads and
+    Locations are numbered 0..N-1; ``names[s]`` is location ``s``'s display name, the one every
+    output uses: on a grid the station's name where the cell has one, else ``r<row>c<column>``.
+    ``index`` also accepts a station's cell name. Moves are CSR arrays: the moves out of location
+    ``s`` are ``indptr[s]:indptr[s+1]``; ``targets[m]`` is where move ``m`` leads and
     ``distances[m]`` how long it is (1 unless the layout gives distances).
     """
 
     name: str
-    names: tuple[str, ...]
+    names: Sequence[str]
     indptr: np.ndarray
     targets: np.ndarray
     distances: np.ndarray
@@ -78,7 +94,7 @@ class Layout:
     grid: Grid | None
     spec: dict
     source: str
-    _index: dict[str, int] = field(repr=False, default_factory=dict)
+    _index: dict[str, int] = field(repr=False, default_factory=dict)  # graph layouts: name -> location
 
     @property
     def size(self) -> int:
@@ -119,19 +135,38 @@ class Layout:
     def content_hash(self) -> str:
         return spec_hash(self.spec)
 
+    def cell_name(self, location: int) -> str | None:
+        """``r<row>c<column>`` of a grid location (also for a station's cell); None off grids."""
+        if self.grid is None:
+            return None
+        r, c = self.grid.location_cell[location]
+        return f"r{r}c{c}"
+
     def index(self, name: Any) -> int:
-        """The location called ``name`` (a location or station name), or a helpful error."""
+        """The location called ``name`` (its display name, or on a grid any floor cell's name), or
+        an error that says what is wrong: unknown (with close names), blocked, outside the grid."""
         key = str(name)
-        if key in self._index:
-            return self._index[key]
-        if key in self.stations:
-            return self.stations[key]
-        known = list(self._index) + list(self.stations)
+        if self.grid is None:
+            found = self._index.get(key)
+            if found is not None:
+                return found
+            known: Sequence[str] = self.names
+            rest = f"; known locations: {', '.join(known)}"
+        else:
+            found = self.stations.get(key)
+            if found is not None:
+                return found
+            cell = parse_cell_name(key)
+            if cell is not None:
+                reason = self.grid.describe(*cell)
+                if reason is None:
+                    return int(self.grid.cell_location[cell])
+                raise UnknownLocationError(f"location {shown(key)} in layout {shown(self.name)} {reason}")
+            known = list(self.stations)
+            rest = "; locations are cells r<row>c<column>" + (f" and the stations {', '.join(known)}" if known else "")
         close = difflib.get_close_matches(key, known, n=3, cutoff=0.5)
-        hint = f"; did you mean {', '.join(close)}?" if close else ""
-        if not close and len(known) <= 12:
-            hint = f"; known locations: {', '.join(known)}"
-        raise UnknownLocationError(f"unknown location '{key}' in layout '{self.name}'{hint}")
+        hint = f"; did you mean {', '.join(close)}?" if close else (rest if len(known) <= 12 else "")
+        raise UnknownLocationError(f"unknown location {shown(key)} in layout {shown(self.name)}{hint}")
 
 
 def spec_hash(spec: dict) -> str:
@@ -140,356 +175,127 @@ def spec_hash(spec: dict) -> str:
 
 
 # ----------------------------------------------------------------------------------------------
-# Reading YAML with line numbers
+# Reading files
 
 
-@dataclass
-class _Document:
-    """A YAML document as plain values, remembering where each value stands in the file."""
-
-    value: Any
-    path: str
-    marks: dict[tuple, tuple[int, str]]  # path in the document -> (line, scalar text)
-
-    def where(self, at: tuple = ()) -> str:
-        while at and at not in self.marks:
-            at = at[:-1]
-        line = self.marks.get(at, (None, None))[0]
-        return f"{self.path}:{line}" if line else self.path
-
-    def text(self, at: tuple, value: Any) -> str:
-        """A scalar as the user typed it: ``007`` stays ``007``, ``1.50`` stays ``1.50``."""
-        mark = self.marks.get(at)
-        if mark and mark[1] is not None:
-            return mark[1]
-        return str(value)
-
-
-def _read_yaml(text: str, path: str) -> _Document:
-    try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"{path}:{mark.line + 1}" if mark else path
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise LayoutError(f"{where}: not valid YAML: {problem}") from None
-    marks: dict[tuple, tuple[int, str]] = {}
-    constructor = yaml.SafeLoader("")
-
-    def convert(node: yaml.Node, at: tuple) -> Any:
-        line = node.start_mark.line + 1
-        if isinstance(node, yaml.ScalarNode):
-            if node.style in ("|", ">"):
-                line += 1  # a block scalar's text starts on the line after its indicator
-            marks[at] = (line, node.value)
-            return constructor.construct_object(node, deep=True)
-        marks[at] = (line, None)
-        if isinstance(node, yaml.SequenceNode):
-            return [convert(item, at + (i,)) for i, item in enumerate(node.value)]
-        if isinstance(node, yaml.MappingNode):
-            result: dict[str, Any] = {}
-            for key_node, value_node in node.value:
-                if not isinstance(key_node, yaml.ScalarNode):
-                    raise LayoutError(f"{path}:{key_node.start_mark.line + 1}: a key must be a plain name")
-                key = key_node.value
-                if key in result:
-                    raise LayoutError(f"{path}:{key_node.start_mark.line + 1}: key '{key}' is given twice")
-                result[key] = convert(value_node, at + (key,))
-                if not isinstance(value_node, yaml.ScalarNode):
-                    marks[at + (key,)] = (key_node.start_mark.line + 1, None)
-            return result
-        raise LayoutError(f"{path}:{line}: unsupported YAML node")
-
-    value = convert(node, ()) if node is not None else None
-    return _Document(value, path, marks)
-
-
-# ----------------------------------------------------------------------------------------------
-# Loading
-
-
-def load_layout(path: str | Path, legend: dict[str, str] | None = None) -> Layout:
+def load_layout(path: str | Path, legend: dict[str, str] | None = None,
+                check_size: Callable[[LayoutSize], None] | None = None) -> Layout:
     """Load a YAML layout or a MovingAI ``.map`` file, validated.
 
     ``legend`` maps map characters to ``"floor"`` or ``"blocked"``, overriding the MovingAI
     meaning of a character (for maps that use characters outside the standard set).
-    """
+    ``check_size``, when given, sees the layout's size before anything proportional to it is
+    built, and may refuse it by raising (a memory check)."""
+    spec, where = read_spec(path, legend)
+    return _build_checked(spec, str(path), where, check_size)
+
+
+def read_spec(path: str | Path, legend: dict[str, str] | None = None) -> tuple[dict, Where]:
+    """A layout file's spec (not yet built) and its ``where(at)``: ``file:line`` of a spec path."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise LayoutError(f"{path}: no such layout file") from None
-    except IsADirectoryError:
-        raise LayoutError(f"{path}: is a directory, not a layout file") from None
-    except UnicodeDecodeError:
-        raise LayoutError(f"{path}: not a text file (it is not UTF-8)") from None
-    except OSError as exc:
-        raise LayoutError(f"{path}: cannot read: {exc.strerror}") from None
+    text = read_text_file(path, MAX_LAYOUT_BYTES, LayoutError)
     if path.suffix.lower() == ".map":
         from qroute.movingai import parse_movingai
 
         rows = parse_movingai(text, str(path), legend or {})
-        spec = {"name": path.stem, "grid": rows}
-        return build_layout(spec, source=str(path))
+        return {"name": path.stem, "grid": rows}, lambda at=(): str(path)
     if legend:
         raise LayoutError(f"{path}: --passable and --blocked apply to MovingAI .map files only")
-    return parse_layout_yaml(text, str(path))
+    return _yaml_spec(text, str(path))
 
 
-def parse_layout_yaml(text: str, path: str = "<layout>") -> Layout:
-    doc = _read_yaml(text, path)
-    if doc.value is None:
-        raise LayoutError(f"{path}: the layout is empty")
-    if not isinstance(doc.value, dict):
-        raise LayoutError(f"{doc.where()}: the layout must be a mapping of keys such as 'locations' and 'adjacency'")
-    spec = _spec_from_document(doc, Path(path).parent)
-    return build_layout(spec, source=path, where=doc.where)
+def parse_layout_yaml(text: str, path: str = "<layout>", check_size: Callable[[LayoutSize], None] | None = None) -> Layout:
+    spec, where = _yaml_spec(text, path)
+    return _build_checked(spec, path, where, check_size)
 
 
-_GRAPH_KEYS = {"name", "locations", "adjacency", "one_way", "priorities", "rewards", "slip"}
-_GRID_KEYS = {"name", "grid", "map", "passable", "blocked", "stations", "priorities", "rewards", "slip"}
+def _yaml_spec(text: str, path: str) -> tuple[dict, Where]:
+    from qroute.layoutspec import spec_from_document
+    from qroute.yamlfile import read_yaml
+
+    doc = read_yaml(text, path)
+    return spec_from_document(doc, Path(path).parent, _read_map), doc.where
 
 
-def _spec_from_document(doc: _Document, base: Path) -> dict:
-    data: dict = doc.value
-    is_grid = "grid" in data or "map" in data
-    allowed = _GRID_KEYS if is_grid else _GRAPH_KEYS
-    for key in data:
-        if key not in allowed:
-            if is_grid and key == "locations":
-                why = "does not apply to a grid layout: its cells are named r<row>c<column>; name cells with 'stations'"
-            elif is_grid and key in _GRAPH_KEYS:
-                why = "does not apply to a grid layout: its moves are the floor cells' neighbours (draw one-way cells with > < ^ v)"
-            elif not is_grid and key in _GRID_KEYS:
-                why = "applies only to a grid layout (with 'grid:' or 'map:')"
-            else:
-                why = f"is not a layout key (known keys: {', '.join(sorted(allowed))})"
-            raise LayoutError(f"{doc.where((key,))}: '{key}' {why}")
-    spec: dict[str, Any] = {}
-    if "name" in data:
-        spec["name"] = doc.text(("name",), data["name"])
-    if is_grid:
-        spec["grid"] = _grid_rows_from_document(doc, base)
-        spec["stations"] = _stations_from_document(doc)
-    else:
-        spec["locations"] = _locations_from_document(doc)
-        for key in ("adjacency", "one_way"):
-            spec[key] = _moves_from_document(doc, key)
-    spec["priorities"] = _priorities_from_document(doc)
-    spec["rewards"] = _rewards_from_document(doc)
-    if "slip" in data:
-        spec["slip"] = _number(doc, ("slip",), "slip")
-    return spec
+def _read_map(map_path: Path, legend: dict[str, str], where: str, layout_path: str) -> list[str]:
+    """The rows of a map file named by a YAML layout's ``map:`` key."""
+    from qroute.movingai import parse_movingai
+
+    if not map_path.exists():
+        raise LayoutError(f"{where}: cannot read the map file {map_path}")
+    text = read_text_file(map_path, MAX_LAYOUT_BYTES, LayoutError, what="map file")
+    return parse_movingai(text, str(map_path), legend, from_layout=layout_path)
 
 
-def _number(doc: _Document, at: tuple, what: str) -> float:
-    value = _lookup(doc.value, at)
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise LayoutError(f"{doc.where(at)}: {what} must be a number, got '{doc.text(at, value)}'")
-    if not math.isfinite(value):
-        raise LayoutError(f"{doc.where(at)}: {what} must be a finite number, got '{doc.text(at, value)}'")
-    return float(value)
-
-
-def _lookup(value: Any, at: tuple) -> Any:
-    for key in at:
-        value = value[key]
-    return value
-
-
-def _locations_from_document(doc: _Document) -> list[str]:
-    if "locations" not in doc.value:
-        raise LayoutError(f"{doc.path}: 'locations' is missing: list the location names")
-    items = doc.value["locations"]
-    if not isinstance(items, list):
-        raise LayoutError(f"{doc.where(('locations',))}: 'locations' must be a list of names")
-    if not items:
-        raise LayoutError(f"{doc.where(('locations',))}: 'locations' is empty")
-    names = []
-    for i, item in enumerate(items):
-        if isinstance(item, (dict, list)) or item is None:
-            raise LayoutError(f"{doc.where(('locations', i))}: a location name must be a plain name, got {_kind(item)}")
-        names.append(doc.text(("locations", i), item))
-    return names
-
-
-def _kind(value: Any) -> str:
-    if value is None:
-        return "nothing"
-    if isinstance(value, dict):
-        return "a mapping"
-    if isinstance(value, list):
-        return "a list"
-    return f"'{value}'"
-
-
-def _moves_from_document(doc: _Document, key: str) -> dict[str, dict[str, float | None]]:
-    section = doc.value.get(key)
-    if section is None:
-        if key in doc.value:
-            raise LayoutError(f"{doc.where((key,))}: '{key}' is empty; leave it out or list moves")
-        return {}
-    if not isinstance(section, dict):
-        raise LayoutError(f"{doc.where((key,))}: '{key}' must map each location to its neighbours")
-    moves: dict[str, dict[str, float | None]] = {}
-    for origin, neighbours in section.items():
-        at = (key, origin)
-        if isinstance(neighbours, list):
-            listed = {}
-            for i, item in enumerate(neighbours):
-                if isinstance(item, (dict, list)) or item is None:
-                    raise LayoutError(f"{doc.where(at + (i,))}: a neighbour of '{origin}' must be a name, got {_kind(item)}")
-                listed[doc.text(at + (i,), item)] = None
-        elif isinstance(neighbours, dict):
-            listed = {}
-            for target in neighbours:
-                distance = _number(doc, at + (target,), f"the distance from '{origin}' to '{target}'")
-                if distance <= 0:
-                    raise LayoutError(f"{doc.where(at + (target,))}: the distance from '{origin}' to '{target}' must be positive, got {doc.text(at + (target,), distance)}")
-                listed[target] = distance
-        else:
-            raise LayoutError(
-                f"{doc.where(at)}: the neighbours of '{origin}' must be a list of names "
-                f"(or a mapping of name to distance), got {_kind(neighbours)}"
-            )
-        moves[origin] = listed
-    return moves
-
-
-def _priorities_from_document(doc: _Document) -> dict[str, float]:
-    section = doc.value.get("priorities")
-    if section is None:
-        return {}
-    if not isinstance(section, dict):
-        raise LayoutError(f"{doc.where(('priorities',))}: 'priorities' must map locations to numbers")
-    return {name: _number(doc, ("priorities", name), f"the priority of '{name}'") for name in section}
-
-
-def _rewards_from_document(doc: _Document) -> dict[str, Any]:
-    rewards = dict(DEFAULT_REWARDS)
-    section = doc.value.get("rewards")
-    if section is None:
-        return rewards
-    if not isinstance(section, dict):
-        raise LayoutError(f"{doc.where(('rewards',))}: 'rewards' must be a mapping with keys such as 'move' and 'goal'")
-    for key, value in section.items():
-        at = ("rewards", key)
-        if key == "scheme":
-            if value not in REWARD_SCHEMES:
-                raise LayoutError(f"{doc.where(at)}: reward scheme must be one of {', '.join(REWARD_SCHEMES)}, got '{value}'")
-            rewards[key] = value
-        elif key in DEFAULT_REWARDS:
-            rewards[key] = _number(doc, at, f"the '{key}' reward")
-        else:
-            raise LayoutError(f"{doc.where(at)}: '{key}' is not a reward key (known: {', '.join(DEFAULT_REWARDS)})")
-    if rewards["living_penalty"] <= 0:
-        raise LayoutError(f"{doc.where(('rewards', 'living_penalty'))}: the living penalty is a cost per unit of distance and must be positive")
-    return rewards
-
-
-def _grid_rows_from_document(doc: _Document, base: Path) -> list[str]:
-    data = doc.value
-    if "grid" in data and "map" in data:
-        raise LayoutError(f"{doc.where(('map',))}: give either 'grid' or 'map', not both")
-    if "map" in data:
-        from qroute.movingai import parse_movingai
-
-        map_path = base / doc.text(("map",), data["map"])
-        legend = {}
-        for key, meaning in (("passable", "floor"), ("blocked", "blocked")):
-            if key in data:
-                chars = data[key]
-                if not isinstance(chars, str):
-                    raise LayoutError(f"{doc.where((key,))}: '{key}' must be a string of map characters")
-                legend.update({c: meaning for c in chars})
-        try:
-            text = map_path.read_text(encoding="utf-8")
-        except OSError:
-            raise LayoutError(f"{doc.where(('map',))}: cannot read the map file {map_path}") from None
-        return parse_movingai(text, str(map_path), legend, from_layout=doc.path)
-    for key in ("passable", "blocked"):
-        if key in data:
-            raise LayoutError(f"{doc.where((key,))}: '{key}' applies to a 'map:' file, not to a drawn 'grid'")
-    grid = data["grid"]
-    if isinstance(grid, str):
-        rows = grid.splitlines()
-        first_line = doc.marks[("grid",)][0]
-        for i, row in enumerate(rows):
-            doc.marks[("grid", i)] = (first_line + i, row)
-    elif isinstance(grid, list) and all(isinstance(r, str) for r in grid):
-        rows = list(grid)
-    else:
-        raise LayoutError(f"{doc.where(('grid',))}: 'grid' must be text rows (a block of lines, or a list of strings)")
-    rows = [r.rstrip("\r") for r in rows]
-    while rows and not rows[-1].strip():
-        rows.pop()
-    if not rows:
-        raise LayoutError(f"{doc.where(('grid',))}: 'grid' is empty")
-    width = len(rows[0])
-    for r, row in enumerate(rows):
-        if len(row) != width:
-            raise LayoutError(f"{doc.where(('grid', r))}: grid row {r} has {len(row)} cells, row 0 has {width}: every row must be as wide")
-        for c, char in enumerate(row):
-            if char not in GRID_FLOOR + GRID_BLOCKED and char not in GRID_ONE_WAY:
-                raise LayoutError(
-                    f"{doc.where(('grid', r))}: unknown grid character '{char}' at row {r}, column {c} "
-                    "(use . for floor, # or @ for blocked, > < ^ v for one-way floor)"
-                )
-    return rows
-
-
-def _stations_from_document(doc: _Document) -> dict[str, list[int]]:
-    section = doc.value.get("stations")
-    if section is None:
-        return {}
-    if not isinstance(section, dict):
-        raise LayoutError(f"{doc.where(('stations',))}: 'stations' must map names to [row, column]")
-    stations = {}
-    for name, cell in section.items():
-        at = ("stations", name)
-        if not (isinstance(cell, list) and len(cell) == 2 and all(isinstance(v, int) and not isinstance(v, bool) for v in cell)):
-            raise LayoutError(f"{doc.where(at)}: station '{name}' must be [row, column] as two whole numbers")
-        stations[name] = list(cell)
-    return stations
+def _build_checked(spec: dict, source: str, where: Where, check_size) -> Layout:
+    spec = _canonical(spec)
+    if check_size is not None:
+        check_size(estimate(spec, where))
+    return build_layout(spec, source=source, where=where)
 
 
 # ----------------------------------------------------------------------------------------------
 # Building
 
 
+def estimate(spec: dict, where: Where | None = None) -> LayoutSize:
+    """The size of the layout a spec builds (locations, moves), cheaply: no per-location objects,
+    a few bytes per grid cell. Refuses what ``build_layout`` would refuse for its size."""
+    spec = _canonical(spec)
+    source = "<layout>"
+    where = where or (lambda at=(): source)
+    _check_spec(spec, source)
+    if "grid" in spec:
+        return LayoutSize(*count_grid(spec["grid"], where))
+    return LayoutSize(*count_graph(spec, where))
+
+
 def build_layout(spec: dict, source: str = "<layout>", where: Where | None = None) -> Layout:
     """Validate a spec (see the module docstring) and build its Layout."""
     where = where or (lambda at=(): source)
     spec = _canonical(spec)
+    _check_spec(spec, source)
     if "grid" in spec:
-        names, moves, grid, stations = _grid_moves(spec, where)
+        built = build_grid(spec["grid"], where)
+        grid = built.grid
+        stations = place_stations(spec["stations"], grid, where)
+        names: Sequence[str] = GridNames(grid.location_cell, {loc: name for name, loc in stations.items()})
+        indptr, targets = built.indptr, built.targets
+        distances = np.ones(len(targets), dtype=np.float64)
+        index: dict[str, int] = {}
+        weighted = False
     else:
-        names, moves = _graph_moves(spec, where)
-        grid, stations = None, {}
-    index = {name: i for i, name in enumerate(names)}
-    n = len(names)
-    origins = np.array([m[0] for m in moves], dtype=np.int64)
-    order = np.argsort(origins, kind="stable")
-    targets = np.array([moves[i][1] for i in order], dtype=np.int32)
-    distances = np.array([moves[i][2] for i in order], dtype=np.float64)
-    indptr = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(np.bincount(origins, minlength=n), out=indptr[1:])
+        graph = build_graph(spec, where)
+        grid, stations, names, index = None, {}, graph.names, graph.index
+        indptr, targets, distances, weighted = graph.indptr, graph.targets, graph.distances, graph.weighted
+    def resolve(name: str, at: tuple) -> int:
+        if grid is None:
+            if name in index:
+                return index[name]
+            known: Sequence[str] = names
+        else:
+            if name in stations:
+                return stations[name]
+            cell = parse_cell_name(name)
+            if cell is not None:
+                reason = grid.describe(*cell)
+                if reason is None:
+                    return int(grid.cell_location[cell])
+                raise LayoutError(f"{where(at)}: a priority names {shown(name)}, a cell that {reason}")
+            known = list(stations)
+        raise LayoutError(f"{where(at)}: a priority names unknown location {shown(name)}{did_you_mean(name, known)}")
 
-    def resolve(name: str, at: tuple, what: str) -> int:
-        if name in index:
-            return index[name]
-        if name in stations:
-            return stations[name]
-        raise LayoutError(f"{where(at)}: {what} names unknown location '{name}'")
-
-    priorities = {resolve(name, ("priorities", name), "a priority"): float(p) for name, p in spec["priorities"].items()}
+    priorities = _priorities(spec["priorities"], resolve, where)
     slip = float(spec.get("slip", 0.0))
     if not 0.0 <= slip < 1.0:
         raise LayoutError(f"{where(('slip',))}: slip is a probability and must be in [0, 1), got {slip:g}")
-    weighted = any(d is not None for section in ("adjacency", "one_way") for targets_ in spec.get(section, {}).values() for d in targets_.values())
-    layout = Layout(
+    if len(targets) == 0:
+        if grid is not None:
+            raise LayoutError(f"{where(('grid',))}: no floor cell of the grid has a floor neighbour to move to: there is nothing to learn")
+        raise LayoutError(f"{source}: no location has a move to another ('adjacency' and 'one_way' list none): there is nothing to learn")
+    return Layout(
         name=spec.get("name") or Path(source).stem,
-        names=tuple(names),
+        names=names,
         indptr=indptr,
         targets=targets,
         distances=distances,
@@ -503,14 +309,33 @@ def build_layout(spec: dict, source: str = "<layout>", where: Where | None = Non
         source=source,
         _index=index,
     )
-    return layout
+
+
+def _priorities(given: dict[str, float], resolve: Callable[[str, tuple], int], where: Where) -> dict[int, float]:
+    """Location -> priority; each location given one priority, under whichever name."""
+    priorities: dict[int, float] = {}
+    named: dict[int, str] = {}
+    for name, value in given.items():
+        at = ("priorities", name)
+        location = resolve(name, at)
+        if location in named:
+            raise LayoutError(f"{where(at)}: a priority names {shown(name)}, the same cell as {shown(named[location])}, "
+                              "which has a priority already; give each location one priority")
+        named[location] = name
+        priorities[location] = float(value)
+    return priorities
 
 
 def _canonical(spec: dict) -> dict:
+    if not isinstance(spec, dict):
+        raise LayoutError("the layout spec is not a mapping")
     spec = dict(spec)
     spec.setdefault("priorities", {})
     rewards = dict(DEFAULT_REWARDS)
-    rewards.update(spec.get("rewards") or {})
+    if isinstance(spec.get("rewards"), dict):
+        rewards.update(spec["rewards"])
+    elif spec.get("rewards") is not None:
+        rewards = spec["rewards"]  # refused by _check_spec
     spec["rewards"] = rewards
     if "grid" in spec:
         spec.setdefault("stations", {})
@@ -520,73 +345,51 @@ def _canonical(spec: dict) -> dict:
     return spec
 
 
-def _graph_moves(spec: dict, where: Where) -> tuple[list[str], list[tuple[int, int, float]]]:
-    names = list(spec["locations"])
-    if not names:
-        raise LayoutError(f"{where(('locations',))}: 'locations' is empty")
-    index: dict[str, int] = {}
-    for i, name in enumerate(names):
-        if name in index:
-            raise LayoutError(f"{where(('locations', i))}: location '{name}' is listed twice")
-        index[name] = i
-    # One entry per ordered pair; a pair given twice keeps its first distance unless they differ.
-    found: dict[tuple[int, int], float] = {}
-
-    def add(a: int, b: int, distance: float, at: tuple) -> None:
-        if (a, b) in found and found[(a, b)] != distance:
-            raise LayoutError(f"{where(at)}: the move {names[a]} -> {names[b]} is given two distances, {found[(a, b)]:g} and {distance:g}")
-        found.setdefault((a, b), distance)
-
-    for section, both_ways in (("adjacency", True), ("one_way", False)):
-        for origin, targets in spec[section].items():
-            if origin not in index:
-                raise LayoutError(f"{where((section, origin))}: '{section}' names unknown location '{origin}'")
-            for target, distance in targets.items():
-                at = (section, origin, target) if distance is not None else (section, origin)
-                if target not in index:
-                    raise LayoutError(f"{where(at)}: '{section}' of '{origin}' names unknown location '{target}'")
-                if target == origin:
-                    raise LayoutError(f"{where(at)}: '{origin}' lists a move to itself; a robot that stays put is not a move")
-                d = 1.0 if distance is None else float(distance)
-                add(index[origin], index[target], d, at)
-                if both_ways:
-                    add(index[target], index[origin], d, at)
-    moves = [(a, b, d) for (a, b), d in found.items()]
-    return names, moves
+_SPEC_KEYS = {"grid": set(GRID_KEYS) - {"map", "passable", "blocked"}, "graph": set(GRAPH_KEYS)}
 
 
-def _grid_moves(spec: dict, where: Where):
-    rows = list(spec["grid"])
-    height, width = len(rows), len(rows[0]) if rows else 0
-    cell_location = np.full((height, width), -1, dtype=np.int32)
-    cells = []
-    for r, row in enumerate(rows):
-        for c, char in enumerate(row):
-            if char not in GRID_BLOCKED:
-                cell_location[r, c] = len(cells)
-                cells.append((r, c))
-    if not cells:
-        raise LayoutError(f"{where(('grid',))}: the grid has no floor cell")
-    names = [cell_name(r, c) for r, c in cells]
-    moves = []
-    for loc, (r, c) in enumerate(cells):
-        arrow = GRID_ONE_WAY.get(rows[r][c])
-        for dr, dc in GRID_STEPS:
-            if arrow and (dr, dc) != arrow:
-                continue
-            rr, cc = r + dr, c + dc
-            if 0 <= rr < height and 0 <= cc < width and cell_location[rr, cc] >= 0:
-                moves.append((loc, int(cell_location[rr, cc]), 1.0))
-    index = {name: i for i, name in enumerate(names)}
-    stations: dict[str, int] = {}
-    for name, (r, c) in spec["stations"].items():
-        at = ("stations", name)
-        if name in index or re.fullmatch(r"r\d+c\d+", name):
-            raise LayoutError(f"{where(at)}: station name '{name}' has the form of a cell name (r<row>c<column>); choose another name")
-        if not (0 <= r < height and 0 <= c < width):
-            raise LayoutError(f"{where(at)}: station '{name}' at [{r}, {c}] is outside the {height} x {width} grid")
-        if cell_location[r, c] < 0:
-            raise LayoutError(f"{where(at)}: station '{name}' at [{r}, {c}] is on a blocked cell")
-        stations[name] = int(cell_location[r, c])
-    grid = Grid(tuple(rows), cell_location, np.array(cells, dtype=np.int32).reshape(-1, 2))
-    return names, moves, grid, stations
+def _check_spec(spec: dict, source: str) -> None:
+    """Every part of a canonical spec has its type and range (a model file's spec may be crafted)."""
+
+    def bad(what: str):
+        raise LayoutError(f"{source}: the layout spec is malformed: {what}")
+
+    def is_number(value: Any) -> bool:
+        return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+    def is_names(value: Any) -> bool:
+        return isinstance(value, list) and all(isinstance(v, str) for v in value)
+
+    kind = "grid" if "grid" in spec else "graph"
+    unknown = set(spec) - _SPEC_KEYS[kind]
+    if unknown:
+        bad(f"unknown key {shown(sorted(unknown)[0])}")
+    if "name" in spec and not isinstance(spec["name"], str):
+        bad("'name' is not a string")
+    if "slip" in spec and not is_number(spec["slip"]):
+        bad("'slip' is not a number")
+    priorities = spec["priorities"]
+    if not (isinstance(priorities, dict) and all(isinstance(k, str) and is_number(v) for k, v in priorities.items())):
+        bad("'priorities' is not a mapping of names to numbers")
+    rewards = spec["rewards"]
+    if not (isinstance(rewards, dict) and set(rewards) == set(DEFAULT_REWARDS) and rewards["scheme"] in REWARD_SCHEMES
+            and all(is_number(rewards[k]) for k in DEFAULT_REWARDS if k != "scheme") and rewards["living_penalty"] > 0):
+        bad("'rewards' is not a mapping of the reward keys to numbers")
+    if kind == "grid":
+        if not is_names(spec["grid"]):
+            bad("'grid' is not a list of text rows")
+        stations = spec["stations"]
+        if not (isinstance(stations, dict) and all(
+                isinstance(k, str) and isinstance(v, list) and len(v) == 2
+                and all(isinstance(x, int) and not isinstance(x, bool) for x in v) for k, v in stations.items())):
+            bad("'stations' is not a mapping of names to [row, column]")
+        return
+    if not is_names(spec.get("locations")):
+        bad("'locations' is not a list of names")
+    for section in ("adjacency", "one_way"):
+        moves = spec[section]
+        if not (isinstance(moves, dict) and all(
+                isinstance(k, str) and isinstance(v, dict)
+                and all(isinstance(t, str) and (d is None or (is_number(d) and d > 0)) for t, d in v.items())
+                for k, v in moves.items())):
+            bad(f"{shown(section)} is not a mapping of locations to neighbours")

@@ -134,16 +134,15 @@ def test_train_missing_layout_file(run, tmp_path):
     assert_clean_error(run(["train", path]), 2, f"{path}: no such layout file")
 
 
-def test_train_layout_without_any_move_is_not_a_crash(run, write_layout, tmp_path):
+def test_train_layout_without_any_move_is_refused(run, write_layout, tmp_path):
+    """Nothing to learn: refused (issue 8), where it used to train a model of no moves."""
     path = write_layout("""
         locations: [A, B]
     """)
     result = run(["train", path, "--model", tmp_path / "empty.npz"])
-    assert "Traceback" not in result.stderr
-    assert result.exit_code in (0, 2)
-    if result.exit_code == 0:
-        route = run(["route", "A", "B", "--model", tmp_path / "empty.npz"])
-        assert_clean_error(route, 1, "no route from A to B: B cannot be reached from A in this layout")
+    assert_clean_error(result, 2, f"{path}: no location has a move to another ('adjacency' and 'one_way' list none): "
+                                  "there is nothing to learn")
+    assert not (tmp_path / "empty.npz").exists()
 
 
 def test_train_layout_with_an_isolated_location(run, write_layout, tmp_path):
@@ -613,10 +612,11 @@ def test_grid_layout_session(run, write_layout):
     result = run(["route", "dock"])
     assert result.exit_code == 0
     stops = result.stdout.strip().split(" → ")
-    assert stops[0] == "r0c0" and stops[-1] == "r2c3"
+    assert stops[0] == "dock" and stops[-1] == "pack"  # the stations' names, not r0c0 and r2c3
     assert len(stops) == 6  # 5 moves around the shelving
     layout = load_layout(path)
-    assert layout.names[layout.top_priority] == "r2c3"
+    assert layout.names[layout.top_priority] == "pack"
+    assert layout.index("r2c3") == layout.index("pack")
     drawn = run(["route", "dock", "pack", "--map"])
     assert drawn.exit_code == 0
     assert drawn.stdout.splitlines()[0].startswith("S")

@@ -15,6 +15,7 @@ import sys
 
 import networkx as nx
 import pytest
+import yaml
 
 from qroute.errors import LayoutError, ResourceError, UnknownLocationError
 from qroute.layout import load_layout
@@ -27,8 +28,9 @@ FOUR_STEPS = ((-1, 0), (0, 1), (1, 0), (0, -1))
 
 
 def moves_of(layout) -> set[tuple[str, str]]:
-    """The layout's directed moves as (from, to) name pairs, read from its CSR arrays."""
-    names = layout.names
+    """The layout's directed moves as (from, to) cell-name pairs, read from its CSR arrays (cell
+    names even where a station names the cell: the oracles here know cells only)."""
+    names = [f"r{r}c{c}" for r, c in layout.grid.location_cell.tolist()]
     return {(names[s], names[int(layout.targets[m])]) for s in range(layout.size) for m in layout.moves_from(s)}
 
 
@@ -174,6 +176,10 @@ def test_one_way_aisle_routes_are_shortest_against_networkx(run, model_path):
     path = LAYOUTS / "small-warehouse.yaml"
     graph = grid_graph(yaml_grid_rows(path))
     assert graph.number_of_nodes() == 48
+    # Routes print a station's name for its cell (the stations as the file gives them, read here with PyYAML).
+    stations = yaml.safe_load(path.read_text(encoding="utf-8"))["stations"]
+    graph = nx.relabel_nodes(graph, {f"r{r}c{c}": name for name, (r, c) in stations.items()})
+    assert {"Dock", "Packing", "Charger"} <= set(graph.nodes)
     result = train_ok(run, path)
     goals = sorted(graph.nodes)
     pairs = sum(len(nx.single_source_shortest_path_length(graph.reverse(), g)) - 1 for g in goals)
@@ -203,7 +209,7 @@ CORRIDOR = """
     priorities:
       Pack: 10
 """
-DOCK_TO_PACK = "r0c0 → r0c1 → r0c2 → r0c3 → r0c4 → r1c4 → r2c4 → r2c3 → r2c2 → r2c1 → r2c0"
+DOCK_TO_PACK = "Dock → r0c1 → r0c2 → r0c3 → r0c4 → Charger → r2c4 → r2c3 → r2c2 → r2c1 → Pack"  # stations by name
 
 
 def test_stations_as_train_goals_and_route_ends(run, write_layout):
@@ -212,9 +218,10 @@ def test_stations_as_train_goals_and_route_ends(run, write_layout):
     assert result.stderr.startswith("training 'corridor': 11 locations, 3 goals,")
     assert run(["route", "Dock", "Pack"]).stdout == DOCK_TO_PACK + "\n"
     assert run(["route", "Pack", "Dock"]).stdout == " → ".join(reversed(DOCK_TO_PACK.split(" → "))) + "\n"
-    assert run(["route", "r0c2", "Charger"]).stdout == "r0c2 → r0c3 → r0c4 → r1c4\n"
+    assert run(["route", "r0c2", "Charger"]).stdout == "r0c2 → r0c3 → r0c4 → Charger\n"
+    assert run(["route", "r0c0", "r1c4"]).stdout == "Dock → r0c1 → r0c2 → r0c3 → r0c4 → Charger\n"  # cell names as input
     record = json.loads(run(["route", "Dock", "Charger", "--format", "json"]).stdout)
-    assert record == {"start": "r0c0", "goal": "r1c4", "via": [], "route": ["r0c0", "r0c1", "r0c2", "r0c3", "r0c4", "r1c4"],
+    assert record == {"start": "Dock", "goal": "Charger", "via": [], "route": ["Dock", "r0c1", "r0c2", "r0c3", "r0c4", "Charger"],
                       "hops": 5, "distance": 5}
 
 
@@ -223,20 +230,20 @@ def test_station_is_the_default_goal_when_it_has_the_top_priority(run, write_lay
     train_ok(run, path, "--goal", "Pack")
     result = run(["route", "Dock"])
     assert (result.exit_code, result.stdout) == (0, DOCK_TO_PACK + "\n")
-    assert load_layout(path).names[load_layout(path).top_priority] == "r2c0"
+    assert load_layout(path).names[load_layout(path).top_priority] == "Pack"
 
 
 def test_stations_in_via_and_pairs(run, write_layout):
     path = write_layout(CORRIDOR)
     train_ok(run, path)
     via = run(["route", "r2c2", "Dock", "--via", "Charger"])
-    assert via.stdout == "r2c2 → r2c3 → r2c4 → r1c4 → r0c4 → r0c3 → r0c2 → r0c1 → r0c0\n"
+    assert via.stdout == "r2c2 → r2c3 → r2c4 → Charger → r0c4 → r0c3 → r0c2 → r0c1 → Dock\n"
     batch = run(["route", "--pairs", "-", "--format", "csv"], input="Dock\tCharger\nCharger Pack\n")
     assert batch.exit_code == 0
     assert batch.stdout == (
         "start,goal,via,hops,distance,route,error\n"
-        "r0c0,r1c4,,5,5,r0c0>r0c1>r0c2>r0c3>r0c4>r1c4,\n"
-        "r1c4,r2c0,,5,5,r1c4>r2c4>r2c3>r2c2>r2c1>r2c0,\n"
+        "Dock,Charger,,5,5,Dock>r0c1>r0c2>r0c3>r0c4>Charger,\n"
+        "Charger,Pack,,5,5,Charger>r2c4>r2c3>r2c2>r2c1>Pack,\n"
     )
 
 
@@ -246,13 +253,13 @@ def test_station_names_in_show_commands(run, write_layout):
     by_station = run(["show-policy", "--goal", "Pack", "--format", "csv"])
     by_cell = run(["show-policy", "--goal", "r2c0", "--format", "csv"])
     assert by_station.exit_code == 0 and by_station.stdout == by_cell.stdout
-    assert by_station.stdout.splitlines()[:3] == ["location,next", "r0c0,r0c1", "r0c1,r0c2"]
+    assert by_station.stdout.splitlines()[:3] == ["location,next", "Dock,r0c1", "r0c1,r0c2"]
     qtable = run(["show-qtable", "--goal", "Pack", "--format", "csv"])
     assert qtable.exit_code == 0
-    assert {line.split(",")[0] for line in qtable.stdout.splitlines()[1:]} == {"r2c0"}
+    assert {line.split(",")[0] for line in qtable.stdout.splitlines()[1:]} == {"Pack"}
     rewards = run(["show-rewards", "--layout", path, "--goal", "Charger", "--format", "csv"])
     assert rewards.exit_code == 0
-    assert {line.split(",")[0] for line in rewards.stdout.splitlines()[1:]} == {"r1c4"}
+    assert {line.split(",")[0] for line in rewards.stdout.splitlines()[1:]} == {"Charger"}
 
 
 def test_misspelt_station_suggests_the_station(run, write_layout, model_path):
@@ -346,7 +353,7 @@ GRID_ERRORS = {
     ),
     "priority-on-blocked-cell": (
         "grid: |\n  .#\npriorities:\n  r0c1: 5\n",
-        "{path}:4: a priority names unknown location 'r0c1'",
+        "{path}:4: a priority names 'r0c1', a cell that is blocked (shelving)",
     ),
     "passable-with-drawn-grid": (
         "grid: |\n  ..\npassable: X\n",
@@ -415,10 +422,10 @@ def test_yaml_map_reads_the_map_with_its_legend(mapped_layout):
     layout = load_layout(mapped_layout)
     assert layout.name == "mapped"
     assert layout.grid.rows == (".#..", ".##.", "....")  # W passable, N and S blocked
-    assert layout.names == ("r0c0", "r0c2", "r0c3", "r1c0", "r1c3", "r2c0", "r2c1", "r2c2", "r2c3")
+    assert layout.names == ("Dock", "Pack", "r0c3", "r1c0", "r1c3", "r2c0", "r2c1", "r2c2", "r2c3")
     assert moves_of(layout) == {(a, b) for a, b in grid_graph([".#..", ".##.", "...."]).edges}
-    assert layout.stations == {"Dock": layout.index("r0c0"), "Pack": layout.index("r0c2")}
-    assert layout.names[layout.top_priority] == "r0c2"
+    assert layout.stations == {"Dock": layout.index("r0c0"), "Pack": layout.index("r0c2")} == {"Dock": 0, "Pack": 1}
+    assert layout.names[layout.top_priority] == "Pack"
 
 
 def test_yaml_map_trains_and_routes_to_its_top_priority_station(run, mapped_layout, model_path):
@@ -427,10 +434,10 @@ def test_yaml_map_trains_and_routes_to_its_top_priority_station(run, mapped_layo
     assert "72 of 72 trained pairs (100.0%)" in result.stderr
     (mapped_layout.parent / "corridor.map").unlink()  # the model keeps the layout itself
     route = run(["route", "Dock"])
-    assert (route.exit_code, route.stdout) == (0, "r0c0 → r1c0 → r2c0 → r2c1 → r2c2 → r2c3 → r1c3 → r0c3 → r0c2\n")
+    assert (route.exit_code, route.stdout) == (0, "Dock → r1c0 → r2c0 → r2c1 → r2c2 → r2c3 → r1c3 → r0c3 → Pack\n")
     drawn = run(["route", "Dock", "Pack", "--map"])
     assert drawn.exit_code == 0
-    assert drawn.stdout == "S#G←\n↓##↑\n→→→↑\nr0c0 → r1c0 → r2c0 → r2c1 → r2c2 → r2c3 → r1c3 → r0c3 → r0c2\n"
+    assert drawn.stdout == "S#G←\n↓##↑\n→→→↑\nDock → r1c0 → r2c0 → r2c1 → r2c2 → r2c3 → r1c3 → r0c3 → Pack\n"
 
 
 def test_yaml_map_station_on_a_blocked_map_cell(tmp_path, write_layout, run):
@@ -509,7 +516,7 @@ def test_route_map_draws_start_goal_and_arrows(run, trained_loop):
         "G←←←#\n"
         ".##↑S\n"
         ".>.↑←\n"
-        "r1c4 → r2c4 → r2c3 → r1c3 → r0c3 → r0c2 → r0c1 → r0c0\n"
+        "Hook → r2c4 → r2c3 → r1c3 → r0c3 → r0c2 → r0c1 → Home\n"
     )
     assert "\x1b" not in result.stdout
 
@@ -517,7 +524,7 @@ def test_route_map_draws_start_goal_and_arrows(run, trained_loop):
 def test_route_map_with_default_goal_keeps_one_way_cells_drawn(run, trained_loop):
     result = run(["route", "r2c2", "--map"])
     assert result.exit_code == 0
-    assert result.stdout == "G←←←#\n.##↑v\n.>S↑<\nr2c2 → r2c3 → r1c3 → r0c3 → r0c2 → r0c1 → r0c0\n"
+    assert result.stdout == "G←←←#\n.##↑v\n.>S↑<\nr2c2 → r2c3 → r1c3 → r0c3 → r0c2 → r0c1 → Home\n"
 
 
 def test_route_map_on_a_list_layout_exits_2(run, trained_guitar):
@@ -530,7 +537,7 @@ def test_route_map_on_an_ascii_terminal_is_not_a_traceback(trained_loop, model_p
                           env=env, cwd=ROOT, timeout=120)
     assert "Traceback" not in proc.stderr.decode("utf-8", "replace")
     assert proc.returncode == 0
-    assert proc.stdout.decode("ascii").splitlines()[-1] == "r2c2 -> r2c3 -> r1c3 -> r0c3 -> r0c2 -> r0c1 -> r0c0"
+    assert proc.stdout.decode("ascii").splitlines()[-1] == "r2c2 -> r2c3 -> r1c3 -> r0c3 -> r0c2 -> r0c1 -> Home"
 
 
 def test_show_policy_map_is_the_arrow_picture(run, trained_loop):
@@ -566,13 +573,13 @@ def test_show_policy_piped_default_is_csv(run, trained_loop):
     assert result.exit_code == 0
     assert result.stdout == (
         "location,next\n"
-        "r0c0,\n"
-        "r0c1,r0c0\n"
+        "Home,\n"
+        "r0c1,Home\n"
         "r0c2,r0c1\n"
         "r0c3,r0c2\n"
-        "r1c0,r0c0\n"
+        "r1c0,Home\n"
         "r1c3,r0c3\n"
-        "r1c4,r2c4\n"
+        "Hook,r2c4\n"
         "r2c0,r1c0\n"
         "r2c1,r2c2\n"
         "r2c2,r2c3\n"
@@ -586,8 +593,8 @@ def test_show_policy_json_lines(run, trained_loop):
     assert result.exit_code == 0
     rows = [json.loads(line) for line in result.stdout.splitlines()]
     assert len(rows) == 12
-    assert rows[0] == {"location": "r0c0", "next": None}  # no next step at the goal: null
-    assert rows[6] == {"location": "r1c4", "next": "r2c4"}
+    assert rows[0] == {"location": "Home", "next": None}  # no next step at the goal: null
+    assert rows[6] == {"location": "Hook", "next": "r2c4"}
     assert {row["location"]: row["next"] or "" for row in rows} == dict(  # csv writes null as empty
         line.split(",") for line in run(["show-policy", "--goal", "Home"]).stdout.splitlines()[1:]
     )
@@ -685,7 +692,7 @@ def test_train_refused_for_memory_exits_1_and_keeps_the_model(run, write_layout,
     assert (match["goals"], match["name"], match["size"], match["have"], match["have_unit"]) == ("3,410", "large-warehouse", "3,410", "0.2", "GB")
     assert model_path.read_bytes() == before
     assert sorted(p.name for p in model_path.parent.iterdir() if p.name.startswith("model")) == ["model.npz"]
-    assert run(["route", "Hook"]).stdout.endswith(" → r0c0\n")  # the old model still answers
+    assert run(["route", "Hook"]).stdout.endswith(" → Home\n")  # the old model still answers
 
 
 def test_train_refused_for_memory_takes_goal_to_fit(run, model_path, monkeypatch):

@@ -172,7 +172,9 @@ ERRORS = {
         adjacency:
           L1: [L2]
         """,
-        "{path}:2: not valid YAML: expected ',' or ']', but got ':'",
+        "{path}:1:19: not valid YAML: the '[' opened on line 1 is not closed: is a ']' missing at the end of this line?\n"
+        "    locations: [L1, L2\n"
+        "                      ^",
     ),
     "not-a-mapping": (
         """
@@ -331,7 +333,7 @@ ERRORS = {
         adjacenct:
           L1: [L2]
         """,
-        "{path}:2: 'adjacenct' is not a layout key (known keys: adjacency, locations, name, one_way, priorities, rewards, slip)",
+        "{path}:2: 'adjacenct' is not a layout key; did you mean 'adjacency'?",
     ),
     "duplicate-top-level-key": (
         """
@@ -341,7 +343,7 @@ ERRORS = {
         adjacency:
           L2: [L1]
         """,
-        "{path}:4: key 'adjacency' is given twice",
+        "{path}:4: key 'adjacency' is given twice (first on line 2)",
     ),
     "duplicate-nested-key": (
         """
@@ -351,7 +353,7 @@ ERRORS = {
           L2: [L3]
           L1: [L3]
         """,
-        "{path}:5: key 'L1' is given twice",
+        "{path}:5: key 'L1' is given twice (first on line 3)",
     ),
     "empty-neighbour": (
         """
@@ -421,7 +423,8 @@ def test_layout_name_defaults_to_file_stem(write_layout):
 def test_numeric_layout_name_keeps_its_text(write_layout):
     path = write_layout("""
         name: 0042
-        locations: [A]
+        locations: [A, B]
+        adjacency: {A: [B]}
     """)
     assert load_layout(path).name == "0042"
 

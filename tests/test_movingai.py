@@ -236,7 +236,7 @@ def test_passable_and_blocked_override_standard_characters(run, write_map, model
     assert closed.stderr.startswith("training 'test': 6 locations,")
     gone = run(["route", "r0c0", "r0c2"])  # the G cell is no longer a location
     assert (gone.exit_code, gone.stdout) == (2, "")
-    assert gone.stderr.startswith("error: unknown location 'r0c0' in layout 'test'; did you mean ")
+    assert_clean_error(gone, 2, "location 'r0c0' in layout 'test' is blocked (shelving)")
 
 
 def test_several_characters_in_one_option(run, write_map, model_path):
