@@ -189,20 +189,32 @@ def parse_cell_name(name: str) -> tuple[int, int] | None:
 
 class GridNames(Sequence):
     """The display names of a grid's locations, made when asked for: a station's name where the
-    cell has one, else ``r<row>c<column>``. Compares equal to a tuple of the same names."""
+    cell has one, else ``r<row>c<column>``. Compares equal to a tuple of the same names.
 
-    __slots__ = ("_cells", "_stations")
+    A route needs a few names, so those are made one by one; a command that asks for many (a
+    table of every move) gets them all made at once, after the first ``_FEW``."""
+
+    __slots__ = ("_cells", "_stations", "_asked", "_all")
+    _FEW = 64
 
     def __init__(self, location_cell: np.ndarray, station_at: dict[int, str]):
         self._cells = location_cell
         self._stations = station_at
+        self._asked = 0
+        self._all: tuple[str, ...] | None = None
 
     def __len__(self) -> int:
         return len(self._cells)
 
     def __getitem__(self, i):
+        if self._all is not None:
+            return self._all[i]
         if isinstance(i, slice):
             return tuple(self[j] for j in range(*i.indices(len(self))))
+        self._asked += 1
+        if self._asked > self._FEW:
+            self._all = tuple(self)
+            return self._all[i]
         i = operator.index(i)
         if i < 0:
             i += len(self)
@@ -215,6 +227,9 @@ class GridNames(Sequence):
         return f"r{r}c{c}"
 
     def __iter__(self) -> Iterator[str]:
+        if self._all is not None:
+            yield from self._all
+            return
         stations = self._stations
         for i, (r, c) in enumerate(self._cells.tolist()):
             station = stations.get(i)

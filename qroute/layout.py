@@ -94,7 +94,7 @@ class Layout:
     grid: Grid | None
     spec: dict
     source: str
-    _index: dict[str, int] = field(repr=False, default_factory=dict)  # graph layouts: name -> location
+    _index: dict[str, int] = field(repr=False, default_factory=dict)  # name -> location (on grids, those asked for)
 
     @property
     def size(self) -> int:
@@ -146,10 +146,10 @@ class Layout:
         """The location called ``name`` (its display name, or on a grid any floor cell's name), or
         an error that says what is wrong: unknown (with close names), blocked, outside the grid."""
         key = str(name)
+        found = self._index.get(key)
+        if found is not None:
+            return found
         if self.grid is None:
-            found = self._index.get(key)
-            if found is not None:
-                return found
             known: Sequence[str] = self.names
             rest = f"; known locations: {', '.join(known)}"
         else:
@@ -160,7 +160,8 @@ class Layout:
             if cell is not None:
                 reason = self.grid.describe(*cell)
                 if reason is None:
-                    return int(self.grid.cell_location[cell])
+                    found = self._index[key] = int(self.grid.cell_location[cell])  # remembered: batches repeat names
+                    return found
                 raise UnknownLocationError(f"location {shown(key)} in layout {shown(self.name)} {reason}")
             known = list(self.stations)
             rest = "; locations are cells r<row>c<column>" + (f" and the stations {', '.join(known)}" if known else "")
@@ -355,7 +356,12 @@ def _check_spec(spec: dict, source: str) -> None:
         raise LayoutError(f"{source}: the layout spec is malformed: {what}")
 
     def is_number(value: Any) -> bool:
-        return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return False
+        try:
+            return math.isfinite(float(value))
+        except OverflowError:  # an int beyond a float's range
+            return False
 
     def is_names(value: Any) -> bool:
         return isinstance(value, list) and all(isinstance(v, str) for v in value)

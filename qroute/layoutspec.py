@@ -206,10 +206,10 @@ def _grid_rows(doc: Document, base: Path, read_map) -> list[str]:
     grid = data["grid"]
     mark = doc.marks.get(("grid",))
     if isinstance(grid, str):
-        if mark is not None and mark.style in (None, ">", "'", '"') and mark.last_line > mark.line and " " in grid.strip():
-            raise LayoutError(f"{doc.where(('grid',))}: the grid's rows were folded into one line; "
+        if mark is not None and _folded(mark, grid):
+            raise LayoutError(f"{doc.where(('grid',))}: without '|' after 'grid:', YAML folds the rows into one line; "
                               "write 'grid: |' so that each row stays a line of its own")
-        rows = grid.splitlines()
+        rows = grid.split("\n")  # only newlines end a row: other line breaks are characters to refuse
         for i, row in enumerate(rows):
             doc.marks[("grid", i)] = mark._replace(line=mark.line + i, text=row)
     elif isinstance(grid, list) and all(isinstance(r, str) for r in grid):
@@ -222,6 +222,16 @@ def _grid_rows(doc: Document, base: Path, read_map) -> list[str]:
     if not rows:
         raise LayoutError(f"{doc.where(('grid',))}: 'grid' is empty")
     return rows
+
+
+def _folded(mark, grid: str) -> bool:
+    """Did YAML fold the grid's rows? A plain value below its key, or any multi-line value that
+    is not a literal block (``|``), joins lines with spaces."""
+    if mark.style == "|":
+        return False
+    if mark.style is None and mark.key_line and mark.line > mark.key_line:
+        return True
+    return mark.last_line > mark.line and " " in grid.strip()
 
 
 def _stations(doc: Document) -> dict[str, list[int]]:

@@ -25,7 +25,9 @@ def parse_movingai(text: str, path: str, legend: dict[str, str], from_layout: st
     ``from_layout``: the YAML layout that names this map, whose ``passable:``/``blocked:`` keys are
     then the way to say what a character means (rather than the command-line options)."""
     meaning = {**STANDARD_LEGEND, **legend}
-    lines = text.splitlines()
+    lines = [line.removesuffix("\r") for line in text.split("\n")]  # \f or \x85 in a row is a character, not a line end
+    if lines[-1] == "":
+        lines.pop()  # the newline that ends the last line
     fields: dict[str, str] = {}
     for number, key in enumerate(_HEADER, start=1):
         if number > len(lines):
@@ -77,7 +79,8 @@ def _translate(body: list[str], meaning: dict[str, str], path: str, from_layout:
         what = "water, passable only from water," if char == "W" else "not a standard MovingAI character and"
         raise LayoutError(
             f"{path}:{r + 5}: map character {shown(char)} at row {r}, column {c} is {what} has no meaning here; "
-            + (f"say what it means with 'passable: {char}' or 'blocked: {char}' in {from_layout}" if from_layout
+            + ("remove it from the map" if not char.isprintable() or char.isspace()
+               else f"say what it means with 'passable: {char}' or 'blocked: {char}' in {from_layout}" if from_layout
                else f"say what it means with --passable {char} or --blocked {char}")
         )
     drawn = np.frombuffer(b".#", dtype=np.uint8)[cell_kinds - 1]

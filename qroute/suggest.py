@@ -11,14 +11,18 @@ _FUZZY_LIMIT = 50_000  # beyond this many names, only names that differ in case 
 
 
 def close_names(name: str, known: Iterable[str], count: int = 3, cutoff: float = 0.6) -> list[str]:
-    """Up to ``count`` of ``known`` that look like ``name``: those equal but for case first."""
+    """Up to ``count`` of ``known`` that look like ``name``: the ones equal but for case if there
+    are any, else the closest by spelling (those nearly as close as the best one)."""
     known = list(dict.fromkeys(known))
     folded = name.casefold()
     same_case = [k for k in known if k.casefold() == folded and k != name]
-    if len(known) > _FUZZY_LIMIT:
+    if same_case or len(known) > _FUZZY_LIMIT:
         return same_case[:count]
-    fuzzy = difflib.get_close_matches(name, known, n=count, cutoff=cutoff)
-    return list(dict.fromkeys(same_case + [k for k in fuzzy if k != name]))[:count]
+    scored = []
+    for candidate in difflib.get_close_matches(name, known, n=count, cutoff=cutoff):
+        scored.append((difflib.SequenceMatcher(None, name, candidate).ratio(), candidate))
+    best = max((score for score, _ in scored), default=0.0)
+    return [candidate for score, candidate in scored if score >= best - 0.1 and candidate != name]
 
 
 def did_you_mean(name: str, known: Iterable[str]) -> str:

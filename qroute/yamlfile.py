@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass, field
-from typing import Any, NamedTuple
+from typing import Any, Callable, NamedTuple
 
 import yaml
 
@@ -37,6 +37,7 @@ class Mark(NamedTuple):
     text: str | None  # a scalar as typed (after unquoting); None for collections
     style: str | None  # a scalar's style: None (plain), "'", '"', "|" or ">"
     last_line: int  # the line the value ends on
+    key_line: int = 0  # for a mapping's value, the line of its key
 
 
 @dataclass
@@ -46,11 +47,28 @@ class Document:
     value: Any
     path: str
     marks: dict[tuple, Mark] = field(default_factory=dict)  # path in the document -> Mark
+    aliases: dict[tuple, tuple] = field(default_factory=dict)  # path of an alias -> path of its anchor
+
+    def _written(self, at: tuple) -> tuple:
+        """Where the value at ``at`` was written: inside an alias, the path under its anchor (anchors
+        come before their aliases, so this ends)."""
+        rewritten = True
+        while rewritten:
+            rewritten = False
+            for cut in range(len(at), 0, -1):
+                anchor = self.aliases.get(at[:cut])
+                if anchor is not None:
+                    at, rewritten = anchor + at[cut:], True
+                    break
+        return at
 
     def mark(self, at: tuple = ()) -> Mark | None:
-        while at and at not in self.marks:
+        """The mark of the value at ``at``, or of its closest parent that has one."""
+        while True:
+            mark = self.marks.get(at) or self.marks.get(self._written(at))
+            if mark is not None or not at:
+                return mark
             at = at[:-1]
-        return self.marks.get(at)
 
     def where(self, at: tuple = ()) -> str:
         """``file:line`` of the value at ``at`` (or of its closest parent that has a line)."""
@@ -59,7 +77,7 @@ class Document:
 
     def text(self, at: tuple, value: Any) -> str:
         """A scalar as the user typed it: ``007`` stays ``007``, ``1.50`` stays ``1.50``."""
-        mark = self.marks.get(at)
+        mark = self.marks.get(at) or self.marks.get(self._written(at))
         if mark and mark.text is not None:
             return mark.text
         return str(value)
@@ -68,14 +86,17 @@ class Document:
 def read_yaml(text: str, path: str) -> Document:
     """The one YAML document in ``text`` (``value`` None when it is empty), or a LayoutError."""
     composer = _Composer(path)
+    handlers = composer.handlers()
     try:
         for event in yaml.parse(text, Loader=_Parser):
-            composer.feed(event)
+            handler = handlers.get(type(event))
+            if handler is not None:
+                handler(event)
     except yaml.YAMLError as exc:
         raise LayoutError(syntax_message(exc, text, path)) from None
     except RecursionError:  # not expected: parsing is iterative; kept so that no input gives a traceback
         raise LayoutError(f"{path}: the YAML is nested too deeply") from None
-    return Document(composer.result, path, dict(composer.marks))
+    return Document(composer.result, path, dict(composer.marks), composer.aliases)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -89,7 +110,7 @@ class _Open:
     value: list | dict
     at: tuple
     anchor: str | None
-    first_mark: int  # index into the marks list where this collection's marks begin
+    first_mark: int  # index of this collection's own mark in the marks list
     total_before: int  # values counted before this collection began
     levels: int = 1  # collection levels in it, itself included, aliases expanded
     key: str | None = None  # a mapping waiting for the value of this key
@@ -101,7 +122,7 @@ class _Open:
 class _Anchor:
     value: Any
     at: tuple
-    marks: list[tuple[tuple, Mark]]
+    mark: Mark
     size: int  # values, aliases expanded
     levels: int  # collection levels (0 for a scalar)
 
@@ -111,6 +132,7 @@ class _Composer:
         self.path = path
         self.stack: list[_Open] = []
         self.marks: list[tuple[tuple, Mark]] = []
+        self.aliases: dict[tuple, tuple] = {}
         self.anchors: dict[str, _Anchor | None] = {}  # None: still open (an alias to it recurses)
         self.total = 0
         self.documents = 0
@@ -119,26 +141,32 @@ class _Composer:
     def fail(self, event, message: str):
         raise LayoutError(f"{self.path}:{event.start_mark.line + 1}: {message}")
 
-    def feed(self, event) -> None:
-        if isinstance(event, yaml.ScalarEvent):
-            self._scalar(event)
-        elif isinstance(event, (yaml.SequenceStartEvent, yaml.MappingStartEvent)):
-            self._start(event)
-        elif isinstance(event, (yaml.SequenceEndEvent, yaml.MappingEndEvent)):
-            self._end()
-        elif isinstance(event, yaml.AliasEvent):
-            self._alias(event)
-        elif isinstance(event, yaml.DocumentStartEvent):
-            self.documents += 1
-            if self.documents > 1:
-                self.fail(event, "the file holds more than one YAML document ('---'); a layout is one document")
+    def handlers(self) -> dict[type, Callable]:
+        """Event type -> what to do with it (a dict lookup per event: reading is event-bound)."""
+        return {
+            yaml.ScalarEvent: self._scalar,
+            yaml.SequenceStartEvent: self._start,
+            yaml.MappingStartEvent: self._start,
+            yaml.SequenceEndEvent: self._end,
+            yaml.MappingEndEvent: self._end,
+            yaml.AliasEvent: self._alias,
+            yaml.DocumentStartEvent: self._document,
+        }
+
+    def _document(self, event) -> None:
+        self.documents += 1
+        if self.documents > 1:
+            self.fail(event, "the file holds more than one YAML document ('---'); a layout is one document")
+
+    def _too_many(self, event):
+        self.fail(event, f"the YAML holds more than {MAX_VALUES:,} values (an alias counts as often as it is used); "
+                         "a layout that large is refused")
 
     def _count(self, event, size: int, levels: int) -> None:
         """Count ``size`` more values, nested ``levels`` collections below the open ones."""
         self.total += size
         if self.total > MAX_VALUES:
-            self.fail(event, f"the YAML holds more than {MAX_VALUES:,} values (an alias counts as often as it is used); "
-                             "a layout that large is refused")
+            self._too_many(event)
         if len(self.stack) + levels > MAX_DEPTH:
             self.fail(event, f"the YAML is nested more than {MAX_DEPTH} levels deep; a layout needs at most 4")
         if self.stack and levels:
@@ -167,16 +195,21 @@ class _Composer:
         return at
 
     def _scalar(self, event) -> None:
-        self._count(event, 1, 0)
+        self.total += 1
+        if self.total > MAX_VALUES:
+            self._too_many(event)
         style = event.style or None
-        value = _construct(event, style, self)
-        mark = Mark(event.start_mark.line + 1 + (style in ("|", ">")), event.start_mark.column + 1, event.value,
-                    style, event.end_mark.line + 1)
-        at = self._place(event, value, mark.line, event.value)
+        text = event.value
+        value = _resolve(text) if event.tag is None and style is None else _construct(event, style, self)
+        parent = self.stack[-1] if self.stack else None
+        key_line = parent.key_line if parent is not None and parent.key is not None else 0
+        line = event.start_mark.line + 1
+        mark = Mark(line + (style == "|" or style == ">"), event.start_mark.column + 1, text, style, event.end_mark.line + 1, key_line)
+        at = self._place(event, value, mark.line, text)
         if at is not None:
             self.marks.append((at, mark))
         if event.anchor is not None:
-            self.anchors[event.anchor] = _Anchor(value, at or (), [(at or (), mark)], 1, 0)
+            self.anchors[event.anchor] = _Anchor(value, at or (), mark, 1, 0)
 
     def _alias(self, event) -> None:
         if event.anchor not in self.anchors:
@@ -186,16 +219,15 @@ class _Composer:
             self.fail(event, f"alias *{event.anchor} is inside the value it names (a recursive alias)")
         self._count(event, anchor.size, anchor.levels)
         is_collection = isinstance(anchor.value, (list, dict))
-        first = anchor.marks[0][1]
+        first = anchor.mark
         key_of = self.stack[-1].key_line if self.stack and isinstance(self.stack[-1].value, dict) else None
         at = self._place(event, anchor.value, event.start_mark.line + 1, None if is_collection else first.text)
         if at is None:
             return
-        # The aliased values keep the lines where they were written, under their new path.
-        cut = len(anchor.at)
-        self.marks.extend((at + path[cut:], m) for path, m in anchor.marks)
-        if is_collection and key_of is not None:
-            self.marks.append((at, first._replace(line=key_of)))
+        # The aliased values keep the lines where they were written (Document._written finds them).
+        self.aliases[at] = anchor.at
+        line = key_of if is_collection and key_of is not None else event.start_mark.line + 1
+        self.marks.append((at, first._replace(line=line, column=event.start_mark.column + 1)))
 
     def _start(self, event) -> None:
         self._count(event, 1, 1)
@@ -213,12 +245,12 @@ class _Composer:
             self.anchors[event.anchor] = None
         self.stack.append(_Open(value, at, event.anchor, len(self.marks) - 1, self.total - 1))
 
-    def _end(self) -> None:
+    def _end(self, event=None) -> None:
         frame = self.stack.pop()
         if self.stack:
             self.stack[-1].levels = max(self.stack[-1].levels, frame.levels + 1)
         if frame.anchor is not None:
-            self.anchors[frame.anchor] = _Anchor(frame.value, frame.at, self.marks[frame.first_mark:],
+            self.anchors[frame.anchor] = _Anchor(frame.value, frame.at, self.marks[frame.first_mark][1],
                                                  self.total - frame.total_before, frame.levels)
 
 
@@ -237,6 +269,8 @@ _TIMESTAMP = re.compile(
     r"[0-9]{4}-[0-9]{1,2}-[0-9]{1,2}(?:(?:[Tt]|[ \t]+)[0-9]{1,2}:[0-9]{2}:[0-9]{2}(?:\.[0-9]*)?"
     r"(?:[ \t]*(?:Z|[-+][0-9]{1,2}(?::[0-9]{2})?))?)?"
 )
+_NUMBER_START = set("0123456789+-.")
+_WORDS: dict[str, Any] = {**dict.fromkeys(_NULL), **dict.fromkeys(_TRUE, True), **dict.fromkeys(_FALSE, False)}
 _LONGEST_INT = 400  # digits; longer ones are far outside a float's range anyway (and int() has a cap)
 
 
@@ -260,14 +294,10 @@ def _number(text: str) -> int | float | None:
 
 def _resolve(text: str) -> Any:
     """A plain (unquoted, untagged) scalar's value."""
-    if text in _NULL:
-        return None
-    if text in _TRUE:
-        return True
-    if text in _FALSE:
-        return False
-    number = _number(text)
-    return text if number is None else number
+    if text[:1] in _NUMBER_START:
+        number = _number(text)
+        return text if number is None else number
+    return _WORDS.get(text, text)
 
 
 def _short_tag(tag: str) -> str:
@@ -325,12 +355,16 @@ _QUOTE_WIDTH = 76
 
 def syntax_message(exc: yaml.YAMLError, text: str, path: str) -> str:
     """``file:line:column: not valid YAML: ...`` then the line quoted with a caret under the column."""
+    if isinstance(exc, yaml.reader.ReaderError) and isinstance(exc.character, int):
+        return _character_message(chr(exc.character), text, path)
     problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
     context = getattr(exc, "context", None) or ""
     mark = getattr(exc, "problem_mark", None)
     context_mark = getattr(exc, "context_mark", None)
     if mark is None:
         return f"{path}: not valid YAML: {problem}"
+    if "nesting depth" in problem:  # libyaml's own limit (1,000 levels), met while scanning ahead
+        return f"{path}:{mark.line + 1}: the YAML is nested more than {MAX_DEPTH} levels deep; a layout needs at most 4"
     lines = text.split("\n")
     line, column = mark.line, mark.column  # 0-based here
     message = problem
@@ -340,13 +374,14 @@ def syntax_message(exc: yaml.YAMLError, text: str, path: str) -> str:
     elif "could not find expected ':'" in problem and context_mark is not None:
         line = context_mark.line
         column = _after_first_word(lines[line], context_mark.column)
-        message = "a ':' is missing after the key"
+        message = f"a ':' is missing after {shown(lines[line][context_mark.column:column])}"
     elif "mapping values are not allowed" in problem:
         start = _plain_scalar_start(lines, line)
         if start < line:
             line = start
-            column = _after_first_word(lines[line], len(lines[line]) - len(lines[line].lstrip(" ")))
-            message = "a ':' is missing after the key"
+            indent = len(lines[line]) - len(lines[line].lstrip(" "))
+            column = _after_first_word(lines[line], indent)
+            message = f"a ':' is missing after {shown(lines[line][indent:column])}"
         else:
             message = "a ':' inside a value: put the value in quotes, or is a line break missing?"
     elif "expected ',' or ']'" in problem or "expected ',' or '}'" in problem:
@@ -366,6 +401,15 @@ def syntax_message(exc: yaml.YAMLError, text: str, path: str) -> str:
     elif "undefined alias" in problem or "found undefined" in problem:
         message = problem
     return f"{path}:{line + 1}:{column + 1}: not valid YAML: {message}\n" + _quote(lines[line] if line < len(lines) else "", column)
+
+
+def _character_message(char: str, text: str, path: str) -> str:
+    """A character YAML does not allow anywhere (a control character, for example)."""
+    index = max(text.find(char), 0)
+    line = text.count("\n", 0, index)
+    column = index - (text.rfind("\n", 0, index) + 1)
+    return (f"{path}:{line + 1}:{column + 1}: not valid YAML: the character U+{ord(char):04X} is not allowed in YAML "
+            f"(a control character?); remove it\n" + _quote(text.split("\n")[line], column))
 
 
 def _after_first_word(text: str, start: int) -> int:

@@ -326,3 +326,22 @@ def test_warehouse_big_with_shelf_characters_declared(option, floor, run, tmp_pa
     assert result.stderr.startswith(f"training 'mapd-warehouse-big': {layout.size:,} locations, 3 goals,")
     pairs = assert_routes_are_shortest(run, model, graph, goals)
     assert f"shortest routes: {pairs:,} of {pairs:,} trained pairs (100.0%)" in result.stderr
+
+
+# ----------------------------------------------------------------------------------------------
+# Only '\n' ends a map line: other line breaks are characters, reported where they are
+
+@pytest.mark.parametrize("char, shown_char", [("\x85", "\\x85"), ("\f", "\\x0c"), ("\u2028", "\\u2028")])
+def test_a_line_break_character_inside_a_row_is_a_character(char, shown_char, write_map):
+    path = write_map(header(2, 3) + f".{char}.\n...\n")
+    with pytest.raises(LayoutError) as err:
+        load_layout(path)
+    assert str(err.value) == (f"{path}:5: map character '{shown_char}' at row 0, column 1 is not a standard MovingAI "
+                              "character and has no meaning here; remove it from the map")
+
+
+def test_a_map_of_more_cells_than_qroute_reads_is_refused_from_its_header(write_map):
+    path = write_map(header(5000, 4000) + "...\n")
+    with pytest.raises(LayoutError) as err:
+        load_layout(path)
+    assert str(err.value) == f"{path}:2: the map has 5,000 x 4,000 = 20,000,000 cells, more than the 16,777,216 qroute reads"
