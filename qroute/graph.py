@@ -40,7 +40,7 @@ def location_index(names: list[str], where: Where) -> dict[str, int]:
     return index
 
 
-def count_graph(spec: dict, where: Where) -> tuple[int, int]:
+def count_graph(spec: dict) -> tuple[int, int]:
     """(locations, at most this many moves), without building anything."""
     listed = sum(len(targets) for targets in spec["adjacency"].values())
     return len(spec["locations"]), 2 * listed + sum(len(targets) for targets in spec["one_way"].values())

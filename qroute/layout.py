@@ -248,7 +248,7 @@ def estimate(spec: dict, where: Where | None = None) -> LayoutSize:
     _check_spec(spec, source)
     if "grid" in spec:
         return LayoutSize(*count_grid(spec["grid"], where))
-    return LayoutSize(*count_graph(spec, where))
+    return LayoutSize(*count_graph(spec))
 
 
 def build_layout(spec: dict, source: str = "<layout>", where: Where | None = None) -> Layout:

@@ -351,6 +351,7 @@ def _check_collection_tag(event, composer: _Composer) -> None:
 # Syntax errors: where the mistake is, the line quoted with a caret, and a hint
 
 _QUOTE_WIDTH = 76
+_LINE_BREAK = re.compile("\r\n|[\r\n\x85\u2028\u2029]")  # what YAML counts as the end of a line
 
 
 def syntax_message(exc: yaml.YAMLError, text: str, path: str) -> str:
@@ -365,10 +366,11 @@ def syntax_message(exc: yaml.YAMLError, text: str, path: str) -> str:
         return f"{path}: not valid YAML: {problem}"
     if "nesting depth" in problem:  # libyaml's own limit (1,000 levels), met while scanning ahead
         return f"{path}:{mark.line + 1}: the YAML is nested more than {MAX_DEPTH} levels deep; a layout needs at most 4"
-    lines = text.split("\n")
+    lines = _LINE_BREAK.split(text)  # as YAML counts lines, so that its marks index this list
+    lines += [""] * (max(mark.line, context_mark.line if context_mark else 0) + 1 - len(lines))
     line, column = mark.line, mark.column  # 0-based here
     message = problem
-    at_line = lines[line] if line < len(lines) else ""
+    at_line = lines[line]
     if at_line[column:column + 1] == "\t" or "'\\t'" in problem:
         message = "a tab: indent with spaces (YAML does not allow tabs for indentation)"
     elif "could not find expected ':'" in problem and context_mark is not None:
@@ -398,18 +400,15 @@ def syntax_message(exc: yaml.YAMLError, text: str, path: str) -> str:
         message = "this quote is never closed"
     elif context.startswith("while parsing a block") and context_mark is not None:
         message = f"this line is not indented like the lines above it (the block that starts on line {context_mark.line + 1})"
-    elif "undefined alias" in problem or "found undefined" in problem:
-        message = problem
-    return f"{path}:{line + 1}:{column + 1}: not valid YAML: {message}\n" + _quote(lines[line] if line < len(lines) else "", column)
+    return f"{path}:{line + 1}:{column + 1}: not valid YAML: {message}\n" + _quote(lines[line], column)
 
 
 def _character_message(char: str, text: str, path: str) -> str:
     """A character YAML does not allow anywhere (a control character, for example)."""
-    index = max(text.find(char), 0)
-    line = text.count("\n", 0, index)
-    column = index - (text.rfind("\n", 0, index) + 1)
+    before = _LINE_BREAK.split(text[:max(text.find(char), 0)])
+    line, column = len(before) - 1, len(before[-1])
     return (f"{path}:{line + 1}:{column + 1}: not valid YAML: the character U+{ord(char):04X} is not allowed in YAML "
-            f"(a control character?); remove it\n" + _quote(text.split("\n")[line], column))
+            f"(a control character?); remove it\n" + _quote(_LINE_BREAK.split(text)[line], column))
 
 
 def _after_first_word(text: str, start: int) -> int:

@@ -18,7 +18,6 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import qroute.inputfile
 import qroute.layout
 import qroute.yamlfile
 from qroute.errors import LayoutError, QrouteError
@@ -330,7 +329,7 @@ SEEDS = [p.read_text() for p in sorted(LAYOUTS.glob("*.yaml"))] + [
     "locations: [A, B, C]\nadjacency:\n  A: {B: 2.5, C: 1}\none_way:\n  C: [B]\npriorities: {A: 3}\nrewards: {scheme: auto}\nslip: 0.1\n",
     "grid: |\n  ..>.\n  .#v.\nstations:\n  D: [0, 0]\npriorities: {D: 4, r1c3: 2}\n",
 ]
-PIECES = list("aAB019 .#@><^v:-[]{},&*!|'\"\n\t~_e+") + ["!!int ", "!!float ", "&a ", "*a", "\n  ", ": ", "- ", "1e3", "r0c0"]
+PIECES = list("aAB019 .#@><^v:-[]{},&*!|'\"\n\t~_e+\r\x85\u2028\x00") + ["!!int ", "!!float ", "&a ", "*a", "\n  ", ": ", "- ", "1e3", "r0c0"]
 
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
