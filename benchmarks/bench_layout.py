@@ -158,7 +158,7 @@ def main() -> None:
             now = run_worker(ROOT, "load", str(inputs[case]))
             label = {"bomb": "9-level alias bomb (458 bytes)", "giant": "7000 x 7000 grid (49 MB of YAML)"}[case]
             row(label, before, now)
-            print(f"  now: {now.get('error', 'loaded')}")
+            print(f"  now: {now.get('error', 'loaded')[:100]} ({now['seconds']:.2f} s, peak {now['peak_mb']:.0f} MB)")
 
 
 if __name__ == "__main__":
