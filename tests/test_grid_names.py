@@ -88,8 +88,6 @@ def test_pairs_rows_print_station_names(run, trained):
     assert rows[1]["error"].startswith("the model was not trained for goal 'Charger'")
 
 
-@pytest.mark.xfail(strict=True, reason="cli._route_batch builds a failed pair's row from the typed fields; "
-                                       "it should use layout.names of the indexes (cli.py, the lead's)")
 def test_pairs_error_rows_print_station_names(run, trained):
     result = run(["route", "--pairs", "-", "--format", "csv"], input="r2c2\tr1c4\n")
     rows = list(csv.DictReader(io.StringIO(result.stdout)))
