@@ -23,7 +23,8 @@ from qroute import __version__
 from qroute.environment import Environment, Rewards
 from qroute.errors import RouteError
 from qroute.layout import Layout
-from qroute.store import ModelFile, ModelTarget, ModelWriter, default_model_path, model_metadata  # noqa: F401 (default_model_path: re-exported)
+from qroute.paths import MODEL_ENV, default_model_path  # noqa: F401 (part of this module's API)
+from qroute.store import ModelFile, ModelTarget, ModelWriter, model_metadata
 from qroute.store.meta import ROW_DTYPE
 
 _CACHED_ROWS = 8          # rows of a file-backed model kept after reading (a route with stops reads a few)

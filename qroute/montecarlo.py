@@ -14,15 +14,15 @@ return G_t = r_t + gamma * G_{t+1} observed after visiting it, over its first vi
 
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import dataclass
-from typing import Iterable, Iterator
+from typing import Callable, Iterable, Iterator
 
 import numpy as np
 
-from qroute.errors import InputError
+from qroute.errors import InputError, OptionError, shown
 from qroute.model import Model
+from qroute.readers import csv_records
 
 LOG_COLUMNS = ("trip", "location", "reward")
 
@@ -36,62 +36,90 @@ class TripStats:
     mean_return: float       # discounted with the model's gamma
 
 
-@dataclass(frozen=True)
-class Trips:
-    stats: TripStats
-    trip: np.ndarray         # the log, one row per move: trip number (1-based) ...
-    location: np.ndarray     # ... the location left ...
-    reward: np.ndarray       # ... and the reward received for leaving it
+TRIPS_PER_BATCH = 1 << 16  # trips stepped together; the log of one batch is what is held in memory
+MAX_TRIPS = 1_000_000_000
+
+LogRows = Callable[[np.ndarray, np.ndarray, np.ndarray], None]
 
 
-def simulate(model: Model, start: int, goal: int, trips: int, rng: np.random.Generator, max_steps: int) -> Trips:
-    """Run ``trips`` trips at once, as numpy arrays, each step one move of every trip still going."""
+def simulate(model: Model, start: int, goal: int, trips: int, rng: np.random.Generator, max_steps: int,
+             log: LogRows | None = None) -> TripStats:
+    """Run ``trips`` trips, a batch of them at a time as numpy arrays, each step one move of every
+    trip still going. ``log(trip, location, reward)`` receives each batch's moves, trip by trip
+    (trip numbers 1-based), in order; nothing is kept when there is no log. Memory is bounded by one
+    batch whatever ``trips`` is; the batches use one generator in turn, so the figures do not
+    depend on whether a log is written."""
+    if trips < 1:
+        raise OptionError(f"--trips must be at least 1, got {trips}")
+    if trips > MAX_TRIPS:
+        raise OptionError(f"--trips must be at most {MAX_TRIPS:,}, got {trips:,}")
     layout = model.layout
     env = model.environment
     column = model.column(goal)
-    best = model.best_moves_for(column)
-    here = np.full(trips, start, dtype=np.int64)
-    going = np.full(trips, start != goal)
-    steps = np.zeros(trips, dtype=np.int64)
-    returns = np.zeros(trips)
-    discount = np.ones(trips)
+    best = model.best_moves_for(column)  # reads this goal only
     bonus = float(env.goal_bonus[column]) if env.rewards.terminal else 0.0
-    logged: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-    for _ in range(max_steps):
-        ids = np.flatnonzero(going)
-        if not len(ids):
-            break
-        chosen = best[here[ids]]
-        stuck = chosen < 0
-        if stuck.any():  # no move out of here: the trip cannot go on
-            going[ids[stuck]] = False
-            ids, chosen = ids[~stuck], chosen[~stuck]
+    arrived = 0
+    total_return = 0.0
+    step_counts: dict[int, int] = {}
+    for first in range(0, trips, TRIPS_PER_BATCH):
+        size = min(TRIPS_PER_BATCH, trips - first)
+        here = np.full(size, start, dtype=np.int64)
+        going = np.full(size, start != goal)
+        steps = np.zeros(size, dtype=np.int64)
+        returns = np.zeros(size)
+        discount = np.ones(size)
+        logged: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        for _ in range(max_steps):
+            ids = np.flatnonzero(going)
             if not len(ids):
                 break
-        made = env.executed(chosen, rng)
-        arrived_at = layout.targets[made]
-        reward = env.move_reward[made].astype(np.float64) + np.where(arrived_at == goal, bonus, 0.0)
-        logged.append((ids, here[ids].copy(), reward))
-        returns[ids] += discount[ids] * reward
-        discount[ids] *= env.rewards.gamma
-        steps[ids] += 1
-        here[ids] = arrived_at
-        going[ids] = arrived_at != goal
-    arrived = here == goal
-    if logged:
-        trip = np.concatenate([t for t, _, _ in logged])
-        order = np.argsort(trip, kind="stable")  # steps were logged in time order: keep it per trip
-        log = (trip[order] + 1, np.concatenate([loc for _, loc, _ in logged])[order], np.concatenate([r for _, _, r in logged])[order])
-    else:
-        log = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
-    stats = TripStats(
+            chosen = best[here[ids]]
+            stuck = chosen < 0
+            if stuck.any():  # no move out of here: the trip cannot go on
+                going[ids[stuck]] = False
+                ids, chosen = ids[~stuck], chosen[~stuck]
+                if not len(ids):
+                    break
+            made = env.executed(chosen, rng)
+            arrived_at = layout.targets[made]
+            reward = env.move_reward[made].astype(np.float64) + np.where(arrived_at == goal, bonus, 0.0)
+            if log is not None:
+                logged.append((ids, here[ids].copy(), reward))
+            returns[ids] += discount[ids] * reward
+            discount[ids] *= env.rewards.gamma
+            steps[ids] += 1
+            here[ids] = arrived_at
+            going[ids] = arrived_at != goal
+        arrived += int((here == goal).sum())
+        total_return += float(returns.sum())
+        values, counts = np.unique(steps, return_counts=True)
+        for v, c in zip(values.tolist(), counts.tolist()):
+            step_counts[v] = step_counts.get(v, 0) + c
+        if log is not None and logged:
+            trip = np.concatenate([t for t, _, _ in logged])
+            order = np.argsort(trip, kind="stable")  # steps were logged in time order: keep it per trip
+            log(trip[order] + first + 1, np.concatenate([loc for _, loc, _ in logged])[order],
+                np.concatenate([r for _, _, r in logged])[order])
+    lengths = np.array(sorted(step_counts), dtype=np.float64)
+    counts = np.array([step_counts[v] for v in sorted(step_counts)], dtype=np.int64)
+    return TripStats(
         trips=trips,
-        success_rate=float(arrived.mean()) if trips else 0.0,
-        mean_steps=float(steps.mean()) if trips else 0.0,
-        p95_steps=float(np.percentile(steps, 95)) if trips else 0.0,
-        mean_return=float(returns.mean()) if trips else 0.0,
+        success_rate=arrived / trips,
+        mean_steps=float((lengths * counts).sum() / trips),
+        p95_steps=_percentile(lengths, counts, 95.0),
+        mean_return=total_return / trips,
     )
-    return Trips(stats, *log)
+
+
+def _percentile(values: np.ndarray, counts: np.ndarray, q: float) -> float:
+    """``np.percentile`` (linear interpolation) of the sample that holds ``counts[i]`` of ``values[i]``."""
+    n = int(counts.sum())
+    position = q / 100.0 * (n - 1)
+    below = int(np.floor(position))
+    ends = np.cumsum(counts)  # the sample's sorted order: values[i] fills ranks ends[i-1] .. ends[i]-1
+    low = values[np.searchsorted(ends, below, side="right")]
+    high = values[np.searchsorted(ends, min(below + 1, n - 1), side="right")]
+    return float(low + (position - below) * (high - low))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -104,34 +132,36 @@ class LocationValue:
     visits: int
 
 
-def read_trip_log(lines: Iterable[str], source: str) -> Iterator[tuple[str, list[tuple[str, float]]]]:
-    """The trips of a ``trip,location,reward`` log, in order, each as (trip, [(location, reward)])."""
-    rows = ((number, line) for number, line in enumerate(lines, start=1) if line.strip())
+def read_trip_log(text: str, source: str) -> Iterator[tuple[str, list[tuple[str, float]]]]:
+    """The trips of a ``trip,location,reward`` log, in order, each as (trip, [(location, reward)]).
+
+    The log is CSV as ``simulate --log`` writes it: a quoted field may hold commas, quotes and line
+    breaks, so any location name reads back; line numbers in messages count ``\\n`` only."""
+    rows = csv_records(text, ",", source)
     header = next(rows, None)
     if header is None:
         raise InputError(f"{source}: the trip log is empty")
-    if [h.strip() for h in _fields(header[1])] != list(LOG_COLUMNS):
-        raise InputError(f"{source}:{header[0]}: expected the header '{','.join(LOG_COLUMNS)}', got '{header[1].strip()}'")
+    if [h.strip().lstrip("\ufeff") for h in header[1]] != list(LOG_COLUMNS):
+        raise InputError(f"{source}:{header[0]}: expected the header '{','.join(LOG_COLUMNS)}', got {shown(','.join(header[1]))}")
     seen: set[str] = set()
     current: str | None = None
     moves: list[tuple[str, float]] = []
     any_row = False
-    for number, line in rows:
-        fields = [f.strip() for f in _fields(line)]
+    for number, fields in rows:
         if len(fields) != 3:
-            raise InputError(f"{source}:{number}: expected 3 fields (trip,location,reward), got {len(fields)}: '{line.strip()}'")
-        trip, location, text = fields
+            raise InputError(f"{source}:{number}: expected 3 fields (trip,location,reward), got {len(fields)}: {shown(','.join(fields))}")
+        trip, location, text_reward = fields[0].strip(), fields[1], fields[2].strip()
         try:
-            reward = float(text)
+            reward = float(text_reward)
         except ValueError:
-            raise InputError(f"{source}:{number}: reward '{text}' is not a number") from None
+            raise InputError(f"{source}:{number}: reward {shown(text_reward)} is not a number") from None
         if not math.isfinite(reward):
-            raise InputError(f"{source}:{number}: reward '{text}' is not a finite number")
+            raise InputError(f"{source}:{number}: reward {shown(text_reward)} is not a finite number")
         if not trip or not location:
             raise InputError(f"{source}:{number}: the trip and the location must not be empty")
         if trip != current:
             if trip in seen:
-                raise InputError(f"{source}:{number}: trip '{trip}' goes on after another trip started; a trip's rows must be together")
+                raise InputError(f"{source}:{number}: trip {shown(trip)} goes on after another trip started; a trip's rows must be together")
             if current is not None:
                 yield current, moves
             seen.add(trip)
@@ -141,11 +171,6 @@ def read_trip_log(lines: Iterable[str], source: str) -> Iterator[tuple[str, list
     if not any_row:
         raise InputError(f"{source}: the trip log has a header but no trips")
     yield current, moves  # type: ignore[misc]
-
-
-def _fields(line: str) -> list[str]:
-    """One CSV line's fields, quoting honoured (a location name may hold a comma)."""
-    return next(csv.reader([line.rstrip("\r\n")]), [])
 
 
 def monte_carlo_values(trips: Iterable[tuple[str, list[tuple[str, float]]]], gamma: float, first_visit: bool) -> list[LocationValue]:

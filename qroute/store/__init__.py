@@ -21,13 +21,13 @@ A model file is a numpy ``.npz`` archive whose members are stored uncompressed (
 """
 
 from qroute.store.meta import FORMAT, FORMAT_VERSION, content_hash, model_metadata
-from qroute.store.paths import MODEL_ENV, ModelTarget, check_target, default_model_path, model_target, remove_stale_temp_files
+from qroute.store.paths import ModelTarget, check_target, model_target, remove_stale_temp_files
 from qroute.store.reading import ModelFile, peek_model
 from qroute.store.signals import Interruption, interruption_error, interrupts_raised, signals_held
 from qroute.store.writing import ModelWriter
 
 __all__ = [
-    "FORMAT", "FORMAT_VERSION", "MODEL_ENV", "Interruption", "ModelFile", "ModelTarget", "ModelWriter", "check_target",
-    "content_hash", "default_model_path", "interruption_error", "interrupts_raised", "model_metadata", "model_target",
+    "FORMAT", "FORMAT_VERSION", "Interruption", "ModelFile", "ModelTarget", "ModelWriter", "check_target",
+    "content_hash", "interruption_error", "interrupts_raised", "model_metadata", "model_target",
     "peek_model", "remove_stale_temp_files", "signals_held",
 ]

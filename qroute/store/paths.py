@@ -19,17 +19,8 @@ import stat
 from pathlib import Path
 
 from qroute.errors import ModelError
+from qroute.paths import MODEL_ENV, default_model_path
 from qroute.store.reading import file_kind, peek_model, place
-
-MODEL_ENV = "QROUTE_MODEL"
-
-
-def default_model_path() -> Path:
-    """``$QROUTE_MODEL``, else ``$XDG_DATA_HOME/qroute/model.npz`` (``~/.local/share`` by default)."""
-    if os.environ.get(MODEL_ENV):
-        return Path(os.environ[MODEL_ENV])
-    data_home = os.environ.get("XDG_DATA_HOME") or str(Path.home() / ".local" / "share")
-    return Path(data_home) / "qroute" / "model.npz"
 
 
 class ModelTarget:
