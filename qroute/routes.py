@@ -97,7 +97,8 @@ def plan_routes(model: Model, pairs: list[tuple[int, int]]) -> list[Route | Rout
     rows = np.ascontiguousarray(model.q_columns(needed).T).reshape(-1)  # the goals asked for only, row after row
     slots = np.full(len(pairs), -1, dtype=np.int64)
     slots[columns >= 0] = slot.reshape(-1)
-    indptr, targets = layout.indptr, layout.targets
+    choose = _GreedyChoice(layout, rows)
+    targets = layout.targets
     here = starts.astype(np.int32)
     distance = np.zeros(len(pairs))
     steps = [here.copy()]
@@ -106,7 +107,7 @@ def plan_routes(model: Model, pairs: list[tuple[int, int]]) -> list[Route | Rout
     for step in range(1, layout.size):
         if not len(going):
             break
-        move = _best_moves_at(indptr, rows, layout.move_count, here[going], slots[going])
+        move = choose(here[going], slots[going])
         stuck = move < 0
         going, move = going[~stuck], move[~stuck]
         here = here.copy()
@@ -129,27 +130,46 @@ def plan_routes(model: Model, pairs: list[tuple[int, int]]) -> list[Route | Rout
     return results  # type: ignore[return-value]
 
 
-def _best_moves_at(indptr: np.ndarray, rows: np.ndarray, move_count: int, locations: np.ndarray, slots: np.ndarray) -> np.ndarray:
-    """The best move out of each of ``locations`` for the goal whose row is ``slots`` in ``rows``
-    (k x M, flat); the first on a tie; -1 where the location has no move. One pass per move slot,
-    each over the walkers whose location has that many moves."""
-    first = indptr[locations]
-    degree = indptr[locations + 1] - first
-    best = np.where(degree > 0, first, -1)
-    walkers = np.flatnonzero(degree > 1)
-    if not len(walkers):
-        return best
-    base = slots * move_count
-    best_value = np.full(len(locations), -np.inf, dtype=rows.dtype)
-    best_value[walkers] = rows[base[walkers] + first[walkers]]
-    for j in range(1, int(degree.max())):
-        walkers = walkers[degree[walkers] > j]
-        move = first[walkers] + j
-        value = rows[base[walkers] + move]
-        better = value > best_value[walkers]
-        best_value[walkers[better]] = value[better]
-        best[walkers[better]] = move[better]
-    return best
+class _GreedyChoice:
+    """The best move out of each walker's location for its goal, the first on a tie (as
+    ``MoveTable.best_moves``), for walkers anywhere: ``rows`` holds the goals' Q rows one after
+    another (k x M, flat), and a walker's slot says which row is its goal's. One gather per move
+    slot of the layout's MoveTable (its dense slots for all walkers, its sparse ones for the few
+    walkers at locations with that many moves)."""
+
+    def __init__(self, layout, rows: np.ndarray):
+        table = layout.move_table
+        self.rows, self.move_count = rows, layout.move_count
+        self.dense = table.dense
+        self.sparse = []
+        for owners, moves in table.sparse:
+            position = np.full(layout.size, -1, dtype=np.int64)
+            position[owners] = np.arange(len(owners))
+            self.sparse.append((position, moves))
+        self.stuck = np.diff(layout.indptr) == 0
+
+    def __call__(self, locations: np.ndarray, slots: np.ndarray) -> np.ndarray:
+        """(W,) move ids; -1 where the location has no move."""
+        if not self.dense:
+            return np.full(len(locations), -1, dtype=np.int64)
+        base = slots * self.move_count
+        best = self.dense[0][locations]
+        value = self.rows[base + best]
+        for moves in self.dense[1:]:
+            candidate = moves[locations]
+            candidate_value = self.rows[base + candidate]
+            better = candidate_value > value
+            value = np.where(better, candidate_value, value)
+            best = np.where(better, candidate, best)
+        for position, moves in self.sparse:
+            at = position[locations]
+            has = np.flatnonzero(at >= 0)
+            candidate = moves[at[has]]
+            candidate_value = self.rows[base[has] + candidate]
+            better = candidate_value > value[has]
+            value[has[better]] = candidate_value[better]
+            best[has[better]] = candidate[better]
+        return np.where(self.stuck[locations], -1, best)
 
 
 def _checked_single(model: Model, start: int, goal: int) -> Route | RouteError:

@@ -18,7 +18,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from qroute.errors import ModelError
+from qroute.errors import ModelError, RouteError
 from qroute.layout import load_layout
 from qroute.learning import TrainingOptions, plan_training, train
 from qroute.model import load_model, open_model, save_model
@@ -157,6 +157,29 @@ def test_batch_routes_are_the_single_routes_for_every_pair(tmp_path, warehouse_m
     for (s, g), found in zip(pairs, batch):
         single = plan_route(warehouse_model, s, g)
         assert (found.stops, found.distance) == (single.stops, single.distance)
+
+
+def test_batch_routes_through_a_hub_and_a_dead_end_are_the_single_routes(write_layout):
+    # A hub with 30 moves (slots few locations have, done apart) and a location with no way out.
+    leaves = [f"A{i}" for i in range(1, 31)]
+    layout = load_layout(write_layout(f"""
+        locations: [H, {', '.join(leaves)}, D]
+        adjacency: {{H: [{', '.join(leaves)}]}}
+        one_way: {{A7: [D]}}
+    """))
+    assert layout.move_table.sparse  # the hub's moves beyond the first are sparse slots
+    model = train(plan_training(layout, TrainingOptions()))
+    pairs = [(s, g) for s in range(layout.size) for g in range(layout.size)]
+    refused = 0
+    for (s, g), found in zip(pairs, plan_routes(model, pairs)):
+        try:
+            expected = plan_route(model, s, g)
+        except RouteError as exc:  # from D nothing can be reached
+            assert isinstance(found, RouteError) and str(found) == str(exc)
+            refused += 1
+            continue
+        assert (found.stops, found.distance) == (expected.stops, expected.distance)
+    assert refused == layout.size - 1
 
 
 def test_batch_routes_add_up_distances_like_single_routes(write_layout, tmp_path):
