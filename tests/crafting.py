@@ -1,5 +1,7 @@
 """Building altered and hostile model files for the tests, the way someone editing one would.
 
+Also two fixtures, ``guitar_model`` and ``saved``, for the test modules that import them.
+
 ``members`` reads a model file's arrays with numpy; ``write_members`` writes arrays back as a
 plain ``np.savez`` archive (stored members, as qroute writes them). ``resealed`` recomputes the
 row digests and the content hash, as a forger who knows the format would, so that a test reaches
@@ -14,8 +16,28 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
+import pytest
 
+from qroute.layout import load_layout
+from qroute.learning import TrainingOptions, plan_training, train
+from qroute.model import save_model
 from qroute.store import content_hash
+
+from conftest import GUITAR
+
+
+@pytest.fixture(scope="module")
+def guitar_model():
+    """The guitar layout trained with the defaults, in memory (import it into a test module)."""
+    return train(plan_training(load_layout(GUITAR), TrainingOptions()))
+
+
+@pytest.fixture
+def saved(tmp_path, guitar_model) -> Path:
+    """``guitar_model`` saved to a file of this test's own."""
+    path = tmp_path / "guitar.npz"
+    save_model(guitar_model, path)
+    return path
 
 
 def members(path: Path) -> dict[str, np.ndarray]:
