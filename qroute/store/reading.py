@@ -13,7 +13,6 @@ import json
 import os
 import re
 import stat
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -240,6 +239,8 @@ class ModelFile:
 
         try:
             if len(pieces) > 1 and _THREADS > 1:
+                from concurrent.futures import ThreadPoolExecutor  # only here: its import costs a route 6 ms
+
                 with ThreadPoolExecutor(min(_THREADS, len(pieces))) as pool:
                     damaged = [c for c in pool.map(read_piece, pieces) if c is not None]
             else:
