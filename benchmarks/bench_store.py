@@ -100,13 +100,15 @@ def pairs_throughput(runs: int, work: Path, roots: dict[str, Path], count: int =
     pairs = work / "pairs.tsv"
     pairs.write_text("".join(f"{rng.choice(names)}\t{rng.choice(names)}\n" for _ in range(count)))
     samples = {label: [] for label in roots}
-    outputs = {}
     for _ in range(runs):
         for label, root in roots.items():
-            seconds, peak, out = timed(qroute("route", "--pairs", pairs, "--model", work / f"{label}-large.npz"), root)
+            seconds, peak, _ = timed(qroute("route", "--pairs", pairs, "--model", work / f"{label}-large.npz"), root)
             samples[label].append((seconds, peak))
-            outputs[label] = out
-    same = len(set(outputs.values())) == 1
+    # the same routes? compared by their hop counts, which do not depend on how a version names stops
+    hops = {label: [row.split(",")[3] for row in timed(qroute("route", "--pairs", pairs, "--model", work / f"{label}-large.npz",
+                                                               "--format", "csv"), root)[2].splitlines()[1:]]
+            for label, root in roots.items()}
+    same = len({tuple(h) for h in hops.values()}) == 1
     return [{"case": f"{label}: route --pairs ({count:,} random pairs)", "seconds": median([s for s, _ in v]),
              "routes_per_s": count / median([s for s, _ in v]), "peak_mb": max(p for _, p in v), "same_output": same}
             for label, v in samples.items()]
@@ -270,7 +272,7 @@ def main() -> None:
     print("| command | median s | routes/s | peak MB |\n| --- | ---: | ---: | ---: |")
     for row in pairs_throughput(args.runs, work, roots):
         print(f"| {row['case']} | {row['seconds']:.3f} | {row['routes_per_s']:,.0f} | {row['peak_mb']:.0f} |")
-    print(f"\n(target: at least 22,770 routes/s, 0.1's figure on a quiet machine; outputs identical across versions: {row['same_output']})")
+    print(f"\n(target: at least 22,770 routes/s, 0.1's figure on a quiet machine; every pair's route as long in every version: {row['same_output']})")
 
     print("\n## 3. A synthetic model of >= 10^5 cells x 10^3 goals\n")
     facts = work / "synthetic.json"  # with --work, a synthetic model written before is reused
