@@ -718,17 +718,18 @@ def simulate(
         return lambda trip, location, reward: writer.rows(zip(trip.tolist(), (names[i] for i in location.tolist()), reward.tolist()))
 
     if log is None:
-        stats = run_trips(trained, origin, target, trips, np.random.default_rng(seed), cap)
+        result = run_trips(trained, origin, target, trips, np.random.default_rng(seed), cap)
     elif log == "-":
-        stats = run_trips(trained, origin, target, trips, np.random.default_rng(seed), cap,
+        result = run_trips(trained, origin, target, trips, np.random.default_rng(seed), cap,
                           trip_rows(formats.TableWriter(streams.out, "csv", LOG_COLUMNS)))
     else:
         try:
             with open(log, "w", encoding="utf-8", newline="") as f:
-                stats = run_trips(trained, origin, target, trips, np.random.default_rng(seed), cap,
+                result = run_trips(trained, origin, target, trips, np.random.default_rng(seed), cap,
                                   trip_rows(formats.TableWriter(f, "csv", LOG_COLUMNS)))
         except OSError as exc:
             raise InputError(f"{log}: cannot write the trip log: {exc.strerror}") from None
+    stats = result.stats
     if fmt is ReportFormat.json:
         formats.write_json(report_stream, {
             "trips": stats.trips, "success_rate": stats.success_rate, "mean_steps": stats.mean_steps,

@@ -36,6 +36,13 @@ class TripStats:
     mean_return: float       # discounted with the model's gamma
 
 
+@dataclass(frozen=True)
+class Trips:
+    stats: TripStats
+    visits: np.ndarray       # (N,) int64: how often a trip was at each location (every location
+                             # left, and the goal once per trip that arrived)
+
+
 TRIPS_PER_BATCH = 1 << 16  # trips stepped together; the log of one batch is what is held in memory
 MAX_TRIPS = 1_000_000_000
 
@@ -43,7 +50,7 @@ LogRows = Callable[[np.ndarray, np.ndarray, np.ndarray], None]
 
 
 def simulate(model: Model, start: int, goal: int, trips: int, rng: np.random.Generator, max_steps: int,
-             log: LogRows | None = None) -> TripStats:
+             log: LogRows | None = None) -> Trips:
     """Run ``trips`` trips, a batch of them at a time as numpy arrays, each step one move of every
     trip still going. ``log(trip, location, reward)`` receives each batch's moves, trip by trip
     (trip numbers 1-based), in order; nothing is kept when there is no log. Memory is bounded by one
@@ -61,6 +68,7 @@ def simulate(model: Model, start: int, goal: int, trips: int, rng: np.random.Gen
     arrived = 0
     total_return = 0.0
     step_counts: dict[int, int] = {}
+    visits = np.zeros(layout.size, dtype=np.int64)
     for first in range(0, trips, TRIPS_PER_BATCH):
         size = min(TRIPS_PER_BATCH, trips - first)
         here = np.full(size, start, dtype=np.int64)
@@ -83,6 +91,7 @@ def simulate(model: Model, start: int, goal: int, trips: int, rng: np.random.Gen
             made = env.executed(chosen, rng)
             arrived_at = layout.targets[made]
             reward = env.move_reward[made].astype(np.float64) + np.where(arrived_at == goal, bonus, 0.0)
+            np.add.at(visits, here[ids], 1)
             if log is not None:
                 logged.append((ids, here[ids].copy(), reward))
             returns[ids] += discount[ids] * reward
@@ -90,7 +99,9 @@ def simulate(model: Model, start: int, goal: int, trips: int, rng: np.random.Gen
             steps[ids] += 1
             here[ids] = arrived_at
             going[ids] = arrived_at != goal
-        arrived += int((here == goal).sum())
+        arrived_now = int((here == goal).sum())
+        arrived += arrived_now
+        visits[goal] += arrived_now
         total_return += float(returns.sum())
         values, counts = np.unique(steps, return_counts=True)
         for v, c in zip(values.tolist(), counts.tolist()):
@@ -102,13 +113,13 @@ def simulate(model: Model, start: int, goal: int, trips: int, rng: np.random.Gen
                 np.concatenate([r for _, _, r in logged])[order])
     lengths = np.array(sorted(step_counts), dtype=np.float64)
     counts = np.array([step_counts[v] for v in sorted(step_counts)], dtype=np.int64)
-    return TripStats(
+    return Trips(TripStats(
         trips=trips,
         success_rate=arrived / trips,
         mean_steps=float((lengths * counts).sum() / trips),
         p95_steps=_percentile(lengths, counts, 95.0),
         mean_return=total_return / trips,
-    )
+    ), visits)
 
 
 def _percentile(values: np.ndarray, counts: np.ndarray, q: float) -> float:

@@ -50,9 +50,7 @@ def policy_next_hops(model: "Model", goal: int) -> np.ndarray:
 
 def visit_counts(layout: "Layout", trips: "Trips", goal: int) -> np.ndarray:
     """(N,) int64: visits of every location over all simulated trips."""
-    counts = np.bincount(trips.location.astype(np.int64), minlength=layout.size).astype(np.int64)
-    counts[goal] += int(round(trips.stats.success_rate * trips.stats.trips))
-    return counts
+    return trips.visits.astype(np.int64)
 
 
 def layout_hazards(layout: "Layout") -> dict[int, float]:

@@ -398,8 +398,9 @@ def test_trips_under_slip_shade_the_start_corridor_by_how_often_it_was_visited(o
     layout = parse_layout_yaml("grid: |\n  ........\n  .######.\n  ........\n", "loop.yaml")
     start, goal = layout.index("r0c0"), layout.index("r0c3")
     model = train(plan_training(layout, TrainingOptions(goals=("r0c3",), slip=0.3, episodes=400)))
-    trips = simulate(model, start, goal, 2000, np.random.default_rng(1), 400)
-    counts = np.bincount(trips.location, minlength=layout.size)
+    left = []  # counted from the trip log, independently of the visits the picture draws
+    trips = simulate(model, start, goal, 2000, np.random.default_rng(1), 400, log=lambda trip, location, reward: left.append(location))
+    counts = np.bincount(np.concatenate(left), minlength=layout.size)
     picture = pictures.draw_trips(out / "slip.png", model, trips, start, goal)
     pixels = read_png(picture.path)
     lut = np.round(colormaps["cividis"](np.linspace(0, 1, 256))[:, :3] * 255)
