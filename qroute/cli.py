@@ -388,7 +388,7 @@ def route(
             raise OptionError("--map draws grid layouts only; this layout is a list of locations")
         marks = render.route_marks(layout, found.stops, streams.arrows())
         streams.console().print(render.grid_picture(layout, marks, set(found.stops)), end="")
-    _print_routes(streams, [formats.route_record(layout, found)], fmt, single=True)
+    _print_routes(streams, [formats.route_record(layout.names, found)], fmt, single=True)
 
 
 def _goal_or_default(layout: "Layout", goal: Optional[str]) -> int:
@@ -445,10 +445,10 @@ def _route_batch(streams: Streams, trained: "Model", source: str, pairs_format: 
             except RouteError as exc:
                 results[i] = exc
     records, failures = [], 0
-    names = layout.names
+    names = tuple(layout.names)  # every name made once, not once per stop
     for (a, b, stops), result in zip(resolved, results):
         if isinstance(result, Route):
-            records.append(formats.route_record(layout, result))
+            records.append(formats.route_record(names, result))
         else:
             failures += 1
             streams.note(f"error: {result}")

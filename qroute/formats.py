@@ -19,7 +19,6 @@ import math
 from typing import IO, TYPE_CHECKING, Any, Iterable, Sequence
 
 if TYPE_CHECKING:
-    from qroute.layout import Layout
     from qroute.routes import Route
 
 ROUTE_COLUMNS = ("start", "goal", "via", "hops", "distance", "route", "error")
@@ -77,8 +76,8 @@ def split_stops(field: str) -> list[str]:
     return names
 
 
-def route_record(layout: "Layout", route: "Route") -> dict[str, Any]:
-    names = layout.names
+def route_record(names: Sequence[str], route: "Route") -> dict[str, Any]:
+    """A route as machines read it; ``names`` are the layout's location names (a tuple is fastest)."""
     return {
         "start": names[route.start],
         "goal": names[route.goal],
