@@ -244,7 +244,7 @@ def train(
     from qroute.learning import TrainingOptions, plan_training, train as run_training
     from qroute.model import save_model
     from qroute.optimality import check_model
-    from qroute.store import interruption_error, interrupts_raised, model_target
+    from qroute.store import interruption_error, interrupts_raised, model_target, peek_model
 
     streams = Streams.current()
     if quiet and verbose:
@@ -285,11 +285,18 @@ def train(
                     progress.update("training", ran, ran, "episodes")  # an early stop ends the bar where it stopped
                 progress.update("checking routes against the exact optimum")
                 quality = check_model(trained, hops=plan.hops)
+                trained.training["check"] = {"pairs": quality.pairs, "optimal": quality.optimal, "unreachable": quality.unreachable,
+                                             "measure": quality.measure}
+                replaced = peek_model(target.path) if target.existed else None
                 progress.update("saving the model")
                 save_model(trained, target)
         except KeyboardInterrupt as stop:
             raise interruption_error(stop, target) from None  # says whether the model was replaced
         elapsed = _now() - started
+    if replaced is not None and replaced.get("layout_hash") != trained.layout.content_hash:
+        old = replaced.get("layout") if isinstance(replaced.get("layout"), dict) else {}
+        streams.warn(f"the model replaced at {path} was trained on another layout, {shown(old.get('name') or replaced.get('layout_source') or '?')} "
+                     f"({shown(replaced.get('layout_source') or '?')}); its routes are gone")
     if not quiet:
         _training_summary(streams, trained, quality, elapsed, path, verbose)
     if episodes is not None and quality.optimal < quality.pairs:
@@ -677,6 +684,27 @@ def check(
     if report.optimal_fraction < min_optimal:
         streams.note(f"error: optimal fraction {report.optimal_fraction:.6g} is below --min-optimal {min_optimal:g}")
         raise typer.Exit(ExitCode.FAILED)
+
+
+@app.command(epilog=_examples("qroute info", "qroute info --model site.npz --format json | jq .goals"))
+def info(
+    model: Optional[Path] = ModelOption,
+    fmt: ReportFormat = typer.Option(ReportFormat.text, "--format", help="Output format."),
+) -> None:
+    """Say which model this is: its layout, goals, options and how well it learned."""
+    from qroute.model import open_model
+    from qroute.modelinfo import describe, info_lines
+
+    streams = Streams.current()
+    path = _model_path(model)
+    with open_model(path) as trained:  # checks the metadata and hashes, reads no Q-values
+        described = describe(trained, path)
+    if fmt is ReportFormat.json:
+        from qroute import formats
+
+        formats.write_json(streams.out, described)
+    else:
+        streams.out.writelines(line + "\n" for line in info_lines(described))
 
 
 @app.command(epilog=_examples('qroute simulate L9 L1 --trips 1000', 'qroute simulate L9 L1 --log - | qroute values - --first-visit'))

@@ -60,14 +60,9 @@ class Model:
         return {int(g): i for i, g in enumerate(self.goals)}
 
     def column(self, goal: int) -> int:
-        """The Q column of ``goal``, or an error naming the goals this model knows."""
+        """The Q column of ``goal``, or an error that says how to train for it and keep the rest."""
         if goal not in self._columns:
-            trained = ", ".join(self.layout.names[g] for g in self.goals[:8])
-            more = f" and {len(self.goals) - 8} more" if len(self.goals) > 8 else ""
-            raise RouteError(
-                f"the model was not trained for goal '{self.layout.names[goal]}' (trained: {trained}{more}); "
-                f"train with --goal {self.layout.names[goal]}"
-            )
+            raise RouteError(untrained_goal_message(self, goal))
         return self._columns[goal]
 
     # One goal at a time
@@ -157,6 +152,27 @@ class Model:
 
 
 # ----------------------------------------------------------------------------------------------
+
+
+_ADVISED_GOALS = 8  # up to this many trained goals, the advice spells out every --goal
+
+
+def untrained_goal_message(model: Model, goal: int) -> str:
+    """What a user asking for an untrained goal needs: which goals there are, and the command that
+    trains this one without dropping them (station names, the layout file the model came from)."""
+    import shlex
+
+    names = model.layout.names
+    trained = [names[g] for g in model.goals.tolist()]
+    listed = ", ".join(trained[:_ADVISED_GOALS]) + (f" and {len(trained) - _ADVISED_GOALS:,} more" if len(trained) > _ADVISED_GOALS else "")
+    source = shlex.quote(model.layout.source or "LAYOUT")
+    if len(trained) <= _ADVISED_GOALS:
+        goals = " ".join(f"--goal {shlex.quote(n)}" for n in [*trained, names[goal]])
+        advice = f"qroute train {source} {goals}"
+    else:
+        advice = (f"qroute train {source} with a --goal for each of the {len(trained):,} trained goals "
+                  f"('qroute info' lists them) and --goal {shlex.quote(names[goal])}")
+    return f"the model was not trained for goal '{names[goal]}' (trained: {listed}); to keep those and add it: {advice}"
 
 
 def open_model(path: str | os.PathLike) -> Model:

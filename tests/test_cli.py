@@ -281,7 +281,9 @@ def test_route_without_model_tells_to_train(run, model_path):
 def test_route_for_untrained_goal(run):
     assert run(["train", GUITAR, "--goal", "L1"]).exit_code == 0
     assert run(["route", "L9", "L1"]).stdout == "L9 → L8 → L5 → L2 → L1\n"
-    assert_clean_error(run(["route", "L9", "L6"]), 1, "the model was not trained for goal 'L6' (trained: L1); train with --goal L6")
+    # issue 8: the advice keeps the trained goals (following "--goal L6" alone would drop L1)
+    assert_clean_error(run(["route", "L9", "L6"]), 1, f"the model was not trained for goal 'L6' (trained: L1); to keep those and add it: "
+                                                      f"qroute train {GUITAR} --goal L1 --goal L6")
 
 
 def test_route_missing_start(run, trained_guitar):

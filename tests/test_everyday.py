@@ -279,3 +279,57 @@ def test_no_runtime_warning_reaches_stderr(write_layout, tmp_path):
     proc = _qroute("train", path, "--model", tmp_path / "m.npz", cwd=tmp_path)
     assert proc.returncode == 0
     assert "RuntimeWarning" not in proc.stderr
+
+
+# ----------------------------------------------------------------------------------------------
+# knowing which model you have
+
+
+SMALL = ROOT / "layouts" / "small-warehouse.yaml"
+
+
+def test_info_text_says_what_the_model_is(run, model_path):
+    assert run(["train", SMALL, "--goal", "Packing", "--goal", "r0c0", "--seed", "3"]).exit_code == 0
+    result = run(["info"])
+    assert result.exit_code == 0 and result.stderr == ""
+    lines = result.stdout.splitlines()
+    assert [line.split()[0] for line in lines] == ["model", "layout", "locations", "goals", "trained", "rewards", "slip", "options", "routes"]
+    size = model_path.stat().st_size
+    assert lines[0] == f"model      {model_path} ({size / 1e3:.1f} kB, format 2, written by qroute 0.2.0)"
+    assert lines[1].startswith(f"layout     small-warehouse from {SMALL}, sha256 ")
+    assert lines[2] == "locations  48 (90 moves, stations Charger, Dock, Packing)"
+    assert lines[3] == "goals      2: Packing, r0c0"
+    assert "seed 3" in lines[7]
+    assert lines[8] == "routes     100.0% shortest (hops): 94 of 94 trained pairs, when trained"  # 2 goals x 47 starts
+
+
+def test_info_json_lists_every_goal_stations_first(run):
+    assert run(["train", SMALL]).exit_code == 0
+    info = json.loads(run(["info", "--format", "json"]).stdout)
+    assert info["goal_count"] == 48 and len(info["goals"]) == 48
+    assert info["goals"][:3] == ["Packing", "Dock", "Charger"]  # the stations, in the order trained
+    assert info["all_locations_are_goals"] is True
+    assert info["rewards"]["scheme"] == "destination-bonus" and info["slip"] == 0
+    assert info["check"] == {"pairs": 2256, "optimal": 2256, "unreachable": 0, "measure": "hops"}
+    assert info["layout_hash"] == __import__("qroute.layout", fromlist=["load_layout"]).load_layout(SMALL).content_hash
+
+
+def test_info_without_a_model(run, model_path):
+    assert_clean_error(run(["info"]), 2, f"{model_path}: no model there; train one first with 'qroute train LAYOUT'")
+
+
+def test_replacing_a_model_of_another_layout_says_so(run, model_path):
+    assert run(["train", GUITAR, "-q"]).exit_code == 0
+    result = run(["train", SMALL, "-q"])
+    assert result.exit_code == 0
+    assert result.stderr == (f"warning: the model replaced at {model_path} was trained on another layout, 'guitar-factory' "
+                             f"('{GUITAR}'); its routes are gone\n")
+    assert run(["train", SMALL, "-q", "--seed", "1"]).stderr == ""  # the same layout again: nothing to say
+
+
+def test_untrained_station_goal_advice_keeps_the_trained_goals(run):
+    assert run(["train", SMALL, "--goal", "Dock", "--goal", "Packing"]).exit_code == 0
+    result = run(["route", "Charger", "r0c3"])
+    assert_clean_error(result, 1, "the model was not trained for goal 'r0c3' (trained: Dock, Packing); to keep those and add it: "
+                                  f"qroute train {SMALL} --goal Dock --goal Packing --goal r0c3")
+    assert run(["route", "r0c0", "Charger"]).stderr.endswith("--goal Dock --goal Packing --goal Charger\n")
