@@ -6,42 +6,74 @@ learned policy with. They are planning algorithms, not learning: they read the l
 
 from __future__ import annotations
 
+from typing import Callable
+
 import numpy as np
 
 from qroute.environment import Environment
 from qroute.layout import Layout
+from qroute.progress import SWEEPS_PER_REPORT, Progress
 
 
-def shortest_distances(layout: Layout, goals: np.ndarray, hops: bool = False) -> np.ndarray:
+def shortest_distances(layout: Layout, goals: np.ndarray, hops: bool = False,
+                       progress: Callable[[Progress], None] | None = None, phase: str = "planning") -> np.ndarray:
     """Length of the shortest route from every location to every goal, (N, G); inf if none.
 
-    ``hops`` counts moves; otherwise moves count their distances. Hops: breadth-first search from
-    all goals at once. Distances: synchronous Bellman-Ford, as many rounds as the longest route.
+    ``hops`` counts moves; otherwise moves count their distances. Breadth-first search (hops) or
+    Dijkstra (distances) from each goal over the reversed moves, in C (scipy.sparse.csgraph).
+    ``progress`` hears of each batch of goals searched, when there is more than one (``phase``).
     """
     goals = np.asarray(goals, dtype=np.int64)
-    table = layout.move_table
-    columns = np.arange(len(goals))
-    dist = np.full((layout.size, len(goals)), np.inf)
-    dist[goals, columns] = 0.0
-    if hops or not layout.weighted:
-        reached = np.zeros(dist.shape, dtype=bool)
-        reached[goals, columns] = True
-        frontier = reached.copy()
-        level = 0
-        while frontier.any():
-            level += 1
-            frontier = table.reduce(frontier[layout.targets], np.logical_or, False)
-            frontier &= ~reached
-            reached |= frontier
-            dist[frontier] = level
-        return dist
-    for _ in range(layout.size):
-        via = dist[layout.targets] + layout.distances[:, None]
-        new = np.minimum(dist, table.reduce(via, np.minimum, np.inf))
-        if np.array_equal(new, dist):
-            break
-        dist = new
+    n, g = layout.size, len(goals)
+    if g == 0:
+        return np.full((n, 0), np.inf)
+    unweighted = hops or not layout.weighted
+    reverse = reversed_moves(layout, unweighted)
+    from scipy.sparse.csgraph import dijkstra
+
+    # Batches of about a million (location, goal) entries, so that progress can be shown between.
+    batch = max(1, SEARCH_BATCH // max(1, n + layout.move_count))
+    if batch >= g:
+        found = dijkstra(reverse, directed=True, unweighted=unweighted, indices=goals)
+        return np.ascontiguousarray(found.reshape(g, n).T)
+    dist = np.empty((n, g))
+    for first in range(0, g, batch):
+        chunk = goals[first:first + batch]
+        dist[:, first:first + len(chunk)] = dijkstra(reverse, directed=True, unweighted=unweighted, indices=chunk).reshape(len(chunk), n).T
+        if progress:
+            progress(Progress(first + len(chunk), g, phase=phase))
     return dist
+
+
+SEARCH_BATCH = 1 << 22  # locations plus moves searched between two progress calls
+
+
+def reversed_moves(layout: Layout, unweighted: bool = True):
+    """The layout's moves turned around (target -> source) as a scipy CSR matrix (N, N): a search
+    from a goal over it finds the routes that lead to the goal."""
+    from scipy.sparse import csr_matrix
+
+    n = layout.size
+    weights = np.ones(layout.move_count) if unweighted else np.asarray(layout.distances, dtype=np.float64)
+    # a layout has at most one move per ordered pair, so no entries are summed
+    return csr_matrix((weights, (layout.targets, layout.sources)), shape=(n, n))
+
+
+def breadth_first_bands(layout: Layout) -> np.ndarray:
+    """Each location's breadth-first distance in moves (taken both ways) from a far location of its
+    island: the location farthest from the island's first location (a double sweep), (N,) float64."""
+    from scipy.sparse.csgraph import connected_components, dijkstra
+
+    graph = reversed_moves(layout)
+    islands, label = connected_components(graph, directed=False)
+    # One search from a root in every island: each location's distance to the nearest root is the
+    # distance to its own island's root, since the other roots cannot be reached.
+    roots = np.unique(label, return_index=True)[1]
+    for _ in range(2):
+        hops = dijkstra(graph, directed=False, unweighted=True, indices=roots, min_only=True)
+        by_island = np.lexsort((-hops, label))  # each island's farthest location first
+        roots = by_island[np.unique(label[by_island], return_index=True)[1]]
+    return hops
 
 
 def expected_move_values(env: Environment, v: np.ndarray) -> np.ndarray:
@@ -63,12 +95,14 @@ def _reachable(env: Environment) -> np.ndarray:
     return np.isfinite(shortest_distances(env.layout, env.goals, hops=True))
 
 
-def bellman_values(env: Environment, tolerance: float = 1e-9, max_sweeps: int = 1_000_000) -> tuple[np.ndarray, np.ndarray, int]:
+def bellman_values(env: Environment, tolerance: float = 1e-9, max_sweeps: int = 1_000_000,
+                   progress: Callable[[Progress], None] | None = None) -> tuple[np.ndarray, np.ndarray, int]:
     """Solve the Bellman optimality equation under the environment's slip model.
 
     Q(s,a) = sum_s' P(s'|s,a) [R(s,a,s') + gamma V(s')], V(s) = max_a Q(s,a), by value iteration
     in float64 until no value moves more than ``tolerance`` (relative to the largest value).
-    Returns Q (M, G), the stay values (G,) and the sweeps taken.
+    Returns Q (M, G), the stay values (G,) and the sweeps taken. ``progress`` hears of every
+    ``SWEEPS_PER_REPORT`` sweeps (phase "value-iteration", total None).
     """
     g = env.goal_count
     q = np.zeros((env.layout.move_count, g))
@@ -87,13 +121,16 @@ def bellman_values(env: Environment, tolerance: float = 1e-9, max_sweeps: int = 
         q, q_stay = new_q, new_stay
         if change <= tolerance * scale:
             break
+        if progress and sweep % SWEEPS_PER_REPORT == 0:
+            progress(Progress(sweep, None, phase="value-iteration"))
     return q, q_stay, sweep
 
 
 STAY = -1  # in a policy: stay put (at the destination under destination-bonus rewards, or stuck)
 
 
-def policy_values(env: Environment, policy: np.ndarray, tolerance: float = 1e-10, max_sweeps: int = 1_000_000) -> np.ndarray:
+def policy_values(env: Environment, policy: np.ndarray, tolerance: float = 1e-10, max_sweeps: int = 1_000_000,
+                  progress: Callable[[Progress], None] | None = None) -> np.ndarray:
     """The exact value of following ``policy`` ((N, G) move ids, or STAY) from every location, (N, G).
 
     Iterative policy evaluation in float64 under the slip model. Under the living penalty, a
@@ -110,7 +147,7 @@ def policy_values(env: Environment, policy: np.ndarray, tolerance: float = 1e-10
     at_goal = (env.goals, columns)
     floor = float(env.stuck_value)
     never = ~(_reachable(env) if env.slip > 0 else _policy_arrives(env, policy)) if env.rewards.terminal else None
-    for _ in range(max_sweeps):
+    for sweep in range(1, max_sweeps + 1):
         q = expected_move_values(env, v) if layout.move_count else np.zeros((0, g))
         new = q[moves, columns] if layout.move_count else np.zeros((n, g))
         if env.rewards.terminal:
@@ -124,6 +161,8 @@ def policy_values(env: Environment, policy: np.ndarray, tolerance: float = 1e-10
         v = new
         if change <= tolerance * max(1.0, np.abs(v).max(initial=0.0)):
             break
+        if progress and sweep % SWEEPS_PER_REPORT == 0:
+            progress(Progress(sweep, None, phase="value-iteration"))
     return v
 
 

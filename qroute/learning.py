@@ -13,16 +13,19 @@ every episode, which is the seed's "random location, random move" iteration done
 SARSA always tries every move (exploring starts) and uses the rule for its next action a'.
 Each tried move is one sampled transition (s, a, r, s'): under slip, s' is where the robot actually
 ended up, and ``ROBOTS_PER_MOVE`` robots try each move, their targets averaged. An episode's
-transitions are applied at once, as numpy arrays (band by band across the floor in large
-trainings, see ``sweep_orders``), with the TD update
+transitions are applied as numpy arrays, all at once in small trainings, band by band across the
+floor in large ones or ones with long routes (see ``sweep_orders``), with the TD update
 
     Q(s,a) <- Q(s,a) + alpha * (r + gamma * max_a' Q(s',a') - Q(s,a))      (Q-learning)
     Q(s,a) <- Q(s,a) + alpha * (r + gamma * Q(s',a') - Q(s,a)),  a' ~ the exploration rule (SARSA)
 
-Values travel about one move per episode, so a layout whose longest route has D moves needs a
-little more than D episodes. When ``episodes`` is not given, qroute sizes the budget from the
-layout and, for deterministic Q-learning, stops once every TD error is below a quarter of the gap
-between neighbouring route values.
+All at once, values travel about one move per episode, so a layout whose longest route has D
+moves needs a little more than D episodes; band by band, they travel many moves per episode and
+long winding corridors need a handful. Without slip, Q-learning that tries every move under the
+living penalty starts from "no route known" (the floor value) rather than from a guess, so that
+no value first has to unlearn a wrong one (see ``_learn_from_floor``). When ``episodes`` is not
+given, qroute sizes the budget from the layout and, for deterministic Q-learning, stops once every
+TD error is below a quarter of the gap between neighbouring route values.
 """
 
 from __future__ import annotations
@@ -36,10 +39,11 @@ import numpy as np
 
 from qroute.environment import Q_DTYPE, Environment, Rewards, choose_rewards, route_values
 from qroute.errors import OptionError, ResourceError
-from qroute.exact import bellman_values, shortest_distances
+from qroute.exact import bellman_values, breadth_first_bands, shortest_distances
 from qroute.layout import REWARD_SCHEMES, Layout
 from qroute.model import Model
 from qroute.moves import MoveTable
+from qroute.progress import Progress
 
 METHODS = ("q-learning", "sarsa", "value-iteration")
 EXPLORATION = ("epsilon", "softmax")
@@ -95,13 +99,6 @@ class Chunk:
     last: int
     td_error: float          # the largest |TD error| measured (every 4th episode and the chunk's last)
     policy_changed: float    # share of (location, goal) greedy moves that changed in the chunk
-
-
-@dataclass
-class Progress:
-    episode: int
-    budget: int
-    chunk: Chunk | None = None
 
 
 @dataclass
@@ -228,66 +225,48 @@ class _Block:
 # one update (a mini-batch): the sampled slips' noise shrinks eightfold, so the greedy policy settles
 # on the optimal one in the default budget instead of flickering between near-equal moves.
 ROBOTS_PER_MOVE = 8
-BAND_VALUES = 1 << 16  # Q-values per band that make band-by-band updates pay for their overhead
+# Band-by-band updates cost a fixed overhead per band (a few dozen small numpy calls) and save
+# about one episode per move of the longest route: they pay when the Q-values times the longest
+# route reach this many per band.
+BAND_VALUES = 1 << 15
 
 
-def sweep_orders(layout: Layout, goals: int) -> list[list[_Block]]:
+def sweep_orders(layout: Layout, goals: int, longest_route: int = 0) -> list[list[_Block]]:
     """The orders in which an episode's transitions are applied.
 
-    By default all of an episode's transitions are applied at once. A large training (at least
-    ``BAND_VALUES`` Q-values per band) applies them band by band across the floor instead, each
-    band seeing the values that the band before it just learned, so values travel many moves in
-    one episode instead of one (asynchronous, Gauss-Seidel style updates; the TD update itself is
-    unchanged). Every move goes from one band to the next, so the bands are: on grids, diagonals
-    (row + column, then row - column), each forwards and backwards, which carry a route heading
-    up-left, down-right, up-right or down-left in a single episode; on other layouts, equal
-    breadth-first distance from a far location, forwards and backwards. Episodes cycle through them.
+    Small trainings with short routes apply all of an episode's transitions at once, and values
+    travel one move per episode. Otherwise (at least ``BAND_VALUES`` per band of Q-values times
+    the longest route) they are applied band by band across the floor, each band seeing the values
+    that the band before it just learned, so that values travel many moves in one episode
+    (asynchronous, Gauss-Seidel style updates; the TD update itself is unchanged). The bands are
+    the locations at equal breadth-first distance (moves taken both ways) from a far location of
+    their island, farthest band first, then nearest first; episodes alternate between the two.
+    Every move goes to the same, the next or the previous band, so a route that first heads
+    toward that location and then away from it, as every route of a tree-like maze does, is
+    carried whole in two episodes, and a route that turns back k times in 2k + 2.
     """
-    if layout.grid is not None:
-        cells = layout.grid.location_cell.astype(np.int64)
-        keys = [cells[:, 0] + cells[:, 1], cells[:, 0] - cells[:, 1]]
-    else:
-        keys = [_breadth_first_bands(layout)]
-    bands = len(np.unique(keys[0]))
-    if bands < 2 or layout.move_count * goals < BAND_VALUES * bands:
+    bands = breadth_first_bands(layout).astype(np.int64)
+    count = len(np.unique(bands))
+    if count < 2 or layout.move_count * goals * (longest_route + 2) < BAND_VALUES * count:
         return [[_Block(None, None, None)]]
-    orders = []
-    for key in keys:
-        blocks = [_block(layout, np.flatnonzero(key == k)) for k in np.unique(key)]
-        orders += [blocks, blocks[::-1]]
-    return orders
+    blocks = _blocks(layout, bands)
+    return [blocks[::-1], blocks]
 
 
-def _block(layout: Layout, locations: np.ndarray) -> _Block:
-    locations = np.sort(locations)
-    moves = np.concatenate([np.arange(layout.indptr[s], layout.indptr[s + 1]) for s in locations])
-    return _Block(locations, moves.astype(np.int64), MoveTable(layout.indptr, locations))
-
-
-def _breadth_first_bands(layout: Layout) -> np.ndarray:
-    """Each location's breadth-first distance (moves taken both ways) from a far location."""
-    n = layout.size
-    neighbours = [[] for _ in range(n)]
-    for s, t in zip(layout.sources.tolist(), layout.targets.tolist()):
-        neighbours[s].append(t)
-        neighbours[t].append(s)
-
-    def bands_from(root: int) -> np.ndarray:
-        band = np.full(n, -1, dtype=np.int64)
-        band[root], frontier, level = 0, [root], 0
-        while frontier:
-            level += 1
-            nxt = []
-            for s in frontier:
-                for t in neighbours[s]:
-                    if band[t] < 0:
-                        band[t] = level
-                        nxt.append(t)
-            frontier = nxt
-        band[band < 0] = level + 1  # islands go last
-        return band
-
-    return bands_from(int(np.argmax(bands_from(0))))
+def _blocks(layout: Layout, key: np.ndarray) -> list[_Block]:
+    """One block per value of ``key``, in increasing order: its locations and their moves."""
+    order = np.argsort(key, kind="stable")
+    bounds = np.flatnonzero(np.diff(key[order])) + 1
+    degrees = np.diff(layout.indptr)
+    blocks = []
+    for locations in np.split(order, bounds):
+        locations = np.sort(locations)
+        counts = degrees[locations]
+        total = int(counts.sum())
+        offsets = np.repeat(layout.indptr[locations] - (np.cumsum(counts) - counts), counts)
+        moves = offsets + np.arange(total)
+        blocks.append(_Block(locations, moves.astype(np.int64), MoveTable(layout.indptr, locations, degrees)))
+    return blocks
 
 
 def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator, progress) -> _Result:
@@ -301,14 +280,22 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
     explore_all_moves = sarsa or (opts.explore == "epsilon" and epsilon >= 1.0 and plan.decay == 1.0)
     # When robots choose what to try, unknown moves must look promising or they are never tried:
     # start from the best value any route could have (optimism), and let experience lower it.
-    q, q_stay = env.new_q(optimistic=not explore_all_moves)
+    # When every move is tried without slip under the living penalty, start instead from the floor
+    # value, "no route known yet" (see _td_update): no value then has to unlearn a guess.
+    unknown_start = env.rewards.terminal and plan.slip == 0 and explore_all_moves and not sarsa
+    if unknown_start:
+        q = np.full((layout.move_count, env.goal_count), env.stuck_value, dtype=Q_DTYPE)
+        q_stay = np.zeros(env.goal_count, Q_DTYPE)
+    else:
+        q, q_stay = env.new_q(optimistic=not explore_all_moves)
     alpha = Q_DTYPE(plan.alpha)
     tolerance = _tolerance(env, plan)
     # With every move tried and no slip, an episode's own TD errors are the full check.
     check_convergence = plan.auto_stop and plan.slip == 0 and not sarsa
     full_check_needed = not explore_all_moves
     chunk_size = max(1, plan.budget // 12)
-    orders = sweep_orders(layout, env.goal_count)
+    orders = sweep_orders(layout, env.goal_count, plan.longest_route)
+    measure_every = 2 if len(orders) > 1 else 4
     history: list[Chunk] = []
     previous_best = table.best_moves(q)
     chunk_first, chunk_td, converged, episode = 1, 0.0, False, 0
@@ -319,8 +306,9 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
         tried = None
         if not explore_all_moves:
             tried = table.is_greedy(q, v) | _explored(env, q, v, opts.explore, epsilon, temperature, rng)
-        # TD errors cost two passes over Q: measure them every 4th episode and at a chunk's end.
-        measure = chunk_ends or episode % 4 == 0
+        # TD errors cost two passes over Q: measure them every 4th episode (2nd when band by band,
+        # which converges in fewer) and at a chunk's end.
+        measure = chunk_ends or episode % measure_every == 0
         episode_td = 0.0
         for block in orders[(episode - 1) % len(orders)]:
             moves = np.arange(layout.move_count) if block.moves is None else block.moves
@@ -328,6 +316,7 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
             whole = block.moves is None and tried is None
             if len(chosen):
                 delta = None
+                informed = None
                 for _ in range(ROBOTS_PER_MOVE if plan.slip > 0 else 1):
                     made = env.executed(chosen, rng)
                     arrived = layout.targets[made]
@@ -335,17 +324,22 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
                         next_values = _next_action_values(env, q, v, arrived, opts.explore, epsilon, temperature, rng)
                     else:
                         next_values = v[arrived]
+                    if unknown_start:
+                        informed = next_values > env.stuck_value
                     target = env.td_targets(made, next_values)  # a fresh array, updated in place
                     delta = target if delta is None else np.add(delta, target, out=delta)
                 if plan.slip > 0 and ROBOTS_PER_MOVE > 1:
                     delta /= ROBOTS_PER_MOVE
                 current = q if whole else q[chosen]
-                delta -= current
-                if measure:
-                    episode_td = max(episode_td, float(delta.max(initial=0.0)), float(-delta.min(initial=0.0)))
-                if alpha != 1.0:
-                    delta *= alpha
-                current += delta
+                if unknown_start:
+                    episode_td = max(episode_td, _learn_from_floor(current, delta, informed, alpha, env.stuck_value, measure))
+                else:
+                    delta -= current
+                    if measure:
+                        episode_td = max(episode_td, float(delta.max(initial=0.0)), float(-delta.min(initial=0.0)))
+                    if alpha != 1.0:
+                        delta *= alpha
+                    current += delta
                 if not whole:
                     q[chosen] = current
             if block.locations is not None:  # later blocks see what this one learned
@@ -370,10 +364,32 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
             history.append(chunk)
             chunk_first, chunk_td = episode + 1, 0.0
             if progress:
-                progress(Progress(episode, plan.budget, chunk))
+                progress(Progress(episode, plan.budget, chunk, phase="training"))
             if converged:
                 break
     return _Result(q, q_stay, episode, converged, history)
+
+
+def _learn_from_floor(current: np.ndarray, target: np.ndarray, informed: np.ndarray, alpha, floor, measure: bool) -> float:
+    """The TD update, in place on ``current``, of Q-values that started at ``floor``: "no route known".
+
+    A target is *informed* when the location it arrives at knows a route (its value is above the
+    floor, or it is the destination); an uninformed target says nothing, and leaves its Q-value as
+    it is. A Q-value's first informed target replaces it (step size 1: the floor it held was no
+    estimate to average with, as a sample mean's first sample replaces its zero); after that, the
+    TD update with step size alpha. The same fixed point, reached without first unlearning a guess.
+    Returns the largest |TD error| of the informed targets (0 unless ``measure``).
+    """
+    first = informed & (current <= floor)
+    learned = target[first]  # set as they are: current + (target - current) would round at the floor's scale
+    delta = np.subtract(target, current, out=target)
+    delta[~informed] = 0.0
+    worst = max(float(delta.max(initial=0.0)), float(-delta.min(initial=0.0))) if measure else 0.0
+    if alpha != 1.0:
+        delta *= alpha
+    current += delta
+    current[first] = learned
+    return worst
 
 
 def step_size(plan: Plan, episode: int) -> float:

@@ -18,10 +18,11 @@ import numpy as np
 class MoveTable:
     """Reductions over the moves of every location, or (``locations``) of just those, in that order."""
 
-    def __init__(self, indptr: np.ndarray, locations: np.ndarray | None = None):
+    def __init__(self, indptr: np.ndarray, locations: np.ndarray | None = None, all_degrees: np.ndarray | None = None):
         self.move_count = int(indptr[-1])
         self.indptr = indptr
-        all_degrees = np.diff(indptr)
+        if all_degrees is None:  # (callers that build many tables pass one shared array)
+            all_degrees = np.diff(indptr)
         starts = indptr[:-1] if locations is None else indptr[locations]
         degrees = all_degrees if locations is None else all_degrees[locations]
         self.size = len(degrees)

@@ -264,7 +264,7 @@ def test_banded_sweeps_random_layout_every_route_is_shortest(seed, write_layout,
 @pytest.mark.parametrize("seed", range(3))
 def test_banded_sweeps_random_grid_every_reachable_route_is_shortest(seed, write_layout, banded):
     layout = load_layout(write_layout(random_grid_yaml(seed), name=f"banded-grid-{seed}.yaml"))
-    assert len(banded(layout, layout.size)) == 4 and len(banded(layout, layout.size)[0]) > 1
+    assert len(banded(layout, layout.size)) == 2 and len(banded(layout, layout.size)[0]) > 1
     model = train(plan_training(layout, TrainingOptions()))
     assert check_every_pair(model, list(range(layout.size))) > 0
 

@@ -1,0 +1,50 @@
+"""Progress reports from long phases of work, for a caller that wants to show them.
+
+The core modules never draw anything: a phase that may take long calls a ``progress`` callback
+with a ``Progress`` from time to time, and the CLI decides how to show it.
+
+Protocol:
+- ``phase`` names the work: ``"planning"`` (the exact shortest-route search before training),
+  ``"training"`` (Q-learning or SARSA episodes), ``"value-iteration"`` (sweeps of exact value
+  iteration or policy evaluation) and ``"checking"`` (judging the learned routes after training).
+- ``done`` counts what is finished in that phase: goals searched (planning, checking), episodes
+  (training) or sweeps (value-iteration). It never goes down within one phase.
+- ``total`` is what ``done`` will reach when the phase ends, or None when that is not known in
+  advance (value iteration runs until its values settle). Training's total is the episode budget,
+  and training may stop before it (converged): the phase then simply ends.
+- ``chunk`` (training only) is the convergence summary of the episodes since the last report.
+- Calls are made at most every few hundred milliseconds of work or so (each batch of goals, each
+  chunk of episodes, every ``SWEEPS_PER_REPORT`` sweeps), never inside numpy's inner loops; short
+  phases may make no call at all. Phases come in the order planning, training (or
+  value-iteration), checking, and a check under slip reports value-iteration sweeps too.
+- The callback must not raise, except to stop the work (KeyboardInterrupt).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from qroute.learning import Chunk
+
+PHASES = ("planning", "training", "value-iteration", "checking")
+SWEEPS_PER_REPORT = 1000
+
+
+@dataclass
+class Progress:
+    done: int
+    total: int | None
+    chunk: Chunk | None = None
+    phase: str = "training"
+
+    @property
+    def episode(self) -> int:
+        """``done`` under its training name (episodes run)."""
+        return self.done
+
+    @property
+    def budget(self) -> int | None:
+        """``total`` under its training name (the episode budget)."""
+        return self.total
