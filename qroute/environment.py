@@ -17,11 +17,12 @@ it actually made.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from qroute.errors import OptionError
+from qroute.errors import LayoutError, OptionError, shown
 from qroute.layout import Layout
 
 Q_DTYPE = np.float32
@@ -72,12 +73,35 @@ def readable_hops(rewards: Rewards, limit: int = 10_000_000, goal: float | None 
     return int(bad[0]) + first - 1 if len(bad) else int(hops[-2])
 
 
-def choose_rewards(layout: Layout, scheme: str | None, gamma: float | None, longest_route: int, goal: float) -> Rewards:
+F32_MAX = float(np.finfo(Q_DTYPE).max)
+FLOOR_FACTOR = 1000.0  # the floor value lies this many times all moves' costs and goal rewards below 0
+
+
+def floor_value(terminal: bool, move_costs: float, goal_rewards: float) -> float:
+    """The value of a location that cannot reach the goal, or whose route is not known yet.
+
+    Under the living penalty: far below any route's value (``move_costs`` and ``goal_rewards`` are
+    the sums of their absolute values); under destination-bonus rewards nothing is lost: 0."""
+    return 0.0 if not terminal else -FLOOR_FACTOR * (move_costs + goal_rewards + 1.0)
+
+
+def number(x: float) -> str:
+    """A number as a message shows it: as short as it can be while reading back the same
+    (0.9999999, not the 1 that ``:g`` prints)."""
+    text = repr(float(x))
+    return text[:-2] if text.endswith(".0") else text
+
+
+def choose_rewards(layout: Layout, scheme: str | None, gamma: float | None, longest_route: int, goal: float,
+                   goal_count: int = 1, longest_distance: float | None = None) -> Rewards:
     """The reward scheme and discount to train with, refusing any that cannot tell routes apart.
 
     ``scheme`` None or "auto": living-penalty when the layout gives distances; otherwise the seed's
     destination-bonus if its values stay readable over ``longest_route`` hops at the chosen gamma,
-    and living-penalty (gamma 1 unless given) if not. ``goal`` is the largest goal reward in use.
+    and living-penalty (gamma 1 unless given) if not. ``goal`` is the largest goal reward in use
+    (absolute), ``goal_count`` how many goals, ``longest_distance`` the longest shortest route by
+    distance (weighted layouts; else the hops count). A layout whose rewards or distances float32
+    cannot hold, or cannot tell apart, is refused (LayoutError) with the limit it breaks.
     """
     requested = scheme or layout.rewards["scheme"]
     params = dict(move=layout.rewards["move"], goal=goal, living_penalty=layout.rewards["living_penalty"])
@@ -87,6 +111,8 @@ def choose_rewards(layout: Layout, scheme: str | None, gamma: float | None, long
         candidates = [requested]
     if requested == "destination-bonus" and layout.weighted:
         raise OptionError("destination-bonus rewards pay every move the same, so they would ignore this layout's distances; use --rewards living-penalty")
+    longest_distance = float(longest_route) if longest_distance is None else float(longest_distance)
+    problem = None
     for name in candidates:
         g = DEFAULT_GAMMA[name] if gamma is None else gamma
         if name == "destination-bonus" and g >= 1.0:
@@ -94,26 +120,78 @@ def choose_rewards(layout: Layout, scheme: str | None, gamma: float | None, long
                 continue
             raise OptionError("gamma = 1 makes destination-bonus values infinite (staying at the destination pays forever); use gamma below 1 or --rewards living-penalty")
         rewards = Rewards(name, g, **params)
-        if readable_hops(rewards, longest_route + 1) >= longest_route:
+        problem = float32_problem(layout, rewards, goal_count, longest_distance)
+        if problem is None and readable_hops(rewards, longest_route + 1) >= longest_route:
             return rewards
+    if problem is not None:
+        raise LayoutError(problem)
     name = candidates[-1]
     g = DEFAULT_GAMMA[name] if gamma is None else gamma
-    better = _gamma_that_works(Rewards(name, g, **params), longest_route)
+    rewards = Rewards(name, g, **params)
+    readable = readable_hops(rewards, longest_route + 1)
+    cannot = f"routes apart beyond {readable:,} hops" if readable >= 1 else "even the shortest routes apart"
     raise OptionError(
-        f"gamma {g:g} with {name} rewards cannot tell routes apart beyond "
-        f"{readable_hops(Rewards(name, g, **params), longest_route + 1)} hops in float32, and this layout's longest route is "
-        f"{longest_route} hops; use {better}"
+        f"gamma {number(g)} with {name} rewards cannot tell {cannot} in float32, and this layout's longest route is "
+        f"{longest_route:,} hops; use {_what_works(layout, rewards, longest_route, goal_count, longest_distance)}"
     )
 
 
-def _gamma_that_works(rewards: Rewards, longest_route: int) -> str:
+def float32_problem(layout: Layout, rewards: Rewards, goal_count: int, longest_distance: float) -> str | None:
+    """Why float32 Q-values cannot hold this layout's route values under ``rewards``, or None.
+
+    The values must stay within float32's range (under the living penalty the floor value too,
+    ``FLOOR_FACTOR`` times all moves' costs and goal rewards), and under the living penalty the
+    cheapest move must cost more than 64 float32 steps at the largest route value, the margin
+    ``readable_hops`` keeps between the values of routes one hop apart."""
+    where = layout.source
+    goal = abs(rewards.goal)
+    if not rewards.terminal:
+        largest = (abs(rewards.move) + goal) / (1.0 - rewards.gamma) if rewards.gamma < 1 else math.inf
+        if not largest <= F32_MAX:
+            return (f"{where}: rewards of {number(abs(rewards.move))} per move and {number(goal)} at the goal reach Q-values of "
+                    f"{largest:.3g} with gamma {number(rewards.gamma)}, beyond float32's range ({F32_MAX:.3g}); use smaller rewards "
+                    f"or --rewards living-penalty")
+        return None
+    penalty = rewards.living_penalty
+    distances = np.asarray(layout.distances, dtype=np.float64)
+    with np.errstate(over="ignore", invalid="ignore"):
+        costs = penalty * float(distances.sum())
+        total = costs + goal_count * goal
+    limit = F32_MAX / FLOOR_FACTOR - 1.0
+    if not total <= limit:
+        return (f"{where}: the moves' costs (their distances, {float(distances.sum()):.6g} in all, times the living penalty "
+                f"{number(penalty)}) and the goal rewards ({goal_count * goal:.6g}) add up to {total:.6g}, more than float32 "
+                f"Q-values can hold: at most {limit:.6g}")
+    if len(distances) == 0:
+        return None
+    shortest = int(np.argmin(distances))
+    cheapest = penalty * float(distances[shortest])
+    largest = goal + penalty * longest_distance
+    need = _MARGIN_ULPS * float(np.spacing(Q_DTYPE(largest)))
+    if not cheapest > need:
+        if layout.weighted:
+            source = int(np.searchsorted(layout.indptr, shortest, side="right") - 1)
+            move = f"the move {shown(layout.names[source])} -> {shown(layout.names[int(layout.targets[shortest])])}"
+            what = f"{move} is {number(distances[shortest])} long, so at the living penalty {number(penalty)} it costs {number(cheapest)}"
+        else:
+            what = f"every move costs the living penalty, {number(penalty)}"
+        return (f"{where}: {what}: too little for float32 to tell routes apart at route values up to {largest:.6g}; "
+                f"each move must cost at least {need:.3g} (64 float32 steps at that value)")
+    return None
+
+
+def _what_works(layout: Layout, rewards: Rewards, longest_route: int, goal_count: int, longest_distance: float) -> str:
+    """Advice that really works for a layout whose routes ``rewards`` cannot tell apart."""
+    def works(trial: Rewards) -> bool:
+        return float32_problem(layout, trial, goal_count, longest_distance) is None and readable_hops(trial, longest_route + 1) >= longest_route
+
+    living = Rewards("living-penalty", 1.0, rewards.move, rewards.goal, rewards.living_penalty)
     if rewards.scheme == "living-penalty":
-        return "--gamma 1 (the default for living-penalty rewards)"
+        return "--gamma 1 (the default for living-penalty rewards)" if rewards.gamma != 1.0 and works(living) else "a smaller goal reward"
     for g in (0.9, 0.95, 0.98, 0.99, 0.995, 0.998, 0.999, 0.9995, 0.9999):
-        trial = Rewards(rewards.scheme, g, rewards.move, rewards.goal, rewards.living_penalty)
-        if readable_hops(trial, longest_route + 1) >= longest_route:
-            return f"--gamma {g:g} or more, or --rewards living-penalty"
-    return "--rewards living-penalty"
+        if g > rewards.gamma and works(Rewards(rewards.scheme, g, rewards.move, rewards.goal, rewards.living_penalty)):
+            return f"--gamma {g:g} or more, or --rewards living-penalty" if works(living) else f"--gamma {g:g} or more"
+    return "--rewards living-penalty" if works(living) else "a smaller goal reward"
 
 
 class Environment:
@@ -141,8 +219,8 @@ class Environment:
         # A location with no way out: worth nothing more (bonus) or less than any route (penalty).
         # Under the penalty, values of locations that cannot reach the goal are held at this floor
         # too, so they stay finite while gamma = 1 would push them down forever.
-        worst = 1000.0 * float(np.abs(self.move_reward).sum() + np.abs(self.goal_bonus).sum() + 1.0)
-        self.stuck_value = Q_DTYPE(0.0 if not rewards.terminal else -worst)
+        self.stuck_value = Q_DTYPE(floor_value(rewards.terminal, float(np.abs(self.move_reward.astype(np.float64)).sum()),
+                                               float(np.abs(self.goal_bonus.astype(np.float64)).sum())))
 
     @property
     def goal_count(self) -> int:

@@ -37,7 +37,7 @@ from typing import Callable
 
 import numpy as np
 
-from qroute.environment import Q_DTYPE, Environment, Rewards, choose_rewards, route_values
+from qroute.environment import Q_DTYPE, Environment, Rewards, choose_rewards, number, route_values
 from qroute.errors import OptionError, ResourceError
 from qroute.exact import bellman_values, breadth_first_bands, shortest_distances
 from qroute.layout import REWARD_SCHEMES, Layout
@@ -89,6 +89,28 @@ class TrainingOptions:
             raise OptionError(f"--slip must be in [0, 1), got {self.slip:g}")
         if self.seed < 0:
             raise OptionError(f"--seed must be 0 or more, got {self.seed}")
+        self._check_float32()
+
+    def _check_float32(self) -> None:
+        """Values in range that training, in float32, could not use as given."""
+        if self.alpha is not None and self.alpha < SMALLEST_ALPHA:
+            raise OptionError(f"--alpha must be at least {SMALLEST_ALPHA:.3g} (float32's precision: a smaller step cannot move a Q-value), got {number(self.alpha)}")
+        if self.gamma is not None and self.gamma < 1.0 and Q_DTYPE(self.gamma) == 1.0:
+            raise OptionError(f"--gamma {number(self.gamma)} is 1 in float32, the Q-values' precision; use 1, or at most {np.format_float_positional(np.nextafter(Q_DTYPE(1), Q_DTYPE(0)))}")
+        if not self.temperature <= LARGEST_TEMPERATURE:
+            raise OptionError(f"--temperature must be at most {LARGEST_TEMPERATURE:g}, got {number(self.temperature)}")
+        if self.temperature < SMALLEST_TEMPERATURE:
+            raise OptionError(f"--temperature must be at least {SMALLEST_TEMPERATURE:g} (the lowest temperature training uses), got {number(self.temperature)}")
+        for option, value in (("gamma", self.gamma), ("epsilon", self.epsilon), ("decay", self.decay), ("slip", self.slip)):
+            if value is not None and 0.0 < value < SMALLEST_NORMAL:
+                zero = "" if option == "decay" else "0 or "
+                raise OptionError(f"--{option} must be {zero}at least {SMALLEST_NORMAL:.3g} (float32's smallest normal number), got {number(value)}")
+
+
+SMALLEST_ALPHA = float(np.finfo(Q_DTYPE).eps)       # 2**-23: alpha * delta must be able to move a Q-value
+SMALLEST_NORMAL = float(np.finfo(Q_DTYPE).tiny)     # below it float32 keeps no precision (denormal) or 0
+SMALLEST_TEMPERATURE = 1e-6                         # training never cools below this
+LARGEST_TEMPERATURE = 1e30                          # (any finite value larger than every Q gap tries every move alike)
 
 
 @dataclass
@@ -120,7 +142,11 @@ class Plan:
     hops: np.ndarray  # (N, G) shortest route in moves from every location to every goal; inf if none
 
 
-def plan_training(layout: Layout, options: TrainingOptions, memory_limit: int | None = None) -> Plan:
+def plan_training(layout: Layout, options: TrainingOptions, memory_limit: int | None = None,
+                  progress: Callable[[Progress], None] | None = None) -> Plan:
+    """Check the options against the layout and decide the training (``Plan``), before any learning.
+
+    Searches the exact shortest routes to every goal (phase "planning" of ``progress``)."""
     options.check()
     goals = _goal_ids(layout, options.goals)
     slip = layout.slip if options.slip is None else options.slip
@@ -134,10 +160,16 @@ def plan_training(layout: Layout, options: TrainingOptions, memory_limit: int | 
         if fits < 1:
             raise ResourceError(f"{needs}; even one goal needs about {_gb(fixed + per_goal)}, so this layout is too large for this machine")
         raise ResourceError(f"{needs}; train at most about {fits:,} goals at a time with --goal")
-    hops = shortest_distances(layout, goals, hops=True)
-    longest = int(hops[np.isfinite(hops)].max(initial=0))
+    hops = shortest_distances(layout, goals, hops=True, progress=progress, phase="planning")
+    reachable = np.isfinite(hops)
+    longest = int(np.max(hops, where=reachable, initial=0))
+    longest_distance = None
+    if layout.weighted:  # float32 must hold the longest route's value too
+        distances = shortest_distances(layout, goals, progress=progress, phase="planning")
+        longest_distance = float(np.max(distances, where=reachable, initial=0.0))
+        del distances
     goal_reward = max((abs(layout.goal_reward(g)) for g in goals), default=layout.rewards["goal"])
-    rewards = choose_rewards(layout, options.rewards, options.gamma, longest, goal_reward)
+    rewards = choose_rewards(layout, options.rewards, options.gamma, longest, goal_reward, len(goals), longest_distance)
     alpha = options.alpha if options.alpha is not None else (0.1 if slip > 0 else 0.9)
     epsilon = options.epsilon if options.epsilon is not None else (0.1 if options.method == "sarsa" else 1.0)
     auto_stop = options.episodes is None
