@@ -166,18 +166,29 @@ def float32_problem(layout: Layout, rewards: Rewards, goal_count: int, longest_d
         return None
     shortest = int(np.argmin(distances))
     cheapest = penalty * float(distances[shortest])
-    largest = goal + penalty * longest_distance
-    need = _MARGIN_ULPS * float(np.spacing(Q_DTYPE(largest)))
-    if not cheapest > need:
+    reach = penalty * (longest_distance + float(distances.max()))  # a route, or one more move than it
+    largest = max(goal, abs(goal - reach))
+    if _MARGIN_ULPS * float(np.spacing(Q_DTYPE(largest))) < cheapest:
+        return None
+    # float32 tells values one move apart up to (not including) this magnitude, a power of 2
+    readable = 2.0 ** math.ceil(math.log2(cheapest / _MARGIN_ULPS) + 23)
+    if goal >= readable:
         if layout.weighted:
             source = int(np.searchsorted(layout.indptr, shortest, side="right") - 1)
             move = f"the move {shown(layout.names[source])} -> {shown(layout.names[int(layout.targets[shortest])])}"
             what = f"{move} is {number(distances[shortest])} long, so at the living penalty {number(penalty)} it costs {number(cheapest)}"
         else:
             what = f"every move costs the living penalty, {number(penalty)}"
-        return (f"{where}: {what}: too little for float32 to tell routes apart at route values up to {largest:.6g}; "
-                f"each move must cost at least {need:.3g} (64 float32 steps at that value)")
-    return None
+        need = _MARGIN_ULPS * float(np.spacing(Q_DTYPE(goal)))
+        return (f"{where}: {what}: too little for float32 to tell routes apart next to the goal reward {number(goal)}; "
+                f"a move must cost more than {need:.3g} (64 float32 steps at {number(goal)})")
+    longest_readable = (readable + goal) / penalty  # route values goal - penalty * length stay below readable
+    unit = "hops" if not layout.weighted else "long"
+    length = f"{int(longest_distance):,} hops" if not layout.weighted else f"{number(longest_distance)} long"
+    shortest_move = "" if not layout.weighted else f" with moves as short as {number(distances[shortest])}"
+    limit = f"{max(0, math.ceil(longest_readable) - 2):,} hops" if not layout.weighted else f"{longest_readable - float(distances.max()):.6g} {unit}"
+    return (f"{where}: this layout's longest route is {length}, too long for float32 Q-values to tell it from a route one move "
+            f"longer{shortest_move}: routes may be at most about {limit}")
 
 
 def _what_works(layout: Layout, rewards: Rewards, longest_route: int, goal_count: int, longest_distance: float) -> str:

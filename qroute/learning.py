@@ -217,7 +217,7 @@ def train(plan: Plan, progress: Callable[[Progress], None] | None = None) -> Mod
     env = Environment(plan.layout, plan.goals, plan.rewards, plan.slip)
     rng = np.random.default_rng(plan.options.seed)
     if plan.options.method == "value-iteration":
-        q, q_stay, sweeps = bellman_values(env)
+        q, q_stay, sweeps = bellman_values(env, progress=progress)
         result = _Result(q.astype(Q_DTYPE), q_stay.astype(Q_DTYPE), sweeps, True, [])
     else:
         result = _temporal_difference(env, plan, rng, progress)
