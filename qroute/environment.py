@@ -183,12 +183,12 @@ def float32_problem(layout: Layout, rewards: Rewards, goal_count: int, longest_d
         return (f"{where}: {what}: too little for float32 to tell routes apart next to the goal reward {number(goal)}; "
                 f"a move must cost more than {need:.3g} (64 float32 steps at {number(goal)})")
     longest_readable = (readable + goal) / penalty  # route values goal - penalty * length stay below readable
-    unit = "hops" if not layout.weighted else "long"
-    length = f"{int(longest_distance):,} hops" if not layout.weighted else f"{number(longest_distance)} long"
-    shortest_move = "" if not layout.weighted else f" with moves as short as {number(distances[shortest])}"
-    limit = f"{max(0, math.ceil(longest_readable) - 2):,} hops" if not layout.weighted else f"{longest_readable - float(distances.max()):.6g} {unit}"
-    return (f"{where}: this layout's longest route is {length}, too long for float32 Q-values to tell it from a route one move "
-            f"longer{shortest_move}: routes may be at most about {limit}")
+    if not layout.weighted:
+        return (f"{where}: this layout's longest route is {int(longest_distance):,} hops, too long for float32 Q-values to tell it "
+                f"from a route one hop longer: routes may be at most about {max(0, math.ceil(longest_readable) - 2):,} hops")
+    return (f"{where}: route values reach {largest:.6g} (the longest route is {number(longest_distance)} long, the longest move "
+            f"{number(distances.max())}), too large for float32 Q-values to tell routes apart by the shortest move "
+            f"({number(distances[shortest])} long): the longest route plus the longest move may be at most about {longest_readable:.6g}")
 
 
 def _what_works(layout: Layout, rewards: Rewards, longest_route: int, goal_count: int, longest_distance: float) -> str:
