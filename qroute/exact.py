@@ -6,6 +6,7 @@ learned policy with. They are planning algorithms, not learning: they read the l
 
 from __future__ import annotations
 
+import sys
 from typing import Callable
 
 import numpy as np
@@ -18,25 +19,29 @@ from qroute.progress import SWEEPS_PER_REPORT, Progress
 def shortest_distances(layout: Layout, goals: np.ndarray, hops: bool = False,
                        progress: Callable[[Progress], None] | None = None, phase: str = "planning") -> np.ndarray:
     """Length of the shortest route from every location to every goal, (N, G); inf if none.
+    float32 when counting hops (exact for routes of up to 2**24 moves), else float64.
 
-    ``hops`` counts moves; otherwise moves count their distances. Breadth-first search (hops) or
-    Dijkstra (distances) from each goal over the reversed moves, in C (scipy.sparse.csgraph).
-    ``progress`` hears of each batch of goals searched, when there is more than one (``phase``).
+    ``hops`` counts moves; otherwise moves count their distances. Dijkstra's search from each goal
+    over the reversed moves (unit lengths when counting hops), in C (scipy.sparse.csgraph), unless
+    numpy is quicker: counting hops, a breadth-first search of all goals at once in bit sets while
+    its levels cost less than scipy would (``_numpy_distances``); with distances, small searches
+    (``SMALL_SEARCH``). ``progress`` hears of each batch of goals that scipy searched (``phase``).
     """
     goals = np.asarray(goals, dtype=np.int64)
     n, g = layout.size, len(goals)
-    if g == 0:
-        return np.full((n, 0), np.inf)
     unweighted = hops or not layout.weighted
+    dtype = HOPS_DTYPE if unweighted else np.float64
+    if g == 0:
+        return np.full((n, 0), np.inf, dtype)
+    small = _numpy_distances(layout, goals, unweighted)
+    if small is not None:
+        return small
     reverse = reversed_moves(layout, unweighted)
     from scipy.sparse.csgraph import dijkstra
 
-    # Batches of about a million (location, goal) entries, so that progress can be shown between.
+    # Each batch searches about SEARCH_BATCH locations and moves, so that progress can be shown between.
     batch = max(1, SEARCH_BATCH // max(1, n + layout.move_count))
-    if batch >= g:
-        found = dijkstra(reverse, directed=True, unweighted=unweighted, indices=goals)
-        return np.ascontiguousarray(found.reshape(g, n).T)
-    dist = np.empty((n, g))
+    dist = np.empty((n, g), dtype)
     for first in range(0, g, batch):
         chunk = goals[first:first + batch]
         dist[:, first:first + len(chunk)] = dijkstra(reverse, directed=True, unweighted=unweighted, indices=chunk).reshape(len(chunk), n).T
@@ -45,7 +50,88 @@ def shortest_distances(layout: Layout, goals: np.ndarray, hops: bool = False,
     return dist
 
 
+HOPS_DTYPE = np.float32
 SEARCH_BATCH = 1 << 22  # locations plus moves searched between two progress calls
+# A small search is quicker in numpy than importing scipy (a quarter of a second or more): searches
+# that stay below this many moves x goals x rounds are done in numpy (Bellman-Ford rounds).
+SMALL_SEARCH = 1 << 26
+# Costs, in seconds, that decide between a numpy breadth-first search of all goals at once (bit
+# sets, 64 goals a word) and scipy's search goal by goal; measured on the project machine.
+NUMPY_WORD_SECONDS = 4e-9        # per location or move, per 64 goals, per level
+NUMPY_LEVEL_SECONDS = 5e-5       # per level: the numpy calls themselves
+SCIPY_ENTRY_SECONDS = 1.6e-8     # per location or move, per goal
+SCIPY_IMPORT_SECONDS = 0.3
+
+
+def _numpy_distances(layout: Layout, goals: np.ndarray, unweighted: bool) -> np.ndarray | None:
+    """``shortest_distances`` in numpy, for every goal at once, when that is quicker than scipy;
+    None when it gives up (it never spends more than scipy would, so at worst it doubles that)."""
+    if unweighted:
+        searched = layout.size + layout.move_count
+        scipy_seconds = len(goals) * searched * SCIPY_ENTRY_SECONDS
+        if "scipy.sparse.csgraph" not in sys.modules:
+            scipy_seconds += SCIPY_IMPORT_SECONDS
+        per_level = searched * -(-len(goals) // 64) * NUMPY_WORD_SECONDS + NUMPY_LEVEL_SECONDS
+        return _bit_set_hops(layout, goals, int(scipy_seconds / per_level))
+    table = layout.move_table
+    n, g = layout.size, len(goals)
+    per_round = max(1, layout.move_count * g)
+    dist = np.full((n, g), np.inf)
+    dist[goals, np.arange(g)] = 0.0
+    for rounds in range(1, n + 1):
+        if rounds * per_round > SMALL_SEARCH:
+            return None
+        via = dist[layout.targets] + layout.distances[:, None]
+        new = np.minimum(dist, table.reduce(via, np.minimum, np.inf))
+        if np.array_equal(new, dist):
+            break
+        dist = new
+    return dist
+
+
+def _bit_set_hops(layout: Layout, goals: np.ndarray, max_levels: int) -> np.ndarray | None:
+    """Breadth-first search from all goals at once over the reversed moves, 64 goals to a uint64
+    word: level k reaches the locations with a move to one reached at level k - 1. Each location's
+    level is kept in binary, one bit set per bit of the level, and unpacked at the end. None when
+    the search has more than ``max_levels`` levels."""
+    n, g = layout.size, len(goals)
+    words = -(-g // 64)
+    table = layout.move_table
+    columns = np.arange(g)
+    frontier = np.zeros((n, words), np.uint64)
+    np.bitwise_or.at(frontier, (goals, columns // 64), np.left_shift(np.uint64(1), (columns % 64).astype(np.uint64)))
+    reached = frontier.copy()
+    level_bits: list[np.ndarray] = []
+    level = 0
+    while True:
+        level += 1
+        if level > max_levels:
+            return None
+        frontier = table.reduce(frontier[layout.targets], np.bitwise_or, np.uint64(0))
+        frontier &= ~reached
+        if not frontier.any():
+            break
+        reached |= frontier
+        for bit in range(level.bit_length()):
+            if level >> bit & 1:
+                if bit == len(level_bits):
+                    level_bits.append(np.zeros((n, words), np.uint64))
+                level_bits[bit] |= frontier
+    dtype = np.uint8 if len(level_bits) <= 8 else np.uint16 if len(level_bits) <= 16 else np.uint32
+    hops = np.zeros((n, g), dtype)
+    for bit, plane in enumerate(level_bits):
+        ones = _unpacked(plane, g).astype(dtype, copy=False)
+        np.left_shift(ones, bit, out=ones)
+        hops |= ones
+    dist = np.empty((n, g), HOPS_DTYPE)
+    np.copyto(dist, hops)
+    dist[_unpacked(reached, g) == 0] = np.inf
+    return dist
+
+
+def _unpacked(words: np.ndarray, count: int) -> np.ndarray:
+    """(N, W) uint64 bit sets as (N, count) uint8 zeros and ones, bit j of word k at column 64k + j."""
+    return np.unpackbits(words.astype("<u8", copy=False).view(np.uint8), axis=1, bitorder="little", count=count)
 
 
 def reversed_moves(layout: Layout, unweighted: bool = True):
@@ -62,6 +148,9 @@ def reversed_moves(layout: Layout, unweighted: bool = True):
 def breadth_first_bands(layout: Layout) -> np.ndarray:
     """Each location's breadth-first distance in moves (taken both ways) from a far location of its
     island: the location farthest from the island's first location (a double sweep), (N,) float64."""
+    small = _numpy_bands(layout)
+    if small is not None:
+        return small
     from scipy.sparse.csgraph import connected_components, dijkstra
 
     graph = reversed_moves(layout)
@@ -71,9 +160,53 @@ def breadth_first_bands(layout: Layout) -> np.ndarray:
     roots = np.unique(label, return_index=True)[1]
     for _ in range(2):
         hops = dijkstra(graph, directed=False, unweighted=True, indices=roots, min_only=True)
-        by_island = np.lexsort((-hops, label))  # each island's farthest location first
-        roots = by_island[np.unique(label[by_island], return_index=True)[1]]
+        roots = _farthest_of_each_island(hops, label)
     return hops
+
+
+def _farthest_of_each_island(hops: np.ndarray, label: np.ndarray) -> np.ndarray:
+    by_island = np.lexsort((-hops, label))  # each island's farthest location first (lowest index on a tie)
+    return by_island[np.unique(label[by_island], return_index=True)[1]]
+
+
+def _numpy_bands(layout: Layout) -> np.ndarray | None:
+    """``breadth_first_bands`` for small layouts, in numpy; None once it passes ``SMALL_SEARCH``."""
+    n = layout.size
+    sources, targets = layout.sources, layout.targets
+    per_level = max(1, layout.move_count)
+    work = 0
+
+    def levels_from(roots: np.ndarray) -> np.ndarray | None:
+        nonlocal work
+        hops = np.full(n, np.inf)
+        hops[roots] = 0.0
+        frontier = np.zeros(n, dtype=bool)
+        frontier[roots] = True
+        level = 0
+        while frontier.any():
+            level += 1
+            work += per_level
+            if work > SMALL_SEARCH:
+                return None
+            step = np.zeros(n, dtype=bool)
+            step[targets[frontier[sources]]] = True
+            step[sources[frontier[targets]]] = True
+            frontier = step & np.isinf(hops)
+            hops[frontier] = level
+        return hops
+
+    # islands: search from the first location not reached yet until every location is
+    label = np.full(n, -1, dtype=np.int64)
+    hops = np.full(n, np.inf)
+    while (label < 0).any():
+        first = int(np.argmax(label < 0))
+        found = levels_from(np.array([first]))
+        if found is None:
+            return None
+        island = np.isfinite(found)
+        label[island] = first
+        hops[island] = found[island]
+    return levels_from(_farthest_of_each_island(hops, label))
 
 
 def expected_move_values(env: Environment, v: np.ndarray) -> np.ndarray:

@@ -313,7 +313,7 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
     # When robots choose what to try, unknown moves must look promising or they are never tried:
     # start from the best value any route could have (optimism), and let experience lower it.
     # When every move is tried without slip under the living penalty, start instead from the floor
-    # value, "no route known yet" (see _td_update): no value then has to unlearn a guess.
+    # value, "no route known yet" (see _learn_from_floor): no value then has to unlearn a guess.
     unknown_start = env.rewards.terminal and plan.slip == 0 and explore_all_moves and not sarsa
     if unknown_start:
         q = np.full((layout.move_count, env.goal_count), env.stuck_value, dtype=Q_DTYPE)
@@ -383,7 +383,7 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
         if opts.explore == "epsilon":
             epsilon *= plan.decay
         else:
-            temperature = max(temperature * plan.decay, 1e-6)
+            temperature = max(temperature * plan.decay, SMALLEST_TEMPERATURE)
         if check_convergence and not full_check_needed and measure:
             converged = episode_td <= tolerance
         if chunk_ends or converged:

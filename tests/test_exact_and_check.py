@@ -64,16 +64,26 @@ def networkx_distances(layout, goals, weighted: bool) -> np.ndarray:
 # Shortest distances
 
 
+@pytest.fixture(params=["numpy", "scipy"])
+def search(request, monkeypatch):
+    """Small searches run in numpy, others in scipy: both must give the same answers."""
+    numpy = request.param == "numpy"
+    monkeypatch.setattr(qroute.exact, "SMALL_SEARCH", 1 << 40 if numpy else 0)
+    monkeypatch.setattr(qroute.exact, "NUMPY_LEVEL_SECONDS", 0.0 if numpy else float("inf"))
+    monkeypatch.setattr(qroute.exact, "SCIPY_ENTRY_SECONDS", 1.0 if numpy else 0.0)
+    return request.param
+
+
 @pytest.mark.parametrize("seed", range(6))
 @pytest.mark.parametrize("weighted", [False, True], ids=["hops", "distances"])
-def test_shortest_distances_match_networkx_with_islands_and_one_way_moves(seed, weighted, write_layout):
+def test_shortest_distances_match_networkx_with_islands_and_one_way_moves(seed, weighted, write_layout, search):
     layout = load_layout(write_layout(islands_yaml(seed, weighted)))
     assert layout.weighted == weighted
     goals = np.arange(layout.size)
     expected = networkx_distances(layout, goals, weighted)
     assert np.isinf(expected).any()  # the islands really make some pairs unreachable
     got = shortest_distances(layout, goals, hops=not weighted)
-    assert got.shape == (layout.size, layout.size) and got.dtype == np.float64
+    assert got.shape == (layout.size, layout.size) and got.dtype == (np.float64 if weighted else np.float32)
     if weighted:
         np.testing.assert_allclose(got, expected, rtol=1e-12)
         assert np.array_equal(np.isinf(got), np.isinf(expected))
@@ -84,6 +94,7 @@ def test_shortest_distances_match_networkx_with_islands_and_one_way_moves(seed, 
 
 
 def test_shortest_distances_in_batches_report_progress_and_agree(monkeypatch, write_layout):
+    monkeypatch.setattr(qroute.exact, "SMALL_SEARCH", 0)
     layout = load_layout(write_layout(islands_yaml(3, weighted=True)))
     goals = np.array([5, 0, 7, 2, 11, 3, 1])
     whole = shortest_distances(layout, goals)
@@ -94,7 +105,7 @@ def test_shortest_distances_in_batches_report_progress_and_agree(monkeypatch, wr
     assert [(p.phase, p.done, p.total) for p in reports] == [("checking", 2, 7), ("checking", 4, 7), ("checking", 6, 7), ("checking", 7, 7)]
 
 
-def test_breadth_first_bands_are_distances_from_a_far_location_of_each_island(write_layout):
+def test_breadth_first_bands_are_distances_from_a_far_location_of_each_island(write_layout, search):
     layout = load_layout(write_layout(islands_yaml(4, weighted=False)))
     bands = breadth_first_bands(layout)
     undirected = oracle_graph(layout).to_undirected()
@@ -113,15 +124,35 @@ def test_breadth_first_bands_are_distances_from_a_far_location_of_each_island(wr
     assert np.abs(bands[layout.targets] - bands[layout.sources]).max() <= 1
 
 
-def test_scipy_is_imported_only_when_a_search_runs():
+def test_scipy_is_imported_only_for_a_search_too_large_for_numpy():
     code = (
         "import sys, numpy as np; import qroute.cli, qroute.learning, qroute.optimality, qroute.exact; "
-        "before = 'scipy' in sys.modules; "
+        "seen = ['scipy' in sys.modules]; "
         "from qroute.layout import load_layout; layout = load_layout(sys.argv[1]); "
-        "qroute.exact.shortest_distances(layout, np.array([0])); print(before, 'scipy' in sys.modules)"
+        "small = qroute.exact.shortest_distances(layout, np.arange(9)); seen.append('scipy' in sys.modules); "
+        "qroute.exact.NUMPY_LEVEL_SECONDS = float('inf'); large = qroute.exact.shortest_distances(layout, np.arange(9)); "
+        "print(*seen, 'scipy' in sys.modules, np.array_equal(small, large))"
     )
     out = subprocess.run([sys.executable, "-c", code, str(GUITAR)], capture_output=True, text=True, cwd=ROOT, check=True)
-    assert out.stdout.split() == ["False", "True"]
+    assert out.stdout.split() == ["False", "False", "True", "True"]
+
+
+def test_numpy_searches_give_up_for_scipy_past_their_budget(monkeypatch):
+    layout = load_layout(LAYOUTS / "small-warehouse.yaml")
+    goals = np.arange(layout.size)
+    expected = networkx_distances(layout, goals, weighted=False)
+    assert expected[np.isfinite(expected)].max() > 3
+    monkeypatch.setattr(qroute.exact, "SCIPY_IMPORT_SECONDS", 3.5 * qroute.exact.NUMPY_LEVEL_SECONDS)
+    monkeypatch.setattr(qroute.exact, "SCIPY_ENTRY_SECONDS", 0.0)
+    monkeypatch.setattr(qroute.exact, "NUMPY_WORD_SECONDS", 0.0)
+    monkeypatch.delitem(sys.modules, "scipy.sparse.csgraph", raising=False)
+    assert qroute.exact._bit_set_hops(layout, goals, 3) is None  # as deep as scipy's cost allows: 3 levels
+    assert qroute.exact._numpy_distances(layout, goals, unweighted=True) is None
+    assert np.array_equal(qroute.exact._bit_set_hops(layout, goals, 1000), expected)
+    assert np.array_equal(shortest_distances(layout, goals, hops=True), expected)
+    monkeypatch.setattr(qroute.exact, "SMALL_SEARCH", 3 * layout.move_count * layout.size)  # three rounds
+    assert qroute.exact._numpy_distances(layout, goals, unweighted=False) is None
+    assert qroute.exact._numpy_bands(layout) is not None  # one column: many more levels fit
 
 
 # ----------------------------------------------------------------------------------------------
@@ -189,6 +220,7 @@ def test_check_of_a_trained_model_finds_every_pair_optimal_and_none_worst(write_
 
 def test_progress_phases_of_planning_training_and_checking(monkeypatch):
     layout = load_layout(LAYOUTS / "small-warehouse.yaml")
+    monkeypatch.setattr(qroute.exact, "SMALL_SEARCH", 0)  # (a small numpy search is too quick to report)
     monkeypatch.setattr(qroute.exact, "SEARCH_BATCH", 10 * (layout.size + layout.move_count))  # ten goals a batch
     reports = []
     plan = plan_training(layout, TrainingOptions(), progress=reports.append)
