@@ -43,7 +43,7 @@ from qroute.exact import bellman_values, breadth_first_bands, shortest_distances
 from qroute.layout import REWARD_SCHEMES, Layout
 from qroute.model import Model
 from qroute.moves import MoveTable
-from qroute.progress import Progress
+from qroute.progress import REPORT_SECONDS, Progress
 
 METHODS = ("q-learning", "sarsa", "value-iteration")
 EXPLORATION = ("epsilon", "softmax")
@@ -331,6 +331,7 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
     history: list[Chunk] = []
     previous_best = table.best_moves(q)
     chunk_first, chunk_td, converged, episode = 1, 0.0, False, 0
+    last_report = time.perf_counter()
     for episode in range(1, plan.budget + 1):
         chunk_ends = episode % chunk_size == 0 or episode == plan.budget
         alpha = Q_DTYPE(step_size(plan, episode))
@@ -397,8 +398,12 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
             chunk_first, chunk_td = episode + 1, 0.0
             if progress:
                 progress(Progress(episode, plan.budget, chunk, phase="training"))
+                last_report = time.perf_counter()
             if converged:
                 break
+        elif progress and time.perf_counter() - last_report >= REPORT_SECONDS:
+            progress(Progress(episode, plan.budget, None, phase="training"))
+            last_report = time.perf_counter()
     return _Result(q, q_stay, episode, converged, history)
 
 

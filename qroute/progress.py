@@ -12,11 +12,14 @@ Protocol:
 - ``total`` is what ``done`` will reach when the phase ends, or None when that is not known in
   advance (value iteration runs until its values settle). Training's total is the episode budget,
   and training may stop before it (converged): the phase then simply ends.
-- ``chunk`` (training only) is the convergence summary of the episodes since the last report.
-- Calls are made at most every few hundred milliseconds of work or so (each batch of goals, each
-  chunk of episodes, every ``SWEEPS_PER_REPORT`` sweeps), never inside numpy's inner loops; short
-  phases may make no call at all. Phases come in the order planning, training (or
-  value-iteration), checking, and a check under slip reports value-iteration sweeps too.
+- ``chunk`` (training only) is the convergence summary of a chunk of episodes (a twelfth of the
+  budget) when one has just ended; in between, training reports with ``chunk`` None at least
+  every ``REPORT_SECONDS`` while episodes run.
+- Calls come between pieces of work, never inside numpy's inner loops: each batch of goals that
+  scipy searches (``exact.SEARCH_BATCH``), each chunk of episodes and every ``REPORT_SECONDS``
+  between, every ``SWEEPS_PER_REPORT`` sweeps. Short phases may make no call at all. Phases come
+  in the order planning, training (or value-iteration), checking; a check under slip reports
+  value-iteration sweeps before its own end.
 - The callback must not raise, except to stop the work (KeyboardInterrupt).
 """
 
@@ -30,6 +33,7 @@ if TYPE_CHECKING:
 
 PHASES = ("planning", "training", "value-iteration", "checking")
 SWEEPS_PER_REPORT = 1000
+REPORT_SECONDS = 0.25  # training reports at least this often, between chunks
 
 
 @dataclass

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import qroute.exact
+import qroute.learning
 import qroute.progress
 from qroute.exact import bellman_values, breadth_first_bands, shortest_distances
 from qroute.layout import load_layout
@@ -227,6 +228,7 @@ def test_progress_phases_of_planning_training_and_checking(monkeypatch):
     planning = [(p.phase, p.done, p.total) for p in reports]
     assert planning == [("planning", d, layout.size) for d in (10, 20, 30, 40, layout.size)]
     reports.clear()
+    monkeypatch.setattr(qroute.learning, "REPORT_SECONDS", 1e9)  # only the chunks' reports
     model = train(plan, progress=reports.append)
     assert {p.phase for p in reports} == {"training"}
     assert [p.done for p in reports] == [c["last"] for c in model.training["history"]]
@@ -236,6 +238,17 @@ def test_progress_phases_of_planning_training_and_checking(monkeypatch):
     check_model(model, progress=reports.append)
     assert reports and {p.phase for p in reports} == {"checking"}
     assert (reports[-1].done, reports[-1].total) == (layout.size, layout.size)
+
+
+def test_training_reports_between_chunks_too(monkeypatch):
+    monkeypatch.setattr(qroute.learning, "REPORT_SECONDS", 0.0)  # every episode
+    reports = []
+    plan = plan_training(load_layout(GUITAR), TrainingOptions(episodes=30))
+    model = train(plan, progress=reports.append)
+    assert [p.done for p in reports] == list(range(1, 31))
+    ends = {c["last"] for c in model.training["history"]}
+    assert [p.chunk is not None for p in reports] == [e in ends for e in range(1, 31)]
+    assert all(p.total == 30 and p.phase == "training" for p in reports)
 
 
 def test_value_iteration_reports_its_sweeps_with_no_total(monkeypatch, write_layout):
