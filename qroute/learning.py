@@ -273,13 +273,17 @@ def sweep_orders(layout: Layout, goals: int, longest_route: int = 0) -> list[lis
     (asynchronous, Gauss-Seidel style updates; the TD update itself is unchanged). The bands are
     the locations at equal breadth-first distance (moves taken both ways) from a far location of
     their island, farthest band first, then nearest first; episodes alternate between the two.
-    Every move goes to the same, the next or the previous band, so a route that first heads
-    toward that location and then away from it, as every route of a tree-like maze does, is
-    carried whole in two episodes, and a route that turns back k times in 2k + 2.
+    Every move goes to the same, the next or the previous band, so values travel the whole of a
+    route that first heads toward that location and then away from it (as every route of a
+    tree-like maze does) in two episodes, and of a route whose bands turn back k times in at most
+    k + 2.
     """
+    values = layout.move_count * goals * (longest_route + 2)
+    if values < BAND_VALUES * 2:  # too small for bands whatever their number
+        return [[_Block(None, None, None)]]
     bands = breadth_first_bands(layout).astype(np.int64)
     count = len(np.unique(bands))
-    if count < 2 or layout.move_count * goals * (longest_route + 2) < BAND_VALUES * count:
+    if count < 2 or values < BAND_VALUES * count:
         return [[_Block(None, None, None)]]
     blocks = _blocks(layout, bands)
     return [blocks[::-1], blocks]
