@@ -13,6 +13,12 @@ Two reward schemes, chosen per training (see ``choose_rewards``):
 With slip P, a robot makes its chosen move with probability 1 - P, and otherwise one of the
 location's other moves, uniformly (the chosen one when there is no other). It is paid for the move
 it actually made.
+
+Q-values are float32. A training whose values float32 cannot hold or tell apart is refused before
+it starts (``choose_rewards``): values beyond float32's range (under the living penalty, the floor
+value included: ``FLOOR_FACTOR`` times all moves' costs and goal rewards), a move too cheap to
+tell routes apart at the largest route value, and a gamma whose route values come within 64
+float32 steps of each other (``readable_hops``); each message names the limit.
 """
 
 from __future__ import annotations
