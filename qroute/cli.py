@@ -241,7 +241,7 @@ def train(
 ) -> None:
     """Learn every route of a layout with Q-learning and save the model."""
     from qroute.layout import load_layout
-    from qroute.learning import TrainingOptions, plan_training, train as run_training
+    from qroute.learning import TrainingOptions, check_memory, plan_training, train as run_training
     from qroute.model import save_model
     from qroute.optimality import check_model
     from qroute.store import interruption_error, interrupts_raised, model_target, peek_model
@@ -257,14 +257,16 @@ def train(
     path = target.path
     with Progress(streams) as progress:
         progress.update("reading the layout")
-        layout = load_layout(layout_file, legend)
+        memory = _available_memory()
+        # Before anything proportional to the layout is built: would its training fit in memory?
+        early_check = lambda size: check_memory(size, len(set(goal)) if goal else size.size, memory, Path(layout_file).stem)  # noqa: E731
+        layout = load_layout(layout_file, legend, check_size=early_check)
         options = TrainingOptions(
             method=method.value, alpha=alpha, gamma=gamma, episodes=episodes, epsilon=epsilon, explore=explore.value,
             temperature=temperature, decay=decay, seed=seed, rewards=rewards.value if rewards else None, slip=slip,
             goals=tuple(goal) if goal else None,
         )
-        progress.update("planning")
-        plan = plan_training(layout, options, memory_limit=_available_memory())
+        plan = plan_training(layout, options, memory_limit=memory, progress=progress.core)
         if not quiet:
             streams.note(
                 f"training '{layout.name}': {_plural(layout.size, 'location')}, {_plural(len(plan.goals), 'goal')}, {plan.options.method}, "
@@ -275,16 +277,13 @@ def train(
         started = _now()
         try:
             with interrupts_raised():  # SIGTERM cleans up like Ctrl-C
-                if plan.options.method == "value-iteration":
-                    progress.update("value iteration")
-                    trained = run_training(plan)
-                else:
-                    progress.update("training", 0, plan.budget, "episodes")
-                    trained = run_training(plan, progress=lambda step: progress.update("training", step.episode, plan.budget, "episodes"))
+                if plan.options.method != "value-iteration":
+                    progress.update("training", 0, plan.budget)
+                trained = run_training(plan, progress=progress.core)
+                if plan.options.method != "value-iteration":
                     ran = trained.training["episodes"]
-                    progress.update("training", ran, ran, "episodes")  # an early stop ends the bar where it stopped
-                progress.update("checking routes against the exact optimum")
-                quality = check_model(trained, hops=plan.hops)
+                    progress.update("training", ran, ran)  # an early stop ends the bar where it stopped
+                quality = check_model(trained, hops=plan.hops, progress=progress.core)
                 trained.training["check"] = {"pairs": quality.pairs, "optimal": quality.optimal, "unreachable": quality.unreachable,
                                              "measure": quality.measure}
                 replaced = peek_model(target.path) if target.existed else None
@@ -661,8 +660,7 @@ def check(
         raise OptionError(f"--worst must be 0 or more, got {worst}")
     trained = load_model(_model_path(model))
     with Progress(streams) as progress:
-        progress.update("checking routes against the exact optimum")
-        report = check_model(trained, worst=worst, tolerance=tolerance)
+        report = check_model(trained, worst=worst, tolerance=tolerance, progress=progress.core)
     names = trained.layout.names
     used = default_tolerance(trained) if tolerance is None else tolerance
     worst_pairs = [{"start": names[s], "goal": names[g], "gap": None if gap is None else formats.number(gap)} for s, g, gap in report.worst_pairs]

@@ -150,16 +150,7 @@ def plan_training(layout: Layout, options: TrainingOptions, memory_limit: int | 
     options.check()
     goals = _goal_ids(layout, options.goals)
     slip = layout.slip if options.slip is None else options.slip
-    bytes_needed = estimate_bytes(layout, len(goals))
-    if memory_limit is not None and bytes_needed > memory_limit:
-        fixed = estimate_bytes(layout, 0)
-        per_goal = max(1, estimate_bytes(layout, 1) - fixed)
-        fits = (memory_limit - fixed) // per_goal
-        needs = (f"training {len(goals):,} goals on '{layout.name}' ({layout.size:,} locations, {layout.move_count:,} moves) "
-                 f"needs about {_gb(bytes_needed)} of memory, more than the {_gb(memory_limit)} available")
-        if fits < 1:
-            raise ResourceError(f"{needs}; even one goal needs about {_gb(fixed + per_goal)}, so this layout is too large for this machine")
-        raise ResourceError(f"{needs}; train at most about {fits:,} goals at a time with --goal")
+    bytes_needed = check_memory(layout, len(goals), memory_limit, layout.name)
     hops = shortest_distances(layout, goals, hops=True, progress=progress, phase="planning")
     reachable = np.isfinite(hops)
     longest = int(np.max(hops, where=reachable, initial=0))
@@ -179,6 +170,23 @@ def plan_training(layout: Layout, options: TrainingOptions, memory_limit: int | 
     else:  # SARSA learns the policy it follows: let exploration fade so that it ends near greedy
         decay = 1e-4 ** (1.0 / budget) if options.method == "sarsa" else 1.0
     return Plan(layout, goals, rewards, slip, alpha, epsilon, decay, budget, auto_stop, longest, bytes_needed, options, hops)
+
+
+def check_memory(layout, goals: int, memory_limit: int | None, name: str) -> int:
+    """The bytes a training of ``goals`` goals needs, or a ResourceError that says how many fit.
+
+    ``layout`` is a Layout or a ``LayoutSize`` (so the check can run before the layout is built)."""
+    bytes_needed = estimate_bytes(layout, goals)
+    if memory_limit is None or bytes_needed <= memory_limit:
+        return bytes_needed
+    fixed = estimate_bytes(layout, 0)
+    per_goal = max(1, estimate_bytes(layout, 1) - fixed)
+    fits = (memory_limit - fixed) // per_goal
+    needs = (f"training {goals:,} goals on '{name}' ({layout.size:,} locations, {layout.move_count:,} moves) "
+             f"needs about {_gb(bytes_needed)} of memory, more than the {_gb(memory_limit)} available")
+    if fits < 1:
+        raise ResourceError(f"{needs}; even one goal needs about {_gb(fixed + per_goal)}, so this layout is too large for this machine")
+    raise ResourceError(f"{needs}; train at most about {fits:,} goals at a time with --goal")
 
 
 def default_episodes(longest: int, alpha: float, epsilon: float, slip: float, method: str = "q-learning") -> int:

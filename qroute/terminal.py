@@ -101,9 +101,16 @@ class Progress:
     def __enter__(self) -> "Progress":
         return self
 
-    def update(self, phase: str, done: int = 0, total: int | None = None, unit: str = "") -> None:
+    UNITS = {"planning": "goals", "training": "episodes", "value-iteration": "sweeps", "checking": "goals"}
+
+    def core(self, report) -> None:
+        """A progress callback for the core modules (``qroute.progress.Progress``)."""
+        self.update(report.phase, report.done, report.total)
+
+    def update(self, phase: str, done: int = 0, total: int | None = None, unit: str | None = None) -> None:
         if not self.enabled:
             return
+        unit = self.UNITS.get(phase, "") if unit is None else unit
         if self._progress is None:
             from rich.progress import BarColumn, MofNCompleteColumn, Progress as Bar, SpinnerColumn, TextColumn, TimeElapsedColumn
 
