@@ -21,3 +21,13 @@ priorities:
 rewards:
   move: 1             # every allowed move
   goal: 999           # staying at the destination
+positions:            # where each location stands on the floor plan ([x, y], y upward), for pictures
+  L1: [0, 2]
+  L2: [1, 2]
+  L3: [2, 2]
+  L4: [0, 1]
+  L5: [1, 1]
+  L6: [2, 1]
+  L7: [0, 0]
+  L8: [1, 0]
+  L9: [2, 0]

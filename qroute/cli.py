@@ -210,6 +210,24 @@ def _root(version: bool = typer.Option(False, "--version", "-V", callback=_versi
     """Route planner for warehouse robots that learns its routes with tabular Q-learning."""
 
 
+ImageOption = typer.Option(None, "--image", help="Also draw it into this PNG or SVG file (needs the plot extra: pip install 'qroute[plot]').", show_default=False)
+
+
+def _image_path(image: Optional[Path], option: str = "--image") -> Optional[Path]:
+    """Refuse, before any work, an image that cannot be written (format, folder, matplotlib)."""
+    if image is None:
+        return None
+    from qroute.pictures import check_image_path
+
+    return check_image_path(image, option)
+
+
+def _drew(streams: Streams, picture) -> None:
+    for note in picture.notes:
+        streams.warn(note)
+    streams.note(f"picture written to {picture.path}")
+
+
 def _plural(count: int, word: str) -> str:
     return f"{count:,} {word}" if count == 1 else f"{count:,} {word}s"
 
@@ -238,6 +256,7 @@ def train(
     blocked: str = typer.Option("", help="MovingAI map characters to read as blocked.", show_default=False),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No summary (errors and warnings are still shown)."),
     verbose: bool = typer.Option(False, "--verbose", "-v", help="The full convergence table in the summary."),
+    curve: Optional[Path] = typer.Option(None, "--curve", help="Draw the learning curve (TD error, greedy moves changed, pairs already optimal) into this PNG or SVG file.", show_default=False),
 ) -> None:
     """Learn every route of a layout with Q-learning and save the model."""
     from qroute.layout import load_layout
@@ -253,6 +272,9 @@ def train(
     if both:
         raise OptionError(f"map character '{both[0]}' is given to both --passable and --blocked")
     legend = {c: "floor" for c in passable} | {c: "blocked" for c in blocked}
+    if curve is not None and method is Method.value_iteration:
+        raise OptionError("--curve draws a learning curve; value iteration plans in sweeps and has none")
+    curve = _image_path(curve, "--curve")
     target = model_target(model)  # refuses devices, folders, non-models, read-only files, missing folders
     path = target.path
     with Progress(streams) as progress:
@@ -298,6 +320,10 @@ def train(
                      f"({shown(replaced.get('layout_source') or '?')}); its routes are gone")
     if not quiet:
         _training_summary(streams, trained, quality, elapsed, path, verbose)
+    if curve is not None:
+        from qroute.pictures import draw_curve
+
+        _drew(streams, draw_curve(curve, trained))
     if episodes is not None and quality.optimal < quality.pairs:
         share = math.floor(1000 * quality.optimal_fraction) / 10
         what = "optimal" if quality.measure == "value" else "shortest"
@@ -365,6 +391,7 @@ def route(
     pairs: Optional[str] = typer.Option(None, "--pairs", help="Route every pair of this file ('-' for stdin): START<TAB>GOAL lines, or what --format csv, tsv or json writes.", show_default=False),
     pairs_format: PairsFormat = typer.Option(PairsFormat.auto, "--pairs-format", help="How --pairs is written; auto tells from its first line."),
     draw_map: bool = typer.Option(False, "--map", help="Draw the route over the grid (grid layouts)."),
+    image: Optional[Path] = ImageOption,
 ) -> None:
     """Print the learned route from START to GOAL."""
     from qroute import formats
@@ -374,6 +401,9 @@ def route(
     streams = Streams.current()
     if draw_map and (pairs is not None or fmt is not RouteFormat.text):
         raise OptionError("--map draws one route for people; use it without --pairs and with --format text")
+    if image is not None and pairs is not None:
+        raise OptionError("--image draws one route; use it without --pairs")
+    image = _image_path(image)
     if pairs is not None:
         if start is not None or goal is not None:
             raise OptionError("give either START [GOAL] or --pairs FILE, not both")
@@ -395,6 +425,10 @@ def route(
         marks = render.route_marks(layout, found.stops, streams.arrows())
         streams.console().print(render.grid_picture(layout, marks, set(found.stops)), end="")
     _print_routes(streams, [formats.route_record(layout.names, found)], fmt, single=True)
+    if image is not None:
+        from qroute.pictures import draw_route
+
+        _drew(streams, draw_route(image, trained, found))
 
 
 def _goal_or_default(layout: "Layout", goal: Optional[str]) -> int:
@@ -601,8 +635,9 @@ def show_policy(
     goal: Optional[str] = typer.Option(None, help="The goal. [default: the top-priority location, else the first trained goal]", autocompletion=_complete_location, show_default=False),
     model: Optional[Path] = ModelOption,
     fmt: Optional[PolicyFormat] = typer.Option(None, "--format", help="Output format. [default: map for a grid on a terminal, else csv]", show_default=False),
+    image: Optional[Path] = ImageOption,
 ) -> None:
-    """Show the best move from every location toward a goal."""
+    """Show the best move from every location toward a goal (on a terminal in colour: over a heat map of the values)."""
     import numpy as np
 
     from qroute import formats
@@ -610,6 +645,7 @@ def show_policy(
     from qroute.model import open_model
 
     streams = Streams.current()
+    image = _image_path(image)
     trained = open_model(_model_path(model))
     layout = trained.layout
     target = _shown_goal(trained, goal)
@@ -625,13 +661,29 @@ def show_policy(
 
         if layout.grid is None:
             raise OptionError("--format map draws grid layouts only; use csv, tsv or json")
-        streams.console().print(render.grid_picture(layout, render.policy_marks(layout, next_hops, target, streams.arrows())), end="")
+        marks = render.policy_marks(layout, next_hops, target, streams.arrows())
+        if render.shows_colour(streams):
+            from qroute.picturedata import layout_hazards, location_values
+
+            streams.console().print(render.value_heatmap(layout, location_values(trained, target), goal=target,
+                                                         hazards=layout_hazards(layout), marks=marks))
+        else:
+            streams.console().print(render.grid_picture(layout, marks), end="")
+        _draw_policy(streams, image, trained, target)
         return
     writer = formats.TableWriter(streams.out, fmt.value, ("location", "next"))
     names = layout.names
     for s in range(layout.size):
         n = int(next_hops[s])
         writer.row((names[s], names[n] if n >= 0 and s != target else None))
+    _draw_policy(streams, image, trained, target)
+
+
+def _draw_policy(streams: Streams, image: Optional[Path], trained: "Model", target: int) -> None:
+    if image is not None:
+        from qroute.pictures import draw_policy
+
+        _drew(streams, draw_policy(image, trained, target))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -715,6 +767,7 @@ def simulate(
     model: Optional[Path] = ModelOption,
     fmt: ReportFormat = typer.Option(ReportFormat.text, "--format", help="Output format."),
     log: Optional[str] = typer.Option(None, "--log", help="Write every trip as CSV rows trip,location,reward to this file ('-': stdout, and the report goes to stderr).", show_default=False),
+    image: Optional[Path] = typer.Option(None, "--image", help="Draw how often the robots were in each location into this PNG or SVG file (needs the plot extra).", show_default=False),
 ) -> None:
     """Monte Carlo trips under the model's slip, following its learned policy."""
     import numpy as np
@@ -729,6 +782,7 @@ def simulate(
         raise OptionError(f"--seed must be 0 or more, got {seed}")
     if max_steps is not None and max_steps < 1:
         raise OptionError(f"--max-steps must be at least 1, got {max_steps}")
+    image = _image_path(image)
     trained = open_model(_model_path(model))  # reads the one goal simulated
     layout = trained.layout
     origin, target = layout.index(start), layout.index(goal)
@@ -766,6 +820,10 @@ def simulate(
               f"p95_steps {stats.p95_steps:.6g}\nmean_return {stats.mean_return:.6g}", file=report_stream)
     if stats.success_rate < 1.0:
         streams.warn(f"{100 * (1 - stats.success_rate):.1f}% of the trips did not arrive within {cap:,} moves")
+    if image is not None:
+        from qroute.pictures import draw_trips
+
+        _drew(streams, draw_trips(image, trained, result, origin, target))
 
 
 @app.command("values", epilog=_examples('qroute values trips.csv', 'qroute simulate L9 L1 --log - | qroute values - --every-visit --format json'))

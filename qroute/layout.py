@@ -392,6 +392,11 @@ def _check_spec(spec: dict, source: str) -> None:
         return
     if not is_names(spec.get("locations")):
         bad("'locations' is not a list of names")
+    positions = spec.get("positions", {})
+    if not (isinstance(positions, dict) and all(
+            isinstance(k, str) and k in spec["locations"] and isinstance(v, list) and len(v) == 2 and all(is_number(x) for x in v)
+            for k, v in positions.items())):
+        bad("'positions' is not a mapping of location names to [x, y]")
     for section in ("adjacency", "one_way"):
         moves = spec[section]
         if not (isinstance(moves, dict) and all(

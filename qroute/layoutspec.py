@@ -18,7 +18,7 @@ if TYPE_CHECKING:  # reading a document needs no yaml; only yamlfile, which make
 
 REWARD_SCHEMES = ("auto", "destination-bonus", "living-penalty")
 DEFAULT_REWARDS = {"scheme": "auto", "move": 1.0, "goal": 999.0, "living_penalty": 1.0}
-GRAPH_KEYS = ("name", "locations", "adjacency", "one_way", "priorities", "rewards", "slip")
+GRAPH_KEYS = ("name", "locations", "adjacency", "one_way", "priorities", "rewards", "slip", "positions")
 GRID_KEYS = ("name", "grid", "map", "passable", "blocked", "stations", "priorities", "rewards", "slip")
 
 
@@ -46,7 +46,31 @@ def spec_from_document(doc: Document, base: Path, read_map) -> dict:
     spec["rewards"] = _rewards(doc)
     if "slip" in data:
         spec["slip"] = number(doc, ("slip",), "slip")
+    if "positions" in data:
+        spec["positions"] = _positions(doc, spec["locations"])
     return spec
+
+
+def _positions(doc: Document, locations: list[str]) -> dict[str, list[float]]:
+    """Where locations stand on the floor plan, for pictures: name -> [x, y], y upward."""
+    section = doc.value["positions"]
+    if not isinstance(section, dict):
+        raise LayoutError(f"{doc.where(('positions',))}: 'positions' must map locations to [x, y]")
+    known = set(locations)
+    points = {}
+    for name, point in section.items():
+        at = ("positions", name)
+        if name not in known:
+            raise LayoutError(f"{doc.where(at)}: 'positions' names unknown location {shown(name)}{_did_you_mean(name, locations)}")
+        if not (isinstance(point, list) and len(point) == 2):
+            raise LayoutError(f"{doc.where(at)}: the position of {shown(name)} must be [x, y], two numbers")
+        points[name] = [number(doc, at + (0,), f"the x of {shown(name)}"), number(doc, at + (1,), f"the y of {shown(name)}")]
+    return points
+
+
+def _did_you_mean(name: str, known) -> str:
+    close = close_names(name, known, count=1)
+    return f"; did you mean {shown(close[0])}?" if close else ""
 
 
 def _check_keys(doc: Document, is_grid: bool) -> None:
