@@ -177,7 +177,7 @@ NAMES = {
     ),
     "key-nothing-close": (
         "locations: [A, B]\nadjacency: {A: [B]}\nfloorplan: x\n",
-        "{path}:3: 'floorplan' is not a layout key (known keys: adjacency, locations, name, one_way, priorities, rewards, slip)",
+        "{path}:3: 'floorplan' is not a layout key (known keys: adjacency, locations, name, one_way, positions, priorities, rewards, slip)",
     ),
     "reward-key": (
         "locations: [A, B]\nadjacency: {A: [B]}\nrewards:\n  goals: 5\n",
@@ -225,3 +225,23 @@ def test_a_layout_without_moves_is_refused_and_the_model_stays(text, message, ru
 def test_a_layout_with_one_move_is_enough(write_layout):
     layout = load_layout(write_layout("locations: [A, B]\none_way: {A: [B]}\n"))
     assert layout.move_count == 1
+
+
+@pytest.mark.parametrize("text, message", [
+    ("locations: [A, B]\nadjacency: {A: [B]}\npositions: {A: [0, 0], Bb: [1, 1]}\n", "{path}:3: 'positions' names unknown location 'Bb'; did you mean 'B'?"),
+    ("locations: [A, B]\nadjacency: {A: [B]}\npositions: {A: [0, x]}\n", "{path}:3: the y of 'A' must be a number, got 'x'"),
+    ("locations: [A, B]\nadjacency: {A: [B]}\npositions: {A: [0]}\n", "{path}:3: the position of 'A' must be [x, y], two numbers"),
+    ("locations: [A, B]\nadjacency: {A: [B]}\npositions: [A]\n", "{path}:3: 'positions' must map locations to [x, y]"),
+])
+def test_positions_of_a_graph_layout_are_checked(run, write_layout, model_path, text, message):
+    from conftest import assert_layout_refused
+
+    path = write_layout(text)
+    assert_layout_refused(run, path, message.format(path=path), model_path)
+
+
+def test_positions_are_kept_in_the_spec(write_layout):
+    from qroute.layout import load_layout
+
+    layout = load_layout(write_layout("locations: [A, B]\nadjacency: {A: [B]}\npositions: {A: [0, 0.5], B: [1e3, 2]}\n"))
+    assert layout.spec["positions"] == {"A": [0.0, 0.5], "B": [1000.0, 2.0]}
