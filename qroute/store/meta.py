@@ -38,6 +38,12 @@ def model_metadata(layout: Layout, rewards: Rewards, slip: float, options: dict,
     }
 
 
+def all_different(values: np.ndarray) -> bool:
+    """No value twice (a sort, not np.unique, which imports numpy.ma: 8 ms of every route's start)."""
+    ordered = np.sort(values)
+    return bool((ordered[1:] != ordered[:-1]).all())
+
+
 def canonical(meta: dict) -> bytes:
     """The metadata as the content hash reads it: in the file's key order, which is not sorted,
     since the order of a spec's keys is the layout's move order, which the Q rows follow."""

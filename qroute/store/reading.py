@@ -22,7 +22,7 @@ from qroute import __version__
 from qroute.environment import Rewards
 from qroute.errors import LayoutError, ModelError, shown
 from qroute.layout import build_layout, spec_hash
-from qroute.store.meta import FORMAT, FORMAT_VERSION, MEMBERS, ROW_DTYPE, MetadataError, check_metadata, content_hash
+from qroute.store.meta import FORMAT, FORMAT_VERSION, MEMBERS, ROW_DTYPE, MetadataError, all_different, check_metadata, content_hash
 from qroute.store.npz import ArchiveError, StoredArray, list_arrays, read_array, read_into
 
 _CHUNK_BYTES = 64 << 20  # ``verify`` reads rows in pieces of about this size
@@ -195,7 +195,7 @@ class ModelFile:
         g, m = self._q.shape
         consistent = (
             m == layout.move_count and meta["move_count"] == m and meta["goal_count"] == g and meta["location_count"] == layout.size
-            and goals.min() >= 0 and goals.max() < layout.size and len(np.unique(goals)) == g
+            and goals.min() >= 0 and goals.max() < layout.size and all_different(goals)
         )
         if not consistent:
             raise self._refuse("the model's Q-values do not fit its layout; the file was altered or damaged")

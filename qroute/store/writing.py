@@ -19,7 +19,7 @@ import numpy as np
 from qroute import __version__
 from qroute.errors import LayoutError, ModelError, StorageError, shown
 from qroute.layout import Layout, build_layout
-from qroute.store.meta import FORMAT, FORMAT_VERSION, MEMBERS, ROW_DTYPE, MetadataError, check_metadata, content_hash
+from qroute.store.meta import FORMAT, FORMAT_VERSION, MEMBERS, ROW_DTYPE, MetadataError, all_different, check_metadata, content_hash
 from qroute.store.npz import ArchiveWriter
 from qroute.store.paths import ModelTarget, check_target, create_temp_file, release_temp_file, remove_stale_temp_files
 from qroute.store.reading import ModelFile, place
@@ -45,7 +45,7 @@ class ModelWriter:
         self.layout = layout if layout is not None else self._layout(metadata)
         g = len(self.goals)
         if not (g and self.move_count == self.layout.move_count and self.goals.min() >= 0 and self.goals.max() < self.layout.size
-                and len(np.unique(self.goals)) == g):
+                and all_different(self.goals)):
             raise ModelError(f"{self.where}: not saved: the goals or moves do not fit the layout")
         try:  # fail now, not after every row was streamed, if the metadata would not load
             check_metadata(self._final_metadata(content_hash="0" * 64))
