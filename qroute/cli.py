@@ -736,6 +736,35 @@ def check(
         raise typer.Exit(ExitCode.FAILED)
 
 
+@app.command("show-training", epilog=_examples("qroute show-training", "qroute show-training --format csv > curve.csv"))
+def show_training(
+    model: Optional[Path] = ModelOption,
+    fmt: Optional[TableFormat] = typer.Option(None, "--format", help="Output format. [default: table on a terminal, else csv]", show_default=False),
+) -> None:
+    """Print the training history: per chunk of episodes, the largest TD error, the share of greedy
+    moves that changed and (small layouts) the share of pairs already optimal."""
+    from qroute import formats
+    from qroute.model import open_model
+
+    streams = Streams.current()
+    with open_model(_model_path(model)) as trained:
+        history = trained.training.get("history") or []
+    columns = ("first", "last", "td_error", "policy_changed", "optimal_share")
+    rows = [tuple(chunk.get(c) for c in columns) for chunk in history]
+    fmt = _table_format(streams, fmt)
+    if fmt is TableFormat.table:
+        from rich.table import Table
+
+        table = Table(title="training history (per chunk of episodes)")
+        for c in columns:
+            table.add_column(c, justify="right")
+        for row in rows:
+            table.add_row(*("" if v is None else f"{v:.6g}" if isinstance(v, float) else str(v) for v in row))
+        streams.console().print(table)
+        return
+    formats.TableWriter(streams.out, fmt.value, columns).rows(rows)
+
+
 @app.command(epilog=_examples("qroute info", "qroute info --model site.npz --format json | jq .goals"))
 def info(
     model: Optional[Path] = ModelOption,

@@ -69,3 +69,14 @@ def test_without_matplotlib_image_is_one_line_naming_the_extra(run, trained_guit
     result = run(["route", "L9", "L1", "--image", tmp_path / "r.png"])
     assert result.exit_code == 2 and result.stdout == ""
     assert result.stderr.count("\n") == 1 and "pip install 'qroute[plot]'" in result.stderr
+
+
+def test_show_training_prints_the_history_for_a_pipeline(run, trained_guitar):
+    result = run(["show-training", "--format", "csv"])
+    assert result.exit_code == 0
+    lines = result.stdout.splitlines()
+    assert lines[0] == "first,last,td_error,policy_changed,optimal_share"
+    history = __import__("qroute.model", fromlist=["open_model"]).open_model(trained_guitar).training["history"]
+    assert len(lines) == 1 + len(history)
+    first = lines[1].split(",")
+    assert first[:2] == [str(history[0]["first"]), str(history[0]["last"])]
