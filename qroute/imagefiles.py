@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from qroute.errors import OptionError, StorageError, shown
+from qroute.paths import kept_mode
 
 IMAGE_FORMATS = {".png": "png", ".svg": "svg"}
 DPI = 100
@@ -86,7 +87,7 @@ def save(fig, path: Path) -> None:
             # svg.fonttype none: names stay <text> (searchable, small); a fixed salt: same file each run
             with matplotlib.rc_context({"svg.fonttype": "none", "svg.hashsalt": "qroute"}):
                 fig.savefig(f, format=fmt, dpi=DPI, metadata=metadata)
-        os.chmod(tmp, _file_mode(path))
+        os.chmod(tmp, kept_mode(path))
         os.replace(tmp, path)
         tmp = None
     except OSError as exc:
@@ -102,13 +103,6 @@ def save(fig, path: Path) -> None:
                 pass
 
 
-def _file_mode(path: Path) -> int:
-    try:
-        return path.stat().st_mode & 0o777
-    except OSError:
-        umask = os.umask(0)
-        os.umask(umask)
-        return 0o666 & ~umask
 
 
 def prepare(path: str | os.PathLike) -> Path:

@@ -19,6 +19,7 @@ import numpy as np
 from qroute import __version__
 from qroute.errors import LayoutError, ModelError, StorageError, shown
 from qroute.layout import Layout, build_layout
+from qroute.paths import kept_mode
 from qroute.store.meta import FORMAT, FORMAT_VERSION, MEMBERS, ROW_DTYPE, MetadataError, all_different, check_metadata, content_hash
 from qroute.store.npz import ArchiveWriter
 from qroute.store.paths import ModelTarget, check_target, create_temp_file, release_temp_file, remove_stale_temp_files
@@ -135,7 +136,7 @@ class ModelWriter:
         self._file.flush()
         os.fsync(self._file.fileno())
         self._file.close()
-        os.chmod(self._temp, _file_mode(self.target.file))
+        os.chmod(self._temp, kept_mode(self.target.file))
 
     def _final_metadata(self, **extra) -> dict:
         meta = {k: v for k, v in self.metadata.items() if k != "content_hash"}
@@ -183,11 +184,3 @@ class ModelWriter:
         return StorageError(f"{self.where}: cannot write the model: {exc.strerror or exc}; {left}")
 
 
-def _file_mode(path: Path) -> int:
-    """The mode a rewritten model keeps: the old file's, else what the umask allows (not 0600)."""
-    try:
-        return path.stat().st_mode & 0o777
-    except OSError:
-        umask = os.umask(0)
-        os.umask(umask)
-        return 0o666 & ~umask
