@@ -142,6 +142,11 @@ class PolicyFormat(str, Enum):
     json = "json"
 
 
+class GridMoves(str, Enum):
+    four = "4"
+    eight = "8"
+
+
 class ReportFormat(str, Enum):
     text = "text"
     json = "json"
@@ -218,7 +223,7 @@ def _plural(count: int, word: str) -> str:
 # train
 
 
-@app.command(epilog=_examples('qroute train layouts/guitar.yaml', 'qroute train layouts/large-warehouse.yaml --goal Dock1 --goal Packing', 'qroute train maze.map --slip 0.1 --episodes 5000'))
+@app.command(epilog=_examples('qroute train layouts/guitar.yaml', 'qroute train layouts/large-warehouse.yaml --goal Dock1 --goal Packing', 'qroute train maze.map --slip 0.1 --episodes 5000', 'qroute train den312d.map --moves 8 --scenarios den312d.map.scen'))
 def train(
     layout_file: Path = typer.Argument(..., metavar="LAYOUT", help="A YAML layout or a MovingAI .map file."),
     alpha: Optional[float] = typer.Option(None, help="Learning rate, in (0, 1]. [default: 0.9; 0.1 under slip]", show_default=False),
@@ -236,6 +241,9 @@ def train(
     slip: Optional[float] = typer.Option(None, help="Probability that the robot makes another move than the one chosen, in [0, 1). [default: the layout's, else 0]", show_default=False),
     passable: str = typer.Option("", help="MovingAI map characters to read as floor (for maps with non-standard characters).", show_default=False),
     blocked: str = typer.Option("", help="MovingAI map characters to read as blocked.", show_default=False),
+    moves: Optional[GridMoves] = typer.Option(None, help="Grids: 4 moves per cell, or 8 with the diagonals (sqrt(2) long, no corner cutting). [default: the layout's, else 4]", show_default=False),
+    scenarios: Optional[Path] = typer.Option(None, "--scenarios", help="Train the goals that this MovingAI .scen file's lines name.", show_default=False),
+    bucket: Optional[list[int]] = typer.Option(None, "--bucket", help="With --scenarios: only this bucket's lines (repeatable).", show_default=False),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No summary (errors and warnings are still shown)."),
     verbose: bool = typer.Option(False, "--verbose", "-v", help="The full convergence table in the summary."),
 ) -> None:
@@ -257,7 +265,11 @@ def train(
     path = target.path
     with Progress(streams) as progress:
         progress.update("reading the layout")
-        layout = load_layout(layout_file, legend)
+        layout = load_layout(layout_file, legend, moves=int(moves.value) if moves else None)
+        if scenarios is not None:
+            goal = _scenario_goals(streams, layout, scenarios, bucket, goal)
+        elif bucket:
+            raise OptionError("--bucket picks lines of a scenario file: give it with --scenarios")
         options = TrainingOptions(
             method=method.value, alpha=alpha, gamma=gamma, episodes=episodes, epsilon=epsilon, explore=explore.value,
             temperature=temperature, decay=decay, seed=seed, rewards=rewards.value if rewards else None, slip=slip,
@@ -304,6 +316,20 @@ def train(
         what = "optimal" if quality.measure == "value" else "shortest"
         streams.warn(f"only {share:.1f}% of the trained pairs follow {'an optimal policy' if what == 'optimal' else 'a shortest route'} "
                      f"after {episodes:,} episodes; train with more --episodes (or leave it out to size the training from the layout)")
+
+
+def _scenario_goals(streams: Streams, layout: "Layout", path: Path, buckets: Optional[list[int]], goals: Optional[list[str]]) -> list[str]:
+    from qroute.scenarios import read_scenario
+
+    if goals:
+        raise OptionError("--goal and --scenarios do not go together: the scenario file names the goals")
+    scenario = read_scenario(path, layout, buckets or None)
+    for warning in scenario.warnings:
+        streams.warn(warning)
+    if not scenario.problems:
+        which = f" in bucket {', '.join(map(str, sorted(set(buckets))))}" if buckets else ""
+        raise InputError(f"{path}: the scenario file has no line{which}: nothing to train")
+    return [layout.names[g] for g in scenario.goals]
 
 
 def _now() -> float:
@@ -639,13 +665,14 @@ def show_policy(
 # check, simulate, values
 
 
-@app.command(epilog=_examples('qroute check', 'qroute check --min-optimal 0.99 --format json', "qroute train site.yaml && qroute check || echo 'routes not optimal'"))
+@app.command(epilog=_examples('qroute check', 'qroute check --min-optimal 0.99 --format json', 'qroute check --scenarios den312d.map.scen', "qroute train site.yaml && qroute check || echo 'routes not optimal'"))
 def check(
     model: Optional[Path] = ModelOption,
     min_optimal: float = typer.Option(1.0, "--min-optimal", help="Exit 1 when the optimal fraction is below this, in [0, 1]."),
     tolerance: Optional[float] = typer.Option(None, help="A gap up to this still counts as optimal. [default: 0 without slip; half a move's reward under slip]", show_default=False),
     worst: int = typer.Option(5, help="How many of the worst pairs to list."),
     fmt: ReportFormat = typer.Option(ReportFormat.text, "--format", help="Output format."),
+    scenarios: Optional[Path] = typer.Option(None, "--scenarios", help="Instead: route every line of this MovingAI .scen file and compare with its optimal length.", show_default=False),
 ) -> None:
     """Compare the learned routes of every trained pair with the exact optimum."""
     from qroute import formats
@@ -653,6 +680,9 @@ def check(
     from qroute.optimality import check_model, default_tolerance
 
     streams = Streams.current()
+    if scenarios is not None:
+        _check_scenarios(streams, load_model(_model_path(model)), scenarios, worst, fmt)
+        return
     if not 0.0 <= min_optimal <= 1.0:
         raise OptionError(f"--min-optimal must be in [0, 1], got {min_optimal:g}")
     if tolerance is not None and not (tolerance >= 0.0 and math.isfinite(tolerance)):
@@ -683,6 +713,32 @@ def check(
             out.write(f"  {pair['start']}{arrow}{pair['goal']}: gap {'never arrives' if pair['gap'] is None else pair['gap']}\n")
     if report.optimal_fraction < min_optimal:
         streams.note(f"error: optimal fraction {report.optimal_fraction:.6g} is below --min-optimal {min_optimal:g}")
+        raise typer.Exit(ExitCode.FAILED)
+
+
+def _check_scenarios(streams: Streams, trained: "Model", path: Path, worst: int, fmt: ReportFormat) -> None:
+    from qroute import formats
+    from qroute.scenarios import check_scenario, read_scenario, scenario_report
+
+    if worst < 0:
+        raise OptionError(f"--worst must be 0 or more, got {worst}")
+    scenario = read_scenario(path, trained.layout)
+    for warning in scenario.warnings:
+        streams.warn(warning)
+    report = scenario_report(trained.layout, check_scenario(trained, scenario), worst)
+    if fmt is ReportFormat.json:
+        formats.write_json(streams.out, report)
+    else:
+        out, arrow = streams.out, streams.arrow()
+        gap = "none routed" if report["worst_gap"] is None else f"{report['worst_gap']:.6g}"
+        out.write(f"matched {report['matched']:,} of {report['lines']:,} scenario lines (optimal length within 1e-6 relative)\n")
+        out.write(f"worst_gap {gap}\n")
+        for line in report["worst_lines"]:
+            out.write(f"  line {line['line']}: {line['start']}{arrow}{line['goal']}: length {line['length']:.8g}, optimal {line['optimal']:.8g}\n")
+        if report["unroutable"]:
+            first = report["unroutable"][0]
+            out.write(f"unroutable {len(report['unroutable']):,} lines (line {first['line']}: {first['error']})\n")
+    if report["matched"] < report["lines"]:
         raise typer.Exit(ExitCode.FAILED)
 
 

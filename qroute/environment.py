@@ -17,7 +17,8 @@ it actually made.
 Q-values are float32. A training whose values float32 cannot hold or tell apart is refused before
 it starts (``choose_rewards``): values beyond float32's range (under the living penalty, the floor
 value included: ``FLOOR_FACTOR`` times all moves' costs and goal rewards), a move too cheap to
-tell routes apart at the largest route value, and a gamma whose route values come within 64
+tell routes apart at the largest route value (on 8-connected grids, the smallest difference between
+two octile route lengths, ``octile.smallest_octile_gap``), and a gamma whose route values come within 64
 float32 steps of each other (``readable_hops``); each message names the limit.
 """
 
@@ -30,6 +31,7 @@ import numpy as np
 
 from qroute.errors import LayoutError, OptionError, shown
 from qroute.layout import Layout
+from qroute.octile import smallest_octile_gap
 
 Q_DTYPE = np.float32
 DEFAULT_GAMMA = {"destination-bonus": 0.75, "living-penalty": 1.0}
@@ -174,6 +176,15 @@ def float32_problem(layout: Layout, rewards: Rewards, goal_count: int, longest_d
     cheapest = penalty * float(distances[shortest])
     reach = penalty * (longest_distance + float(distances.max()))  # a route, or one more move than it
     largest = max(goal, abs(goal - reach))
+    if layout.spec.get("moves") == 8:  # octile routes may differ by much less than a move
+        close = smallest_octile_gap(longest_distance + float(distances.max()))
+        step = _MARGIN_ULPS * float(np.spacing(Q_DTYPE(largest)))
+        if step < penalty * close.gap:
+            return None
+        return (f"{where}: two routes on this 8-connected grid may differ in length by only {close.gap:.3g} ({close.straight:,} straight "
+                f"moves against {close.diagonal:,} diagonal ones), and at the living penalty {number(penalty)} that is too little for "
+                f"float32 to tell apart at route values of {largest:.6g} (it needs {step / penalty:.3g}); use a smaller goal reward "
+                f"(rewards.goal), a larger living penalty, or --moves 4")
     if _MARGIN_ULPS * float(np.spacing(Q_DTYPE(largest))) < cheapest:
         return None
     # float32 tells values one move apart up to (not including) this magnitude, a power of 2

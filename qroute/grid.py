@@ -2,8 +2,11 @@
 
 Every floor cell is a location, numbered row by row from the top-left; blocked cells are not
 locations. A robot moves to a neighbouring floor cell; an arrow cell (``> < ^ v``) may be left only
-in its arrow's direction. Moves come in CSR order: sorted by the location they leave, and within a
-location in the order of ``FOUR_STEPS`` (north, east, south, west). Models store their Q-values in
+in its arrow's direction. With 8 moves (``moves: 8``, octile grids as in MovingAI's benchmarks) a
+robot may also step diagonally, but only when both orthogonal cells beside the diagonal are floor
+(no corner cutting); a diagonal move is sqrt(2) long. Moves come in CSR order: sorted by the
+location they leave, and within a location in the order of ``FOUR_STEPS`` (north, east, south,
+west) or, with 8 moves, ``EIGHT_STEPS`` (N NE E SE S SW W NW). Models store their Q-values in
 this order, so it must not change. Nothing here loops over cells in Python: a grid of a million
 cells builds in a fraction of a second, because a model load rebuilds its layout every time.
 
@@ -13,6 +16,7 @@ without building a million strings up front.
 
 from __future__ import annotations
 
+import math
 import operator
 import re
 from collections.abc import Sequence
@@ -27,6 +31,8 @@ FLOOR = "."
 BLOCKED = "#@"
 ONE_WAY = {"^": 0, ">": 1, "v": 2, "<": 3}  # the index of the only step allowed out of the cell
 FOUR_STEPS = ((-1, 0), (0, 1), (1, 0), (0, -1))  # north, east, south, west
+EIGHT_STEPS = ((-1, 0), (-1, 1), (0, 1), (1, 1), (1, 0), (1, -1), (0, -1), (-1, -1))  # N NE E SE S SW W NW
+MOVE_COUNTS = (4, 8)
 MAX_CELLS = 1 << 24  # 16,777,216 cells (4096 x 4096), blocked ones included
 
 CELL_NAME = re.compile(r"r(0|[1-9][0-9]{0,17})c(0|[1-9][0-9]{0,17})")
@@ -76,6 +82,7 @@ class GridMoves:
     grid: Grid
     indptr: np.ndarray  # (N + 1,) int64
     targets: np.ndarray  # (M,) int32
+    distances: np.ndarray  # (M,) float64: 1, or sqrt(2) for a diagonal move
 
 
 def grid_size(rows: list[str], where: Where) -> tuple[int, int]:
@@ -112,27 +119,38 @@ def _unknown_character(char: str, r: int, c: int, where: Where):
     raise LayoutError(f"{where(('grid', r))}: unknown grid character {shown(char)} at row {r}, column {c} ({_CHARACTERS})")
 
 
-def count_grid(rows: list[str], where: Where) -> tuple[int, int]:
+def steps_of(moves: int) -> tuple[tuple[int, int], ...]:
+    return EIGHT_STEPS if moves == 8 else FOUR_STEPS
+
+
+def count_grid(rows: list[str], where: Where, moves: int = 4) -> tuple[int, int]:
     """(floor cells, moves) of a grid, without building it: for memory checks before a build."""
     codes = grid_codes(rows, where)
     floor = _IS_FLOOR[codes]
-    return int(floor.sum()), int(_allowed_steps(codes, floor).sum())
+    return int(floor.sum()), int(_allowed_steps(codes, floor, moves).sum())
 
 
-def _allowed_steps(codes: np.ndarray, floor: np.ndarray) -> np.ndarray:
-    """(height, width, 4) bool: the step in FOUR_STEPS order is a move out of the cell."""
+def _allowed_steps(codes: np.ndarray, floor: np.ndarray, moves: int = 4) -> np.ndarray:
+    """(height, width, moves) bool: the step in ``steps_of(moves)`` order is a move out of the cell."""
     height, width = floor.shape
     padded = np.zeros((height + 2, width + 2), dtype=bool)
     padded[1:-1, 1:-1] = floor
     arrow = _ARROW[codes]
-    allowed = np.empty((height, width, len(FOUR_STEPS)), dtype=bool)
-    for step, (dr, dc) in enumerate(FOUR_STEPS):
-        into_floor = padded[1 + dr:1 + dr + height, 1 + dc:1 + dc + width]
-        allowed[:, :, step] = floor & into_floor & ((arrow < 0) | (arrow == step))
+    steps = steps_of(moves)
+
+    def into_floor(dr: int, dc: int) -> np.ndarray:
+        return padded[1 + dr:1 + dr + height, 1 + dc:1 + dc + width]
+
+    allowed = np.empty((height, width, len(steps)), dtype=bool)
+    for step, (dr, dc) in enumerate(steps):
+        if dr and dc:  # diagonal: never out of an arrow cell, never past a blocked corner
+            allowed[:, :, step] = floor & into_floor(dr, dc) & into_floor(dr, 0) & into_floor(0, dc) & (arrow < 0)
+        else:
+            allowed[:, :, step] = floor & into_floor(dr, dc) & ((arrow < 0) | (arrow == FOUR_STEPS.index((dr, dc))))
     return allowed
 
 
-def build_grid(rows: list[str], where: Where) -> GridMoves:
+def build_grid(rows: list[str], where: Where, moves: int = 4) -> GridMoves:
     """The locations and CSR moves of a grid (see the module docstring for the order)."""
     codes = grid_codes(rows, where)
     height, width = codes.shape
@@ -143,15 +161,18 @@ def build_grid(rows: list[str], where: Where) -> GridMoves:
     cell_location = np.full((height, width), -1, dtype=np.int32)
     cell_location[floor] = np.arange(count, dtype=np.int32)
     location_cell = np.argwhere(floor).astype(np.int32)
-    allowed = _allowed_steps(codes, floor)[floor]  # (N, 4), locations in order
+    steps = steps_of(moves)
+    allowed = _allowed_steps(codes, floor, moves)[floor]  # (N, moves), locations in order
     padded = np.full((height + 2, width + 2), -1, dtype=np.int32)
     padded[1:-1, 1:-1] = cell_location
     rr, cc = location_cell[:, 0] + 1, location_cell[:, 1] + 1
-    neighbours = np.stack([padded[rr + dr, cc + dc] for dr, dc in FOUR_STEPS], axis=1)
+    neighbours = np.stack([padded[rr + dr, cc + dc] for dr, dc in steps], axis=1)
     targets = neighbours[allowed]  # row-major: by origin, then by step
+    step_length = np.array([math.sqrt(2.0) if dr and dc else 1.0 for dr, dc in steps])
+    distances = np.broadcast_to(step_length, allowed.shape)[allowed]
     indptr = np.zeros(count + 1, dtype=np.int64)
     np.cumsum(allowed.sum(axis=1), out=indptr[1:])
-    return GridMoves(Grid(tuple(rows), cell_location, location_cell), indptr, targets.astype(np.int32))
+    return GridMoves(Grid(tuple(rows), cell_location, location_cell), indptr, targets.astype(np.int32), distances)
 
 
 def place_stations(stations: dict[str, list[int]], grid: Grid, where: Where) -> dict[str, int]:

@@ -35,7 +35,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from qroute.errors import LayoutError, UnknownLocationError, shown
+from qroute.errors import LayoutError, OptionError, UnknownLocationError, shown
 from qroute.graph import build_graph, count_graph
 from qroute.grid import Grid, GridNames, build_grid, count_grid, parse_cell_name, place_stations
 from qroute.inputfile import MIB, read_text_file
@@ -180,15 +180,16 @@ def spec_hash(spec: dict) -> str:
 
 
 def load_layout(path: str | Path, legend: dict[str, str] | None = None,
-                check_size: Callable[[LayoutSize], None] | None = None) -> Layout:
+                check_size: Callable[[LayoutSize], None] | None = None, moves: int | None = None) -> Layout:
     """Load a YAML layout or a MovingAI ``.map`` file, validated.
 
     ``legend`` maps map characters to ``"floor"`` or ``"blocked"``, overriding the MovingAI
     meaning of a character (for maps that use characters outside the standard set).
     ``check_size``, when given, sees the layout's size before anything proportional to it is
-    built, and may refuse it by raising (a memory check)."""
+    built, and may refuse it by raising (a memory check). ``moves``: 4 or 8 moves per grid cell,
+    over the layout's own (``--moves``)."""
     spec, where = read_spec(path, legend)
-    return _build_checked(spec, str(path), where, check_size)
+    return _build_checked(with_moves(spec, moves, str(path)), str(path), where, check_size)
 
 
 def read_spec(path: str | Path, legend: dict[str, str] | None = None) -> tuple[dict, Where]:
@@ -247,7 +248,7 @@ def estimate(spec: dict, where: Where | None = None) -> LayoutSize:
     where = where or (lambda at=(): source)
     _check_spec(spec, source)
     if "grid" in spec:
-        return LayoutSize(*count_grid(spec["grid"], where))
+        return LayoutSize(*count_grid(spec["grid"], where, spec.get("moves", 4)))
     return LayoutSize(*count_graph(spec))
 
 
@@ -257,14 +258,14 @@ def build_layout(spec: dict, source: str = "<layout>", where: Where | None = Non
     spec = _canonical(spec)
     _check_spec(spec, source)
     if "grid" in spec:
-        built = build_grid(spec["grid"], where)
+        moves = spec.get("moves", 4)
+        built = build_grid(spec["grid"], where, moves)
         grid = built.grid
         stations = place_stations(spec["stations"], grid, where)
         names: Sequence[str] = GridNames(grid.location_cell, {loc: name for name, loc in stations.items()})
-        indptr, targets = built.indptr, built.targets
-        distances = np.ones(len(targets), dtype=np.float64)
+        indptr, targets, distances = built.indptr, built.targets, built.distances
         index: dict[str, int] = {}
-        weighted = False
+        weighted = moves == 8  # octile: diagonal moves are sqrt(2) long
     else:
         graph = build_graph(spec, where)
         grid, stations, names, index = None, {}, graph.names, graph.index
@@ -349,6 +350,20 @@ def _canonical(spec: dict) -> dict:
 _SPEC_KEYS = {"grid": set(GRID_KEYS) - {"map", "passable", "blocked"}, "graph": set(GRAPH_KEYS)}
 
 
+def with_moves(spec: dict, moves: int | None, source: str) -> dict:
+    """``spec`` with the grid's moves set to ``moves`` (4 or 8; None keeps the layout's own).
+    The canonical spec leaves out the default, 4, so models of 4-move grids keep their hash."""
+    if moves is None:
+        return spec
+    if "grid" not in spec:
+        raise OptionError(f"--moves applies to grid layouts and MovingAI maps; {source} lists its locations and their moves")
+    spec = dict(spec)
+    spec.pop("moves", None)
+    if moves == 8:
+        spec["moves"] = 8
+    return spec
+
+
 def _check_spec(spec: dict, source: str) -> None:
     """Every part of a canonical spec has its type and range (a model file's spec may be crafted)."""
 
@@ -384,6 +399,8 @@ def _check_spec(spec: dict, source: str) -> None:
     if kind == "grid":
         if not is_names(spec["grid"]):
             bad("'grid' is not a list of text rows")
+        if "moves" in spec and spec["moves"] != 8:  # 4, the default, is left out
+            bad("'moves' is not 8")
         stations = spec["stations"]
         if not (isinstance(stations, dict) and all(
                 isinstance(k, str) and isinstance(v, list) and len(v) == 2

@@ -19,7 +19,7 @@ if TYPE_CHECKING:  # reading a document needs no yaml; only yamlfile, which make
 REWARD_SCHEMES = ("auto", "destination-bonus", "living-penalty")
 DEFAULT_REWARDS = {"scheme": "auto", "move": 1.0, "goal": 999.0, "living_penalty": 1.0}
 GRAPH_KEYS = ("name", "locations", "adjacency", "one_way", "priorities", "rewards", "slip")
-GRID_KEYS = ("name", "grid", "map", "passable", "blocked", "stations", "priorities", "rewards", "slip")
+GRID_KEYS = ("name", "grid", "map", "passable", "blocked", "stations", "priorities", "rewards", "slip", "moves")
 
 
 def spec_from_document(doc: Document, base: Path, read_map) -> dict:
@@ -42,6 +42,13 @@ def spec_from_document(doc: Document, base: Path, read_map) -> dict:
         spec["locations"] = _locations(doc)
         for key in ("adjacency", "one_way"):
             spec[key] = _moves(doc, key)
+    if is_grid and "moves" in data:
+        moves = data["moves"]
+        if isinstance(moves, bool) or moves not in (4, 8):
+            raise LayoutError(f"{doc.where(('moves',))}: 'moves' must be 4 (north, east, south, west) or 8 (with the diagonals), "
+                              f"got {shown(doc.text(('moves',), moves))}")
+        if moves == 8:  # 4 is the default and is left out of the spec
+            spec["moves"] = 8
     spec["priorities"] = _priorities(doc)
     spec["rewards"] = _rewards(doc)
     if "slip" in data:
