@@ -661,6 +661,39 @@ def show_policy(
         writer.row((names[s], names[n] if n >= 0 and s != target else None))
 
 
+@app.command("show-values", epilog=_examples('qroute show-values --goal r0c3', 'qroute show-values --format csv > values.csv'))
+def show_values(
+    goal: Optional[str] = typer.Option(None, help="The goal. [default: the top-priority location, else the first trained goal]", autocompletion=_complete_location, show_default=False),
+    model: Optional[Path] = ModelOption,
+    fmt: Optional[TableFormat] = typer.Option(None, "--format", help="Output format. [default: table on a terminal (a map of the values for a grid), else csv]", show_default=False),
+    numbers: bool = typer.Option(False, "--numbers", help="On a colour terminal: write the values in the heat map's cells."),
+) -> None:
+    """Print V(s) = max_a Q(s, a) of every location for a goal (empty where the goal cannot be reached)."""
+    from qroute import formats
+    from qroute.model import open_model
+    from qroute.picturedata import layout_hazards, location_values
+
+    streams = Streams.current()
+    trained = open_model(_model_path(model))
+    layout = trained.layout
+    target = _shown_goal(trained, goal)
+    values = location_values(trained, target)  # reads this goal only
+    fmt = _table_format(streams, fmt)
+    names = layout.names
+    if fmt is TableFormat.table:
+        from qroute import render
+
+        if layout.grid is not None:
+            colour = render.shows_colour(streams)
+            heat = render.value_heatmap(layout, values, goal=target, hazards=layout_hazards(layout), numbers=numbers or not colour)
+            streams.console().print(heat, end="")
+        else:
+            streams.console().print(render.values_table(layout, values, target))
+        return
+    writer = formats.TableWriter(streams.out, fmt.value, ("location", "value"))
+    writer.rows((names[s], float(v)) for s, v in enumerate(values.tolist()))
+
+
 # ----------------------------------------------------------------------------------------------
 # check, simulate, values
 

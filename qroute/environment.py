@@ -11,8 +11,11 @@ Two reward schemes, chosen per training (see ``choose_rewards``):
     exactly for routes of millions of steps, so routes stay distinguishable at any warehouse size.
 
 With slip P, a robot makes its chosen move with probability 1 - P, and otherwise one of the
-location's other moves, uniformly (the chosen one when there is no other). It is paid for the move
-it actually made.
+location's other moves, uniformly (the chosen one when there is no other): ``slip_to: others``. On
+compass grids ``slip_to: sides`` (their default) turns a slipping robot to each perpendicular
+heading with P / 2 instead (Russell & Norvig's and FrozenLake's model). It is paid for the move it
+actually made. Hazard cells end a trip for every goal: arriving pays the hazard's reward (plus the
+move's cost) and the hazard is worth 0 from there on.
 
 Q-values are float32. A training whose values float32 cannot hold or tell apart is refused before
 it starts (``choose_rewards``): values beyond float32's range (under the living penalty, the floor
@@ -117,6 +120,10 @@ def choose_rewards(layout: Layout, scheme: str | None, gamma: float | None, long
         candidates = ["living-penalty"] if layout.weighted else ["destination-bonus", "living-penalty"]
     else:
         candidates = [requested]
+    if layout.hazards:
+        if requested == "destination-bonus":
+            raise OptionError("hazards end a trip with a reward of their own, which needs terminal rewards; use --rewards living-penalty")
+        candidates = ["living-penalty"]
     if requested == "destination-bonus" and layout.weighted:
         raise OptionError("destination-bonus rewards pay every move the same, so they would ignore this layout's distances; use --rewards living-penalty")
     longest_distance = float(longest_route) if longest_distance is None else float(longest_distance)
@@ -172,6 +179,11 @@ def float32_problem(layout: Layout, rewards: Rewards, goal_count: int, longest_d
                 f"Q-values can hold: at most {limit:.6g}")
     if len(distances) == 0:
         return None
+    if penalty == 0:  # routes differ only by their discount (readable_hops checks it), or not at all
+        if rewards.gamma < 1.0:
+            return None
+        return (f"{where}: with no living penalty and gamma 1, every route to a goal is worth the goal reward, however long it is; "
+                f"use gamma below 1 (--gamma) or a living penalty")
     shortest = int(np.argmin(distances))
     cheapest = penalty * float(distances[shortest])
     reach = penalty * (longest_distance + float(distances.max()))  # a route, or one more move than it
@@ -244,11 +256,16 @@ class Environment:
         else:
             self.move_reward = np.full(layout.move_count, rewards.move, dtype=Q_DTYPE)
         self.sources = layout.sources
+        # Hazards end a trip for every goal: arriving pays their reward, and they are worth 0 after.
+        self.hazards = np.array(sorted(layout.hazards), dtype=np.int64)
+        self.hazard_reward = np.zeros(layout.size, dtype=Q_DTYPE)
+        self.hazard_reward[self.hazards] = [layout.hazards[h] for h in self.hazards.tolist()]
         # A location with no way out: worth nothing more (bonus) or less than any route (penalty).
         # Under the penalty, values of locations that cannot reach the goal are held at this floor
         # too, so they stay finite while gamma = 1 would push them down forever.
         self.stuck_value = Q_DTYPE(floor_value(rewards.terminal, float(np.abs(self.move_reward.astype(np.float64)).sum()),
-                                               float(np.abs(self.goal_bonus.astype(np.float64)).sum())))
+                                               float(np.abs(self.goal_bonus.astype(np.float64)).sum())
+                                               + float(np.abs(self.hazard_reward.astype(np.float64)).sum())))
 
     @property
     def goal_count(self) -> int:
@@ -278,6 +295,8 @@ class Environment:
     def settle_goals(self, v: np.ndarray, q_stay: np.ndarray) -> None:
         """Give each goal its own value at its destination: 0 if terminal, else at least staying."""
         at_goal = (self.goals, np.arange(self.goal_count))
+        if len(self.hazards):
+            v[self.hazards] = 0.0
         if self.rewards.terminal:
             v[at_goal] = 0.0
         else:
@@ -288,12 +307,24 @@ class Environment:
         if self.slip <= 0.0:
             return moves
         src = self.sources[moves]
+        if self.layout.slip_to == "sides":
+            sideways = self.side_moves(moves, src, rng.random(len(moves)) < 0.5)
+            return np.where(rng.random(len(moves)) < self.slip, sideways, moves)
         degree = self.moves.degrees[src]
         slipped = (rng.random(len(moves)) < self.slip) & (degree > 1)
         other = (rng.random(len(moves)) * np.maximum(degree - 1, 1)).astype(np.int64)
         own = moves - self.layout.indptr[src]
         other += other >= own  # skip the chosen move
         return np.where(slipped, self.layout.indptr[src] + other, moves)
+
+    def side_moves(self, moves: np.ndarray, src: np.ndarray, left: np.ndarray | bool) -> np.ndarray:
+        """The move at a right angle to each of ``moves`` (compass grids): to the left where ``left``,
+        else to the right. With 8 headings, the headings at -90 and +90 degrees."""
+        headings = self.layout.headings
+        quarter = headings // 4
+        first = self.layout.indptr[src]
+        turned = (moves - first + np.where(left, -quarter, quarter)) % headings
+        return first + turned
 
     def td_targets(self, executed: np.ndarray, next_values: np.ndarray) -> np.ndarray:
         """R + gamma * V(s') for each executed move and every goal, (len(executed), G).
@@ -303,6 +334,8 @@ class Environment:
         if self.gamma != 1.0:
             target *= self.gamma
         target += self.move_reward[executed][:, None]
+        if len(self.hazards):
+            target += self.hazard_reward[self.layout.targets[executed]][:, None]
         if self.rewards.terminal:
             arrived_at = self.layout.targets[executed]
             column = self.goal_column[arrived_at]
@@ -316,7 +349,7 @@ class Environment:
 
     def reward_table(self, goal: int) -> tuple[np.ndarray, float | None]:
         """The reward of every move when heading to ``goal``, and of staying there (or None)."""
-        reward = self.move_reward.astype(np.float64)
+        reward = self.move_reward.astype(np.float64) + self.hazard_reward.astype(np.float64)[self.layout.targets]
         if self.rewards.terminal:
             reward = reward + np.where(self.layout.targets == goal, self.layout.goal_reward(goal), 0.0)
             return reward, None

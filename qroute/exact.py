@@ -213,12 +213,17 @@ def expected_move_values(env: Environment, v: np.ndarray) -> np.ndarray:
     """E[R + gamma V(s')] of choosing each move, for every goal, under the slip model: (M, G) float64.
 
     With slip P the chosen move is made with probability 1 - P, and each of the location's other
-    moves with probability P / (degree - 1); a location with one move always makes it.
+    moves with probability P / (degree - 1); a location with one move always makes it. With
+    ``slip_to: sides``, each perpendicular heading with P / 2 (as ``Environment.executed``).
     """
     layout = env.layout
     made = env.td_targets(np.arange(layout.move_count), v[layout.targets].astype(np.float64))
     if env.slip <= 0:
         return made
+    if env.layout.slip_to == "sides":
+        moves = np.arange(layout.move_count)
+        sideways = made[env.side_moves(moves, env.sources, True)] + made[env.side_moves(moves, env.sources, False)]
+        return (1 - env.slip) * made + (env.slip / 2) * sideways
     degrees = env.moves.degrees[env.sources].astype(np.float64)
     others = (env.moves.total(made)[env.sources] - made) / np.maximum(degrees - 1, 1)[:, None]
     return np.where((degrees > 1)[:, None], (1 - env.slip) * made + env.slip * others, made)
@@ -242,6 +247,8 @@ def bellman_values(env: Environment, tolerance: float = 1e-9, max_sweeps: int = 
     q_stay = np.zeros(g)
     # Under the living penalty, a location that cannot reach the goal would sink forever at gamma 1.
     unreachable = ~_reachable(env) if env.rewards.terminal else None
+    if unreachable is not None:
+        unreachable[env.hazards] = False  # terminal: worth 0
     sweep = 0
     for sweep in range(1, max_sweeps + 1):
         v = env.values(q, q_stay)
@@ -286,6 +293,7 @@ def policy_values(env: Environment, policy: np.ndarray, tolerance: float = 1e-10
         if env.rewards.terminal:
             new[stays | never] = floor
             new[at_goal] = 0.0
+            new[env.hazards] = 0.0
         else:
             stay_value = np.zeros((n, g))
             stay_value[at_goal] = env.goal_bonus

@@ -6,7 +6,8 @@ in its arrow's direction. With 8 moves (``moves: 8``, octile grids as in MovingA
 robot may also step diagonally, but only when both orthogonal cells beside the diagonal are floor
 (no corner cutting); a diagonal move is sqrt(2) long. Moves come in CSR order: sorted by the
 location they leave, and within a location in the order of ``FOUR_STEPS`` (north, east, south,
-west) or, with 8 moves, ``EIGHT_STEPS`` (N NE E SE S SW W NW). Models store their Q-values in
+west) or, with 8 moves, ``EIGHT_STEPS`` (N NE E SE S SW W NW). With compass actions every floor
+cell has every heading, and a heading that is no move leads back to its own cell (``build_grid``). Models store their Q-values in
 this order, so it must not change. Nothing here loops over cells in Python: a grid of a million
 cells builds in a fraction of a second, because a model load rebuilds its layout every time.
 
@@ -150,8 +151,12 @@ def _allowed_steps(codes: np.ndarray, floor: np.ndarray, moves: int = 4) -> np.n
     return allowed
 
 
-def build_grid(rows: list[str], where: Where, moves: int = 4) -> GridMoves:
-    """The locations and CSR moves of a grid (see the module docstring for the order)."""
+def build_grid(rows: list[str], where: Where, moves: int = 4, compass: bool = False) -> GridMoves:
+    """The locations and CSR moves of a grid (see the module docstring for the order).
+
+    ``compass``: every floor cell has every heading, in step order; a heading that is not a move
+    (into a wall, a blocked cell, the edge, a corner, or out of an arrow cell against its arrow)
+    leads back to the cell itself, a bump that costs what the heading's move would."""
     codes = grid_codes(rows, where)
     height, width = codes.shape
     floor = _IS_FLOOR[codes]
@@ -167,6 +172,9 @@ def build_grid(rows: list[str], where: Where, moves: int = 4) -> GridMoves:
     padded[1:-1, 1:-1] = cell_location
     rr, cc = location_cell[:, 0] + 1, location_cell[:, 1] + 1
     neighbours = np.stack([padded[rr + dr, cc + dc] for dr, dc in steps], axis=1)
+    if compass:
+        neighbours = np.where(allowed, neighbours, np.arange(count, dtype=np.int32)[:, None])
+        allowed = np.ones_like(allowed)
     targets = neighbours[allowed]  # row-major: by origin, then by step
     step_length = np.array([math.sqrt(2.0) if dr and dc else 1.0 for dr, dc in steps])
     distances = np.broadcast_to(step_length, allowed.shape)[allowed]

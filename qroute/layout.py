@@ -27,6 +27,7 @@ import difflib
 import hashlib
 import json
 import math
+from fractions import Fraction
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -39,7 +40,7 @@ from qroute.errors import LayoutError, OptionError, UnknownLocationError, shown
 from qroute.graph import build_graph, count_graph
 from qroute.grid import Grid, GridNames, build_grid, count_grid, parse_cell_name, place_stations
 from qroute.inputfile import MIB, read_text_file
-from qroute.layoutspec import DEFAULT_REWARDS, GRAPH_KEYS, GRID_KEYS, REWARD_SCHEMES
+from qroute.layoutspec import DEFAULT_REWARDS, FRACTION, GRAPH_KEYS, GRID_KEYS, REWARD_SCHEMES
 from qroute.moves import MoveTable
 from qroute.suggest import did_you_mean
 
@@ -95,6 +96,9 @@ class Layout:
     spec: dict
     source: str
     _index: dict[str, int] = field(repr=False, default_factory=dict)  # name -> location (on grids, those asked for)
+    hazards: dict[int, float] = field(default_factory=dict)  # location -> the reward of arriving there (the trip ends)
+    headings: int = 0  # compass grids: every floor cell has this many moves, one per heading (4 or 8); else 0
+    slip_to: str = "others"  # where a slipping robot goes: "others" (another move) or "sides" (a perpendicular heading)
 
     @property
     def size(self) -> int:
@@ -259,7 +263,8 @@ def build_layout(spec: dict, source: str = "<layout>", where: Where | None = Non
     _check_spec(spec, source)
     if "grid" in spec:
         moves = spec.get("moves", 4)
-        built = build_grid(spec["grid"], where, moves)
+        headings = moves if spec.get("actions") == "compass" else 0
+        built = build_grid(spec["grid"], where, moves, compass=bool(headings))
         grid = built.grid
         stations = place_stations(spec["stations"], grid, where)
         names: Sequence[str] = GridNames(grid.location_cell, {loc: name for name, loc in stations.items()})
@@ -267,10 +272,11 @@ def build_layout(spec: dict, source: str = "<layout>", where: Where | None = Non
         index: dict[str, int] = {}
         weighted = moves == 8  # octile: diagonal moves are sqrt(2) long
     else:
+        headings = 0
         graph = build_graph(spec, where)
         grid, stations, names, index = None, {}, graph.names, graph.index
         indptr, targets, distances, weighted = graph.indptr, graph.targets, graph.distances, graph.weighted
-    def resolve(name: str, at: tuple) -> int:
+    def resolve(name: str, at: tuple, what: str = "a priority") -> int:
         if grid is None:
             if name in index:
                 return index[name]
@@ -283,14 +289,24 @@ def build_layout(spec: dict, source: str = "<layout>", where: Where | None = Non
                 reason = grid.describe(*cell)
                 if reason is None:
                     return int(grid.cell_location[cell])
-                raise LayoutError(f"{where(at)}: a priority names {shown(name)}, a cell that {reason}")
+                raise LayoutError(f"{where(at)}: {what} names {shown(name)}, a cell that {reason}")
             known = list(stations)
-        raise LayoutError(f"{where(at)}: a priority names unknown location {shown(name)}{did_you_mean(name, known)}")
+        raise LayoutError(f"{where(at)}: {what} names unknown location {shown(name)}{did_you_mean(name, known)}")
 
     priorities = _priorities(spec["priorities"], resolve, where)
-    slip = float(spec.get("slip", 0.0))
+    slip = float(Fraction(spec["slip"])) if isinstance(spec.get("slip"), str) else float(spec.get("slip", 0.0))
     if not 0.0 <= slip < 1.0:
-        raise LayoutError(f"{where(('slip',))}: slip is a probability and must be in [0, 1), got {slip:g}")
+        raise LayoutError(f"{where(('slip',))}: slip is a probability and must be in [0, 1), got {shown(spec['slip'])}")
+    slip_to = spec.get("slip_to", "sides" if headings else "others")
+    if slip_to == "sides" and not headings:
+        raise LayoutError(f"{where(('slip_to',))}: slip_to: sides needs actions: compass (a robot slipping sideways into a wall "
+                          "stays where it is, so every cell needs every heading)")
+    hazards = _hazards(spec.get("hazards", {}), resolve, priorities, where)
+    if hazards:  # a trip ends there: no move leaves a hazard
+        keep = ~np.isin(np.repeat(np.arange(len(indptr) - 1), np.diff(indptr)), list(hazards))
+        targets, distances = targets[keep], distances[keep]
+        indptr = np.concatenate(([0], np.cumsum(np.bincount(np.repeat(np.arange(len(indptr) - 1), np.diff(indptr))[keep],
+                                                             minlength=len(indptr) - 1)))).astype(np.int64)
     if len(targets) == 0:
         if grid is not None:
             raise LayoutError(f"{where(('grid',))}: no floor cell of the grid has a floor neighbour to move to: there is nothing to learn")
@@ -310,7 +326,22 @@ def build_layout(spec: dict, source: str = "<layout>", where: Where | None = Non
         spec=spec,
         source=source,
         _index=index,
+        hazards=hazards,
+        headings=headings,
+        slip_to=slip_to,
     )
+
+
+def _hazards(given: dict[str, float], resolve: Callable[[str, tuple], int], priorities: dict[int, float], where: Where) -> dict[int, float]:
+    """Location -> the reward of arriving at that hazard; never a destination with a priority."""
+    hazards: dict[int, float] = {}
+    for name, reward in given.items():
+        at = ("hazards", name)
+        location = resolve(name, at, "a hazard")
+        if location in priorities:
+            raise LayoutError(f"{where(at)}: hazard {shown(name)} has a priority: a hazard ends a trip and is never a destination")
+        hazards[location] = float(reward)
+    return hazards
 
 
 def _priorities(given: dict[str, float], resolve: Callable[[str, tuple], int], where: Where) -> dict[int, float]:
@@ -387,20 +418,27 @@ def _check_spec(spec: dict, source: str) -> None:
         bad(f"unknown key {shown(sorted(unknown)[0])}")
     if "name" in spec and not isinstance(spec["name"], str):
         bad("'name' is not a string")
-    if "slip" in spec and not is_number(spec["slip"]):
+    if "slip" in spec and not is_number(spec["slip"]) and not (isinstance(spec["slip"], str) and FRACTION.fullmatch(spec["slip"])):
         bad("'slip' is not a number")
     priorities = spec["priorities"]
     if not (isinstance(priorities, dict) and all(isinstance(k, str) and is_number(v) for k, v in priorities.items())):
         bad("'priorities' is not a mapping of names to numbers")
     rewards = spec["rewards"]
     if not (isinstance(rewards, dict) and set(rewards) == set(DEFAULT_REWARDS) and rewards["scheme"] in REWARD_SCHEMES
-            and all(is_number(rewards[k]) for k in DEFAULT_REWARDS if k != "scheme") and rewards["living_penalty"] > 0):
+            and all(is_number(rewards[k]) for k in DEFAULT_REWARDS if k != "scheme") and rewards["living_penalty"] >= 0):
         bad("'rewards' is not a mapping of the reward keys to numbers")
     if kind == "grid":
         if not is_names(spec["grid"]):
             bad("'grid' is not a list of text rows")
         if "moves" in spec and spec["moves"] != 8:  # 4, the default, is left out
             bad("'moves' is not 8")
+        if spec.get("actions", "compass") != "compass":
+            bad("'actions' is not 'compass'")
+        if spec.get("slip_to", "sides") not in ("sides", "others"):
+            bad("'slip_to' is not 'sides' or 'others'")
+        hazards = spec.get("hazards", {})
+        if not (isinstance(hazards, dict) and all(isinstance(k, str) and is_number(v) for k, v in hazards.items())):
+            bad("'hazards' is not a mapping of names to numbers")
         stations = spec["stations"]
         if not (isinstance(stations, dict) and all(
                 isinstance(k, str) and isinstance(v, list) and len(v) == 2

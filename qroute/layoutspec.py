@@ -7,6 +7,7 @@ stores; see ``layout``'s docstring for its shape. Names keep the text the user t
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -19,7 +20,11 @@ if TYPE_CHECKING:  # reading a document needs no yaml; only yamlfile, which make
 REWARD_SCHEMES = ("auto", "destination-bonus", "living-penalty")
 DEFAULT_REWARDS = {"scheme": "auto", "move": 1.0, "goal": 999.0, "living_penalty": 1.0}
 GRAPH_KEYS = ("name", "locations", "adjacency", "one_way", "priorities", "rewards", "slip")
-GRID_KEYS = ("name", "grid", "map", "passable", "blocked", "stations", "priorities", "rewards", "slip", "moves")
+GRID_KEYS = ("name", "grid", "map", "passable", "blocked", "stations", "priorities", "rewards", "slip", "moves", "actions", "slip_to",
+             "hazards")
+ACTIONS = ("moves", "compass")
+SLIP_TO = ("others", "sides")
+FRACTION = re.compile(r"(0|[1-9][0-9]{0,8})/([1-9][0-9]{0,8})")
 
 
 def spec_from_document(doc: Document, base: Path, read_map) -> dict:
@@ -52,7 +57,17 @@ def spec_from_document(doc: Document, base: Path, read_map) -> dict:
     spec["priorities"] = _priorities(doc)
     spec["rewards"] = _rewards(doc)
     if "slip" in data:
-        spec["slip"] = number(doc, ("slip",), "slip")
+        spec["slip"] = _slip(doc)
+    if is_grid:
+        for key, choices in (("actions", ACTIONS), ("slip_to", SLIP_TO)):
+            if key in data:
+                value = data[key]
+                if not isinstance(value, str) or value not in choices:
+                    raise LayoutError(f"{doc.where((key,))}: {shown(key)} must be {' or '.join(choices)}, got {_kind(value, doc.text((key,), value))}")
+                if value != choices[0]:  # the default is left out of the spec
+                    spec[key] = value
+        if "hazards" in data:
+            spec["hazards"] = _hazards(doc)
     return spec
 
 
@@ -167,6 +182,24 @@ def _priorities(doc: Document) -> dict[str, float]:
     return {name: number(doc, ("priorities", name), f"the priority of {shown(name)}") for name in section}
 
 
+def _slip(doc: Document) -> float | str:
+    """A probability, or a fraction written as text ("2/3"), kept as text so that it stays exact."""
+    value = doc.value["slip"]
+    if isinstance(value, str) and FRACTION.fullmatch(value.replace(" ", "")):
+        return value.replace(" ", "")
+    if isinstance(value, str):
+        raise LayoutError(f"{doc.where(('slip',))}: slip must be a number or a fraction such as 2/3, got {shown(value)}")
+    return number(doc, ("slip",), "slip")
+
+
+def _hazards(doc: Document) -> dict[str, float]:
+    section = doc.value["hazards"]
+    if not isinstance(section, dict) or not section:
+        raise LayoutError(f"{doc.where(('hazards',))}: 'hazards' must map cells or stations to the reward of arriving there, "
+                          "e.g. {r1c3: -1}")
+    return {str(key): number(doc, ("hazards", key), "a hazard's reward") for key in section}
+
+
 def _rewards(doc: Document) -> dict[str, Any]:
     rewards = dict(DEFAULT_REWARDS)
     section = doc.value.get("rewards")
@@ -188,8 +221,8 @@ def _rewards(doc: Document) -> dict[str, Any]:
             close = close_names(key, DEFAULT_REWARDS, count=1)
             hint = f"; did you mean {shown(close[0])}?" if close else f" (known: {', '.join(DEFAULT_REWARDS)})"
             raise LayoutError(f"{doc.where(at)}: {shown(key)} is not a reward key{hint}")
-    if rewards["living_penalty"] <= 0:
-        raise LayoutError(f"{doc.where(('rewards', 'living_penalty'))}: the living penalty is a cost per unit of distance and must be positive")
+    if rewards["living_penalty"] < 0:
+        raise LayoutError(f"{doc.where(('rewards', 'living_penalty'))}: the living penalty is a cost per unit of distance and must be 0 or more")
     return rewards
 
 

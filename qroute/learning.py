@@ -38,7 +38,7 @@ from typing import Callable
 import numpy as np
 
 from qroute.environment import Q_DTYPE, Environment, Rewards, choose_rewards, number, route_values
-from qroute.errors import OptionError, ResourceError
+from qroute.errors import OptionError, ResourceError, shown
 from qroute.exact import bellman_values, breadth_first_bands, shortest_distances
 from qroute.layout import REWARD_SCHEMES, Layout
 from qroute.model import Model
@@ -205,9 +205,14 @@ def _gb(n: int) -> str:
 
 
 def _goal_ids(layout: Layout, names: tuple[str, ...] | None) -> np.ndarray:
-    if not names:
-        return np.arange(layout.size, dtype=np.int64)
+    if not names:  # every location but the hazards, which are never destinations
+        keep = np.ones(layout.size, dtype=bool)
+        keep[list(layout.hazards)] = False
+        return np.flatnonzero(keep).astype(np.int64)
     ids = dict.fromkeys(layout.index(name) for name in names)  # in order, each once
+    for location in ids:
+        if location in layout.hazards:
+            raise OptionError(f"goal {shown(layout.names[location])} is a hazard: a trip that arrives there ends, so it is never a destination")
     return np.array(list(ids), dtype=np.int64)
 
 

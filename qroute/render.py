@@ -132,6 +132,16 @@ def policy_marks(layout: Layout, next_hops: np.ndarray, goal: int, arrows: dict 
 # Heat maps on the terminal
 
 
+def values_table(layout: Layout, values: np.ndarray, goal: int) -> Table:
+    """V(s) of every location of a graph layout for ``goal``, one row each."""
+    table = Table(title=f"values for goal {layout.names[goal]}")
+    table.add_column("location")
+    table.add_column("value", justify="right")
+    for s, v in enumerate(np.asarray(values, dtype=np.float64).tolist()):
+        table.add_row(layout.names[s], "" if not math.isfinite(v) else _value(v))
+    return table
+
+
 def shows_colour(streams) -> bool:
     """Whether stdout shows colours (a terminal, NO_COLOR unset): heat maps need them, and the
     plain forms (the map of numbers, the arrows) are printed instead where it does not."""
