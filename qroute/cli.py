@@ -847,16 +847,18 @@ def simulate(
         except OSError as exc:
             raise InputError(f"{log}: cannot write the trip log: {exc.strerror}") from None
     stats = result.stats
+    hazards = bool(trained.layout.hazards)  # hazard_rate only where there are hazards
     if fmt is ReportFormat.json:
         formats.write_json(report_stream, {
-            "trips": stats.trips, "success_rate": stats.success_rate, "mean_steps": stats.mean_steps,
-            "p95_steps": stats.p95_steps, "mean_return": formats.number(stats.mean_return),
+            "trips": stats.trips, "success_rate": stats.success_rate, **({"hazard_rate": stats.hazard_rate} if hazards else {}),
+            "mean_steps": stats.mean_steps, "p95_steps": stats.p95_steps, "mean_return": formats.number(stats.mean_return),
         })
     else:
-        print(f"trips {stats.trips}\nsuccess_rate {stats.success_rate:.6g}\nmean_steps {stats.mean_steps:.6g}\n"
-              f"p95_steps {stats.p95_steps:.6g}\nmean_return {stats.mean_return:.6g}", file=report_stream)
-    if stats.success_rate < 1.0:
-        streams.warn(f"{100 * (1 - stats.success_rate):.1f}% of the trips did not arrive within {cap:,} moves")
+        print(f"trips {stats.trips}\nsuccess_rate {stats.success_rate:.6g}\n" + (f"hazard_rate {stats.hazard_rate:.6g}\n" if hazards else "")
+              + f"mean_steps {stats.mean_steps:.6g}\np95_steps {stats.p95_steps:.6g}\nmean_return {stats.mean_return:.6g}", file=report_stream)
+    lost = 1.0 - stats.success_rate - stats.hazard_rate
+    if lost > 0:
+        streams.warn(f"{100 * lost:.1f}% of the trips did not arrive within {cap:,} moves")
 
 
 @app.command("values", epilog=_examples('qroute values trips.csv', 'qroute simulate L9 L1 --log - | qroute values - --every-visit --format json'))

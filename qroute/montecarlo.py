@@ -1,7 +1,7 @@
 """Monte Carlo: simulated trips under slip, and values estimated from logged trips.
 
-A trip is a robot following the model's greedy policy from a start until it arrives at the goal
-(or a step cap), slipping as the model's slip says. Its log has one row per move made:
+A trip is a robot following the model's greedy policy from a start until it arrives at the goal,
+falls into a hazard, or reaches a step cap, slipping as the model's slip says. Its log has one row per move made:
 ``trip,location,reward``, the reward being what the robot received on leaving that location.
 Under living-penalty rewards that is minus the move's cost, plus the goal reward on the arriving
 move; under destination-bonus rewards, the move reward (the stay at the destination is not part of
@@ -34,6 +34,7 @@ class TripStats:
     mean_steps: float        # over all trips; a trip that did not arrive counts the steps it made
     p95_steps: float
     mean_return: float       # discounted with the model's gamma
+    hazard_rate: float = 0.0  # share of trips that ended in a hazard
 
 
 @dataclass(frozen=True)
@@ -65,7 +66,7 @@ def simulate(model: Model, start: int, goal: int, trips: int, rng: np.random.Gen
     column = model.column(goal)
     best = model.best_moves_for(column)  # reads this goal only
     bonus = float(env.goal_bonus[column]) if env.rewards.terminal else 0.0
-    arrived = 0
+    arrived = in_hazard = 0
     total_return = 0.0
     step_counts: dict[int, int] = {}
     visits = np.zeros(layout.size, dtype=np.int64)
@@ -91,6 +92,8 @@ def simulate(model: Model, start: int, goal: int, trips: int, rng: np.random.Gen
             made = env.executed(chosen, rng)
             arrived_at = layout.targets[made]
             reward = env.move_reward[made].astype(np.float64) + np.where(arrived_at == goal, bonus, 0.0)
+            if len(env.hazards):
+                reward += env.hazard_reward[arrived_at]
             np.add.at(visits, here[ids], 1)
             if log is not None:
                 logged.append((ids, here[ids].copy(), reward))
@@ -99,6 +102,8 @@ def simulate(model: Model, start: int, goal: int, trips: int, rng: np.random.Gen
             steps[ids] += 1
             here[ids] = arrived_at
             going[ids] = arrived_at != goal
+        if len(env.hazards):
+            in_hazard += int(np.isin(here, env.hazards).sum())
         arrived_now = int((here == goal).sum())
         arrived += arrived_now
         visits[goal] += arrived_now
@@ -119,6 +124,7 @@ def simulate(model: Model, start: int, goal: int, trips: int, rng: np.random.Gen
         mean_steps=float((lengths * counts).sum() / trips),
         p95_steps=_percentile(lengths, counts, 95.0),
         mean_return=total_return / trips,
+        hazard_rate=in_hazard / trips,
     ), visits)
 
 
