@@ -147,6 +147,11 @@ class GridMoves(str, Enum):
     eight = "8"
 
 
+class SlipTo(str, Enum):
+    sides = "sides"
+    others = "others"
+
+
 class ReportFormat(str, Enum):
     text = "text"
     json = "json"
@@ -242,6 +247,7 @@ def train(
     passable: str = typer.Option("", help="MovingAI map characters to read as floor (for maps with non-standard characters).", show_default=False),
     blocked: str = typer.Option("", help="MovingAI map characters to read as blocked.", show_default=False),
     moves: Optional[GridMoves] = typer.Option(None, help="Grids: 4 moves per cell, or 8 with the diagonals (sqrt(2) long, no corner cutting). [default: the layout's, else 4]", show_default=False),
+    slip_to: Optional[SlipTo] = typer.Option(None, "--slip-to", help="Where a slipping robot goes: sides (a perpendicular heading, compass grids) or others (another move). [default: the layout's]", show_default=False),
     scenarios: Optional[Path] = typer.Option(None, "--scenarios", help="Train the goals that this MovingAI .scen file's lines name.", show_default=False),
     bucket: Optional[list[int]] = typer.Option(None, "--bucket", help="With --scenarios: only this bucket's lines (repeatable).", show_default=False),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No summary (errors and warnings are still shown)."),
@@ -265,7 +271,7 @@ def train(
     path = target.path
     with Progress(streams) as progress:
         progress.update("reading the layout")
-        layout = load_layout(layout_file, legend, moves=int(moves.value) if moves else None)
+        layout = load_layout(layout_file, legend, moves=int(moves.value) if moves else None, slip_to=slip_to.value if slip_to else None)
         if scenarios is not None:
             goal = _scenario_goals(streams, layout, scenarios, bucket, goal)
         elif bucket:
@@ -557,22 +563,33 @@ def show_qtable(
     goals = [trained.column(layout.index(goal))] if goal is not None else range(len(trained.goals))
     if goal is None:
         trained.verify()  # every goal is shown: refuse a damaged one before printing any
-    writer = formats.TableWriter(streams.out, fmt.value, ("goal", "from", "to", "q"))
+    writer = formats.TableWriter(streams.out, fmt.value, _long_columns(layout, "q"))
     for column in goals:
         writer.rows(_long_rows(layout, int(trained.goals[column]), trained.q_column(column),
                                None if trained.rewards.terminal else float(trained.q_stay[column])))
 
 
+def _long_columns(layout: "Layout", value: str) -> tuple[str, ...]:
+    """The columns of a long per-move table; compass grids name each move's heading too."""
+    return ("goal", "from", "heading", "to", value) if layout.headings else ("goal", "from", "to", value)
+
+
 def _long_rows(layout: "Layout", goal: int, per_move, stay: float | None):
+    from qroute.render import heading_names
+
     names = layout.names
     g = names[goal]
     values = per_move.tolist()
     targets = layout.targets.tolist()
     indptr = layout.indptr.tolist()
+    headings = heading_names(layout)
     for s in range(layout.size):
         here = names[s]
         for m in range(indptr[s], indptr[s + 1]):
-            yield g, here, names[targets[m]], float(values[m])
+            if headings:
+                yield g, here, headings[m - indptr[s]], names[targets[m]], float(values[m])
+            else:
+                yield g, here, names[targets[m]], float(values[m])
         if stay is not None and s == goal:
             yield g, here, here, stay
 
@@ -617,7 +634,7 @@ def show_rewards(
         per_move, stay = env.reward_table(shown_goal)
         streams.console().print(render.rewards_table(layout, per_move, stay, shown_goal, env.rewards.scheme))
         return
-    writer = formats.TableWriter(streams.out, fmt.value, ("goal", "from", "to", "reward"))
+    writer = formats.TableWriter(streams.out, fmt.value, _long_columns(layout, "reward"))
     for g in goals:
         per_move, stay = env.reward_table(int(g))
         writer.rows(_long_rows(layout, int(g), per_move, stay))
@@ -678,6 +695,7 @@ def show_values(
     layout = trained.layout
     target = _shown_goal(trained, goal)
     values = location_values(trained, target)  # reads this goal only
+    values[list(layout.hazards)] = 0.0  # terminal, like the goal: worth nothing after arriving
     fmt = _table_format(streams, fmt)
     names = layout.names
     if fmt is TableFormat.table:

@@ -184,16 +184,17 @@ def spec_hash(spec: dict) -> str:
 
 
 def load_layout(path: str | Path, legend: dict[str, str] | None = None,
-                check_size: Callable[[LayoutSize], None] | None = None, moves: int | None = None) -> Layout:
+                check_size: Callable[[LayoutSize], None] | None = None, moves: int | None = None,
+                slip_to: str | None = None) -> Layout:
     """Load a YAML layout or a MovingAI ``.map`` file, validated.
 
     ``legend`` maps map characters to ``"floor"`` or ``"blocked"``, overriding the MovingAI
     meaning of a character (for maps that use characters outside the standard set).
     ``check_size``, when given, sees the layout's size before anything proportional to it is
     built, and may refuse it by raising (a memory check). ``moves``: 4 or 8 moves per grid cell,
-    over the layout's own (``--moves``)."""
+    ``slip_to``: "sides" or "others", over the layout's own (``--moves``, ``--slip-to``)."""
     spec, where = read_spec(path, legend)
-    return _build_checked(with_moves(spec, moves, str(path)), str(path), where, check_size)
+    return _build_checked(with_moves(spec, moves, str(path), slip_to), str(path), where, check_size)
 
 
 def read_spec(path: str | Path, legend: dict[str, str] | None = None) -> tuple[dict, Where]:
@@ -252,7 +253,10 @@ def estimate(spec: dict, where: Where | None = None) -> LayoutSize:
     where = where or (lambda at=(): source)
     _check_spec(spec, source)
     if "grid" in spec:
-        return LayoutSize(*count_grid(spec["grid"], where, spec.get("moves", 4)))
+        floor, moves = count_grid(spec["grid"], where, spec.get("moves", 4))
+        if spec.get("actions") == "compass":  # every heading in every floor cell
+            moves = floor * spec.get("moves", 4)
+        return LayoutSize(floor, moves)
     return LayoutSize(*count_graph(spec))
 
 
@@ -381,17 +385,25 @@ def _canonical(spec: dict) -> dict:
 _SPEC_KEYS = {"grid": set(GRID_KEYS) - {"map", "passable", "blocked"}, "graph": set(GRAPH_KEYS)}
 
 
-def with_moves(spec: dict, moves: int | None, source: str) -> dict:
-    """``spec`` with the grid's moves set to ``moves`` (4 or 8; None keeps the layout's own).
-    The canonical spec leaves out the default, 4, so models of 4-move grids keep their hash."""
-    if moves is None:
+def with_moves(spec: dict, moves: int | None, source: str, slip_to: str | None = None) -> dict:
+    """``spec`` with the grid's moves set to ``moves`` (4 or 8) and its slip model to ``slip_to``
+    (None keeps the layout's own). The canonical spec leaves out the default, 4, so models of
+    4-move grids keep their hash."""
+    if moves is None and slip_to is None:
         return spec
     if "grid" not in spec:
-        raise OptionError(f"--moves applies to grid layouts and MovingAI maps; {source} lists its locations and their moves")
+        option = "--moves" if moves is not None else "--slip-to"
+        raise OptionError(f"{option} applies to grid layouts and MovingAI maps; {source} lists its locations and their moves")
     spec = dict(spec)
-    spec.pop("moves", None)
-    if moves == 8:
-        spec["moves"] = 8
+    if moves is not None:
+        spec.pop("moves", None)
+        if moves == 8:
+            spec["moves"] = 8
+    if slip_to is not None:
+        if slip_to == "sides" and spec.get("actions") != "compass":
+            raise OptionError(f"--slip-to sides needs a grid with 'actions: compass' (a robot slipping sideways into a wall stays "
+                              f"where it is, so every cell needs every heading); {source} has none")
+        spec["slip_to"] = slip_to
     return spec
 
 

@@ -97,7 +97,8 @@ def check_model(model: Model, worst: int = 5, tolerance: float | None = None, ho
         worst_pairs.append((int(s), int(goals[picked[c]]), None if not np.isfinite(value) else value))
     largest = float(gap.max(initial=0.0))
     worst_gap = None if not np.isfinite(largest) else largest
-    return CheckReport(pair_count, pair_count - len(flat_bad), n * g - pair_count - g, worst_gap, worst_pairs, measure)
+    starts = n - len(layout.hazards)  # a trip never starts in a hazard: not a pair without a route
+    return CheckReport(pair_count, pair_count - len(flat_bad), starts * g - pair_count - g, worst_gap, worst_pairs, measure)
 
 
 def loose_columns(model: Model, best: np.ndarray) -> np.ndarray:

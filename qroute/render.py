@@ -30,13 +30,46 @@ def _value(v: float) -> str:
     return f"{v:.6g}"
 
 
+HEADINGS = {4: ("N", "E", "S", "W"), 8: ("N", "NE", "E", "SE", "S", "SW", "W", "NW")}
+DIAGONALS = {(-1, 1): "↗", (1, 1): "↘", (1, -1): "↙", (-1, -1): "↖"}
+ASCII_DIAGONALS = {(-1, 1): "/", (1, 1): "\\", (1, -1): "/", (-1, -1): "\\"}
+BUMP, HAZARD = "o", "X"  # a greedy heading into a wall (the robot stays); a hazard cell
+
+
+def heading_names(layout: Layout) -> tuple[str, ...]:
+    """The compass headings of a compass grid's moves, in CSR order within a location; () otherwise."""
+    return HEADINGS.get(layout.headings, ())
+
+
+def _heading_table(layout: Layout, per_move: np.ndarray, goal: int, title: str, best: np.ndarray | None) -> Table:
+    """One row per location, one column per compass heading (every cell has every heading)."""
+    headings = heading_names(layout)
+    table = Table(title=title)
+    table.add_column("from", style="bold")
+    for heading in headings:
+        table.add_column(heading, justify="right")
+    for s in range(layout.size):
+        moves = layout.moves_from(s)
+        cells = [""] * len(headings)
+        for j, m in enumerate(moves):
+            text = _value(per_move[m])
+            cells[j] = Text(text + " *", style="bold green") if best is not None and best[s] == m and s != goal else text
+        label = f"{layout.names[s]} (hazard)" if s in layout.hazards else layout.names[s]
+        table.add_row(label, *cells)
+    table.caption = "* the best heading from each location" if best is not None else None
+    return table
+
+
 def move_table(layout: Layout, per_move: np.ndarray, stay: float | None, goal: int, title: str, best: np.ndarray | None) -> Table:
-    """One goal's values per move, in the seed's shape for small layouts, else one row per location.
+    """One goal's values per move, in the seed's shape for small layouts, else one row per location;
+    on compass grids one column per heading.
 
     ``per_move``: (M,) values; ``stay``: the destination's stay value, if the scheme has one;
     ``best``: (N,) the marked move of each location, or None to mark nothing.
     """
     names = layout.names
+    if layout.headings:
+        return _heading_table(layout, per_move, goal, title, best)
     if layout.size <= MATRIX_LIMIT:
         table = Table(title=title, show_lines=False)
         table.add_column("from \\ to", style="bold")
@@ -103,6 +136,7 @@ def route_marks(layout: Layout, stops: tuple[int, ...], arrows: dict = ARROWS) -
     """Characters for a route drawn on a grid: S at the start, G at the goal, arrows between."""
     assert layout.grid is not None
     cells = layout.grid.location_cell
+    arrows = _with_diagonals(arrows)
     marks: dict[int, str] = {}
     for a, b in zip(stops, stops[1:]):
         step = tuple(int(x) for x in (cells[b] - cells[a]))
@@ -113,19 +147,31 @@ def route_marks(layout: Layout, stops: tuple[int, ...], arrows: dict = ARROWS) -
 
 
 def policy_marks(layout: Layout, next_hops: np.ndarray, goal: int, arrows: dict = ARROWS) -> dict[int, str]:
-    """An arrow on every floor cell for the greedy move toward ``goal``; G at the goal, ? if none."""
+    """An arrow on every floor cell for the greedy move toward ``goal``; G at the goal, X on a
+    hazard, o where the greedy heading bumps into a wall, ? if none."""
     assert layout.grid is not None
     cells = layout.grid.location_cell
+    arrows = _with_diagonals(arrows)
     marks = {}
     for s in range(layout.size):
         n = int(next_hops[s])
         if s == goal:
             marks[s] = "G"
+        elif s in layout.hazards:
+            marks[s] = HAZARD
+        elif n == s:
+            marks[s] = BUMP
         elif n < 0:
             marks[s] = "?"
         else:
             marks[s] = arrows.get(tuple(int(x) for x in (cells[n] - cells[s])), "?")
     return marks
+
+
+def _with_diagonals(arrows: dict) -> dict:
+    """``arrows`` (the terminal's four) with the four diagonal steps of 8-connected grids added."""
+    unicode = arrows.get((-1, 0)) == "↑"
+    return {**(DIAGONALS if unicode else ASCII_DIAGONALS), **arrows}
 
 
 # ----------------------------------------------------------------------------------------------

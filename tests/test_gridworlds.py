@@ -56,9 +56,10 @@ def test_aima_value_iteration_prints_the_books_utilities(run, tmp_path):
     model = trained(run, tmp_path, AIMA, "--method", "value-iteration")
     values = values_csv(run, model)
     assert {k: round(float(v), 3) for k, v in values.items() if k in BOOK_UTILITIES} == BOOK_UTILITIES
-    assert values["r0c3"] == "0" and values["r1c3"] == ""  # the goal is worth 0 after arriving; the hazard is terminal
+    assert values["r0c3"] == values["r1c3"] == "0"  # the goal and the hazard are terminal: worth 0 after arriving
     table = run(["show-values", "--model", model, "--format", "table"])
-    assert table.stdout.splitlines()[:3] == [" 0.812 0.868 0.918     G", " 0.762###### 0.660     X", " 0.705 0.655 0.611 0.388"]
+    assert table.stdout.splitlines() == [" 0.812 0.868 0.918     G", " 0.762###### 0.660     X", " 0.705 0.655 0.611 0.388",
+                                         "value: 0.388                          0.918   G goal   X hazard"]
     as_json = [json.loads(line) for line in run(["show-values", "--model", model, "--format", "json"]).stdout.splitlines()]
     assert as_json[0] == {"location": "r0c0", "value": pytest.approx(0.8115582, abs=1e-6)}
 
@@ -173,9 +174,7 @@ def test_frozen_lake_values_match_value_iteration_on_gymnasiums_model(run, tmp_p
     for state in range(16):
         r, c = divmod(state, 4)
         name = {(0, 0): "Start", (3, 3): "Goal"}.get((r, c), f"r{r}c{c}")
-        if desc[r][c] == "H":
-            assert values[name] == ""
-        elif desc[r][c] == "G":
+        if desc[r][c] in "HG":
             assert values[name] == "0"
         else:
             assert float(values[name]) == pytest.approx(oracle[state], abs=1e-6), name
@@ -276,3 +275,37 @@ def test_a_hazard_is_never_a_goal(run, model_path):
 def test_hazards_refuse_destination_bonus_rewards(run, model_path):
     assert_clean_error(run(["train", AIMA, "--rewards", "destination-bonus"]), 2,
                        "hazards end a trip with a reward of their own, which needs terminal rewards; use --rewards living-penalty")
+
+
+# ----------------------------------------------------------------------------------------------
+# Headings in the tables and maps
+
+
+def test_qtable_and_rewards_name_compass_headings(run, tmp_path):
+    model = trained(run, tmp_path, AIMA, "--method", "value-iteration")
+    rows = list(csv.DictReader(io.StringIO(run(["show-qtable", "--model", model, "--goal", "r0c3", "--format", "csv"]).stdout)))
+    assert list(rows[0]) == ["goal", "from", "heading", "to", "q"]
+    assert [(r["heading"], r["to"]) for r in rows if r["from"] == "r0c0"] == [("N", "r0c0"), ("E", "r0c1"), ("S", "r1c0"), ("W", "r0c0")]
+    assert not [r for r in rows if r["from"] == "r1c3"]  # nothing leaves the hazard
+    rewards = list(csv.DictReader(io.StringIO(run(["show-rewards", "--model", model, "--goal", "r0c3", "--format", "csv"]).stdout)))
+    into_goal = [r for r in rewards if r["from"] == "r0c2" and r["heading"] == "E"]
+    into_hazard = [r for r in rewards if r["from"] == "r1c2" and r["heading"] == "E"]
+    assert float(into_goal[0]["reward"]) == pytest.approx(0.96) and float(into_hazard[0]["reward"]) == pytest.approx(-1.04)
+    table = run(["show-qtable", "--model", model, "--goal", "r0c3", "--format", "table"]).stdout
+    assert "┃ from          ┃          N ┃          E ┃         S ┃          W ┃" in table
+
+
+def test_policy_map_marks_the_hazard(run, tmp_path):
+    model = trained(run, tmp_path, AIMA, "--method", "value-iteration")
+    result = run(["show-policy", "--model", model, "--format", "map"])
+    assert result.stdout == "→→→G\n↑#↑X\n↑←←←\n"
+
+
+def test_slip_to_option_changes_the_model(run, tmp_path):
+    sides = values_csv(run, trained(run, tmp_path, AIMA, "--method", "value-iteration", name="s.npz"))
+    others = values_csv(run, trained(run, tmp_path, AIMA, "--method", "value-iteration", "--slip-to", "others", name="o.npz"))
+    assert round(float(sides["r0c0"]), 3) == 0.812 and float(others["r0c0"]) != pytest.approx(float(sides["r0c0"]), abs=1e-3)
+    small = LAYOUTS / "small-warehouse.yaml"
+    assert_clean_error(run(["train", small, "--slip-to", "sides"]), 2,
+                       f"--slip-to sides needs a grid with 'actions: compass' (a robot slipping sideways into a wall stays where it is, "
+                       f"so every cell needs every heading); {small} has none")

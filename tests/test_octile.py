@@ -206,3 +206,12 @@ def test_octile_values_float32_cannot_tell_apart_are_refused(run, write_layout, 
                                   "apart at route values of 100000 (it needs 0.5); use a smaller goal reward (rewards.goal), a larger "
                                   "living penalty, or --moves 4")
     assert not model_path.exists()
+
+
+def test_route_map_draws_diagonal_steps(run, write_layout, tmp_path):
+    path = write_layout("grid: |\n  ....\n  ....\n  ....\nmoves: 8\n")
+    model = tmp_path / "m.npz"
+    train(run, path, model)
+    result = run(["route", "r0c0", "r2c2", "--map", "--model", model])
+    assert result.exit_code == 0, result.stderr
+    assert result.stdout.splitlines()[:3] == ["S...", ".↘..", "..G."]

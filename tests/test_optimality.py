@@ -110,10 +110,13 @@ def test_shipped_layout_every_route_is_shortest(path):
         rng = np.random.default_rng(12345)
         goals = tuple(layout.names[i] for i in sorted(rng.choice(layout.size, size=SAMPLED_GOALS, replace=False)))
     # Under slip a greedy route may rightly avoid the shortest one; judge the deterministic routes.
-    options = TrainingOptions(goals=goals, slip=0.0 if layout.slip else None)
+    # Without a living penalty (FrozenLake) only a discount below 1 prefers shorter routes.
+    gamma = 0.9 if layout.rewards["living_penalty"] == 0 else None
+    options = TrainingOptions(goals=goals, slip=0.0 if layout.slip else None, gamma=gamma)
     model = train(plan_training(layout, options))
     goal_ids = [int(g) for g in model.goals]
-    assert len(goal_ids) == (layout.size if goals is None else SAMPLED_GOALS)
+    # every location is a goal, but a hazard, which is never a destination
+    assert len(goal_ids) == (layout.size - len(layout.hazards) if goals is None else SAMPLED_GOALS)
     sample = SINGLE_ROUTE_SAMPLE if layout.size > LARGE else None
     checked = check_every_pair(model, goal_ids, single_route_sample=sample)
     assert checked > 0
