@@ -309,3 +309,26 @@ def test_slip_to_option_changes_the_model(run, tmp_path):
     assert_clean_error(run(["train", small, "--slip-to", "sides"]), 2,
                        f"--slip-to sides needs a grid with 'actions: compass' (a robot slipping sideways into a wall stays where it is, "
                        f"so every cell needs every heading); {small} has none")
+
+
+@pytest.mark.parametrize("key, value, what", [
+    ("moves", 5, "'moves' is not 8"),
+    ("actions", "steps", "'actions' is not 'compass'"),
+    ("slip_to", "back", "'slip_to' is not 'sides' or 'others'"),
+    ("hazards", {"r0c0": "deep"}, "'hazards' is not a mapping of names to numbers"),
+    ("slip", "two thirds", "'slip' is not a number"),
+])
+def test_a_crafted_model_spec_with_bad_grid_world_keys_is_refused(key, value, what):
+    from qroute.layout import build_layout
+
+    spec = dict(load_layout(AIMA).spec)
+    spec[key] = value
+    with pytest.raises(LayoutError) as err:
+        build_layout(spec, source="model.npz")
+    assert str(err.value) == f"model.npz: the layout spec is malformed: {what}"
+
+
+def test_grid_world_keys_survive_the_model_file(run, tmp_path):
+    model = trained(run, tmp_path, FROZEN, "--method", "value-iteration", "--gamma", "0.9")
+    layout = load_model(model).layout
+    assert (layout.headings, layout.slip_to, layout.slip, sorted(layout.hazards.values())) == (4, "sides", 2 / 3, [0.0] * 4)
