@@ -142,6 +142,16 @@ class PolicyFormat(str, Enum):
     json = "json"
 
 
+class GridMoves(str, Enum):
+    four = "4"
+    eight = "8"
+
+
+class SlipTo(str, Enum):
+    sides = "sides"
+    others = "others"
+
+
 class ReportFormat(str, Enum):
     text = "text"
     json = "json"
@@ -236,7 +246,7 @@ def _plural(count: int, word: str) -> str:
 # train
 
 
-@app.command(epilog=_examples('qroute train layouts/guitar.yaml', 'qroute train layouts/large-warehouse.yaml --goal Dock1 --goal Packing', 'qroute train maze.map --slip 0.1 --episodes 5000'))
+@app.command(epilog=_examples('qroute train layouts/guitar.yaml', 'qroute train layouts/large-warehouse.yaml --goal Dock1 --goal Packing', 'qroute train maze.map --slip 0.1 --episodes 5000', 'qroute train den312d.map --moves 8 --scenarios den312d.map.scen'))
 def train(
     layout_file: Path = typer.Argument(..., metavar="LAYOUT", help="A YAML layout or a MovingAI .map file."),
     alpha: Optional[float] = typer.Option(None, help="Learning rate, in (0, 1]. [default: 0.9; 0.1 under slip]", show_default=False),
@@ -254,6 +264,10 @@ def train(
     slip: Optional[float] = typer.Option(None, help="Probability that the robot makes another move than the one chosen, in [0, 1). [default: the layout's, else 0]", show_default=False),
     passable: str = typer.Option("", help="MovingAI map characters to read as floor (for maps with non-standard characters).", show_default=False),
     blocked: str = typer.Option("", help="MovingAI map characters to read as blocked.", show_default=False),
+    moves: Optional[GridMoves] = typer.Option(None, help="Grids: 4 moves per cell, or 8 with the diagonals (sqrt(2) long, no corner cutting). [default: the layout's, else 4]", show_default=False),
+    slip_to: Optional[SlipTo] = typer.Option(None, "--slip-to", help="Where a slipping robot goes: sides (a perpendicular heading, compass grids) or others (another move). [default: the layout's]", show_default=False),
+    scenarios: Optional[Path] = typer.Option(None, "--scenarios", help="Train the goals that this MovingAI .scen file's lines name.", show_default=False),
+    bucket: Optional[list[int]] = typer.Option(None, "--bucket", help="With --scenarios: only this bucket's lines (repeatable).", show_default=False),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No summary (errors and warnings are still shown)."),
     verbose: bool = typer.Option(False, "--verbose", "-v", help="The full convergence table in the summary."),
     curve: Optional[Path] = typer.Option(None, "--curve", help="Draw the learning curve (TD error, greedy moves changed, pairs already optimal) into this PNG or SVG file.", show_default=False),
@@ -282,7 +296,12 @@ def train(
         memory = _available_memory()
         # Before anything proportional to the layout is built: would its training fit in memory?
         early_check = lambda size: check_memory(size, len(set(goal)) if goal else size.size, memory, Path(layout_file).stem)  # noqa: E731
-        layout = load_layout(layout_file, legend, check_size=early_check)
+        layout = load_layout(layout_file, legend, check_size=early_check, moves=int(moves.value) if moves else None,
+                             slip_to=slip_to.value if slip_to else None)
+        if scenarios is not None:
+            goal = _scenario_goals(streams, layout, scenarios, bucket, goal)
+        elif bucket:
+            raise OptionError("--bucket picks lines of a scenario file: give it with --scenarios")
         options = TrainingOptions(
             method=method.value, alpha=alpha, gamma=gamma, episodes=episodes, epsilon=epsilon, explore=explore.value,
             temperature=temperature, decay=decay, seed=seed, rewards=rewards.value if rewards else None, slip=slip,
@@ -329,6 +348,20 @@ def train(
         what = "optimal" if quality.measure == "value" else "shortest"
         streams.warn(f"only {share:.1f}% of the trained pairs follow {'an optimal policy' if what == 'optimal' else 'a shortest route'} "
                      f"after {episodes:,} episodes; train with more --episodes (or leave it out to size the training from the layout)")
+
+
+def _scenario_goals(streams: Streams, layout: "Layout", path: Path, buckets: Optional[list[int]], goals: Optional[list[str]]) -> list[str]:
+    from qroute.scenarios import read_scenario
+
+    if goals:
+        raise OptionError("--goal and --scenarios do not go together: the scenario file names the goals")
+    scenario = read_scenario(path, layout, buckets or None)
+    for warning in scenario.warnings:
+        streams.warn(warning)
+    if not scenario.problems:
+        which = f" in bucket {', '.join(map(str, sorted(set(buckets))))}" if buckets else ""
+        raise InputError(f"{path}: the scenario file has no line{which}: nothing to train")
+    return [layout.names[g] for g in scenario.goals]
 
 
 def _now() -> float:
@@ -564,22 +597,33 @@ def show_qtable(
     goals = [trained.column(layout.index(goal))] if goal is not None else range(len(trained.goals))
     if goal is None:
         trained.verify()  # every goal is shown: refuse a damaged one before printing any
-    writer = formats.TableWriter(streams.out, fmt.value, ("goal", "from", "to", "q"))
+    writer = formats.TableWriter(streams.out, fmt.value, _long_columns(layout, "q"))
     for column in goals:
         writer.rows(_long_rows(layout, int(trained.goals[column]), trained.q_column(column),
                                None if trained.rewards.terminal else float(trained.q_stay[column])))
 
 
+def _long_columns(layout: "Layout", value: str) -> tuple[str, ...]:
+    """The columns of a long per-move table; compass grids name each move's heading too."""
+    return ("goal", "from", "heading", "to", value) if layout.headings else ("goal", "from", "to", value)
+
+
 def _long_rows(layout: "Layout", goal: int, per_move, stay: float | None):
+    from qroute.render import heading_names
+
     names = layout.names
     g = names[goal]
     values = per_move.tolist()
     targets = layout.targets.tolist()
     indptr = layout.indptr.tolist()
+    headings = heading_names(layout)
     for s in range(layout.size):
         here = names[s]
         for m in range(indptr[s], indptr[s + 1]):
-            yield g, here, names[targets[m]], float(values[m])
+            if headings:
+                yield g, here, headings[m - indptr[s]], names[targets[m]], float(values[m])
+            else:
+                yield g, here, names[targets[m]], float(values[m])
         if stay is not None and s == goal:
             yield g, here, here, stay
 
@@ -624,7 +668,7 @@ def show_rewards(
         per_move, stay = env.reward_table(shown_goal)
         streams.console().print(render.rewards_table(layout, per_move, stay, shown_goal, env.rewards.scheme))
         return
-    writer = formats.TableWriter(streams.out, fmt.value, ("goal", "from", "to", "reward"))
+    writer = formats.TableWriter(streams.out, fmt.value, _long_columns(layout, "reward"))
     for g in goals:
         per_move, stay = env.reward_table(int(g))
         writer.rows(_long_rows(layout, int(g), per_move, stay))
@@ -686,17 +730,52 @@ def _draw_policy(streams: Streams, image: Optional[Path], trained: "Model", targ
         _drew(streams, draw_policy(image, trained, target))
 
 
+@app.command("show-values", epilog=_examples('qroute show-values --goal r0c3', 'qroute show-values --format csv > values.csv'))
+def show_values(
+    goal: Optional[str] = typer.Option(None, help="The goal. [default: the top-priority location, else the first trained goal]", autocompletion=_complete_location, show_default=False),
+    model: Optional[Path] = ModelOption,
+    fmt: Optional[TableFormat] = typer.Option(None, "--format", help="Output format. [default: table on a terminal (a map of the values for a grid), else csv]", show_default=False),
+    numbers: bool = typer.Option(False, "--numbers", help="On a colour terminal: write the values in the heat map's cells."),
+) -> None:
+    """Print V(s) = max_a Q(s, a) of every location for a goal (empty where the goal cannot be reached)."""
+    from qroute import formats
+    from qroute.model import open_model
+    from qroute.picturedata import layout_hazards, location_values
+
+    streams = Streams.current()
+    trained = open_model(_model_path(model))
+    layout = trained.layout
+    target = _shown_goal(trained, goal)
+    values = location_values(trained, target)  # reads this goal only
+    values[list(layout.hazards)] = 0.0  # terminal, like the goal: worth nothing after arriving
+    fmt = _table_format(streams, fmt)
+    names = layout.names
+    if fmt is TableFormat.table:
+        from qroute import render
+
+        if layout.grid is not None:
+            colour = render.shows_colour(streams)
+            heat = render.value_heatmap(layout, values, goal=target, hazards=layout_hazards(layout), numbers=numbers or not colour)
+            streams.console().print(heat, end="")
+        else:
+            streams.console().print(render.values_table(layout, values, target))
+        return
+    writer = formats.TableWriter(streams.out, fmt.value, ("location", "value"))
+    writer.rows((names[s], float(v)) for s, v in enumerate(values.tolist()))
+
+
 # ----------------------------------------------------------------------------------------------
 # check, simulate, values
 
 
-@app.command(epilog=_examples('qroute check', 'qroute check --min-optimal 0.99 --format json', "qroute train site.yaml && qroute check || echo 'routes not optimal'"))
+@app.command(epilog=_examples('qroute check', 'qroute check --min-optimal 0.99 --format json', 'qroute check --scenarios den312d.map.scen', "qroute train site.yaml && qroute check || echo 'routes not optimal'"))
 def check(
     model: Optional[Path] = ModelOption,
     min_optimal: float = typer.Option(1.0, "--min-optimal", help="Exit 1 when the optimal fraction is below this, in [0, 1]."),
     tolerance: Optional[float] = typer.Option(None, help="A gap up to this still counts as optimal. [default: 0 without slip; half a move's reward under slip]", show_default=False),
     worst: int = typer.Option(5, help="How many of the worst pairs to list."),
     fmt: ReportFormat = typer.Option(ReportFormat.text, "--format", help="Output format."),
+    scenarios: Optional[Path] = typer.Option(None, "--scenarios", help="Instead: route every line of this MovingAI .scen file and compare with its optimal length.", show_default=False),
 ) -> None:
     """Compare the learned routes of every trained pair with the exact optimum."""
     from qroute import formats
@@ -704,6 +783,9 @@ def check(
     from qroute.optimality import check_model, default_tolerance
 
     streams = Streams.current()
+    if scenarios is not None:
+        _check_scenarios(streams, load_model(_model_path(model)), scenarios, worst, fmt)
+        return
     if not 0.0 <= min_optimal <= 1.0:
         raise OptionError(f"--min-optimal must be in [0, 1], got {min_optimal:g}")
     if tolerance is not None and not (tolerance >= 0.0 and math.isfinite(tolerance)):
@@ -733,6 +815,32 @@ def check(
             out.write(f"  {pair['start']}{arrow}{pair['goal']}: gap {'never arrives' if pair['gap'] is None else pair['gap']}\n")
     if report.optimal_fraction < min_optimal:
         streams.note(f"error: optimal fraction {report.optimal_fraction:.6g} is below --min-optimal {min_optimal:g}")
+        raise typer.Exit(ExitCode.FAILED)
+
+
+def _check_scenarios(streams: Streams, trained: "Model", path: Path, worst: int, fmt: ReportFormat) -> None:
+    from qroute import formats
+    from qroute.scenarios import check_scenario, read_scenario, scenario_report
+
+    if worst < 0:
+        raise OptionError(f"--worst must be 0 or more, got {worst}")
+    scenario = read_scenario(path, trained.layout)
+    for warning in scenario.warnings:
+        streams.warn(warning)
+    report = scenario_report(trained.layout, check_scenario(trained, scenario), worst)
+    if fmt is ReportFormat.json:
+        formats.write_json(streams.out, report)
+    else:
+        out, arrow = streams.out, streams.arrow()
+        gap = "none routed" if report["worst_gap"] is None else f"{report['worst_gap']:.6g}"
+        out.write(f"matched {report['matched']:,} of {report['lines']:,} scenario lines (optimal length within 1e-6 relative)\n")
+        out.write(f"worst_gap {gap}\n")
+        for line in report["worst_lines"]:
+            out.write(f"  line {line['line']}: {line['start']}{arrow}{line['goal']}: length {line['length']:.8g}, optimal {line['optimal']:.8g}\n")
+        if report["unroutable"]:
+            first = report["unroutable"][0]
+            out.write(f"unroutable {len(report['unroutable']):,} lines (line {first['line']}: {first['error']})\n")
+    if report["matched"] < report["lines"]:
         raise typer.Exit(ExitCode.FAILED)
 
 
@@ -839,16 +947,18 @@ def simulate(
         except OSError as exc:
             raise InputError(f"{log}: cannot write the trip log: {exc.strerror}") from None
     stats = result.stats
+    hazards = bool(trained.layout.hazards)  # hazard_rate only where there are hazards
     if fmt is ReportFormat.json:
         formats.write_json(report_stream, {
-            "trips": stats.trips, "success_rate": stats.success_rate, "mean_steps": stats.mean_steps,
-            "p95_steps": stats.p95_steps, "mean_return": formats.number(stats.mean_return),
+            "trips": stats.trips, "success_rate": stats.success_rate, **({"hazard_rate": stats.hazard_rate} if hazards else {}),
+            "mean_steps": stats.mean_steps, "p95_steps": stats.p95_steps, "mean_return": formats.number(stats.mean_return),
         })
     else:
-        print(f"trips {stats.trips}\nsuccess_rate {stats.success_rate:.6g}\nmean_steps {stats.mean_steps:.6g}\n"
-              f"p95_steps {stats.p95_steps:.6g}\nmean_return {stats.mean_return:.6g}", file=report_stream)
-    if stats.success_rate < 1.0:
-        streams.warn(f"{100 * (1 - stats.success_rate):.1f}% of the trips did not arrive within {cap:,} moves")
+        print(f"trips {stats.trips}\nsuccess_rate {stats.success_rate:.6g}\n" + (f"hazard_rate {stats.hazard_rate:.6g}\n" if hazards else "")
+              + f"mean_steps {stats.mean_steps:.6g}\np95_steps {stats.p95_steps:.6g}\nmean_return {stats.mean_return:.6g}", file=report_stream)
+    lost = 1.0 - stats.success_rate - stats.hazard_rate
+    if lost > 0:
+        streams.warn(f"{100 * lost:.1f}% of the trips did not arrive within {cap:,} moves")
     if image is not None:
         from qroute.pictures import draw_trips
 
