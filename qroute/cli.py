@@ -736,6 +736,7 @@ def show_values(
     model: Optional[Path] = ModelOption,
     fmt: Optional[TableFormat] = typer.Option(None, "--format", help="Output format. [default: table on a terminal (a map of the values for a grid), else csv]", show_default=False),
     numbers: bool = typer.Option(False, "--numbers", help="On a colour terminal: write the values in the heat map's cells."),
+    image: Optional[Path] = ImageOption,
 ) -> None:
     """Print V(s) = max_a Q(s, a) of every location for a goal (empty where the goal cannot be reached)."""
     from qroute import formats
@@ -743,6 +744,7 @@ def show_values(
     from qroute.picturedata import layout_hazards, location_values
 
     streams = Streams.current()
+    image = _image_path(image)
     trained = open_model(_model_path(model))
     layout = trained.layout
     target = _shown_goal(trained, goal)
@@ -759,9 +761,13 @@ def show_values(
             streams.console().print(heat, end="")
         else:
             streams.console().print(render.values_table(layout, values, target))
-        return
-    writer = formats.TableWriter(streams.out, fmt.value, ("location", "value"))
-    writer.rows((names[s], float(v)) for s, v in enumerate(values.tolist()))
+    else:
+        writer = formats.TableWriter(streams.out, fmt.value, ("location", "value"))
+        writer.rows((names[s], float(v)) for s, v in enumerate(values.tolist()))
+    if image is not None:
+        from qroute.pictures import draw_values
+
+        _drew(streams, draw_values(image, trained, target))
 
 
 # ----------------------------------------------------------------------------------------------

@@ -80,3 +80,12 @@ def test_show_training_prints_the_history_for_a_pipeline(run, trained_guitar):
     assert len(lines) == 1 + len(history)
     first = lines[1].split(",")
     assert first[:2] == [str(history[0]["first"]), str(history[0]["last"])]
+
+
+def test_show_values_image_of_the_aima_world(run, model_path, tmp_path):
+    aima = LAYOUTS / "aima-4x3.yaml"
+    assert run(["train", aima, "--method", "value-iteration", "-q"]).exit_code == 0
+    result = run(["show-values", "--format", "csv", "--image", tmp_path / "values.png"])
+    assert result.exit_code == 0 and result.stdout.startswith("location,value\nr0c0,0.811")
+    assert result.stderr == f"picture written to {tmp_path / 'values.png'}\n"
+    assert imread(tmp_path / "values.png").shape[2] in (3, 4)
