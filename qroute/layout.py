@@ -23,11 +23,9 @@ nested at most ``yamlfile.MAX_DEPTH`` deep, and grids of at most ``grid.MAX_CELL
 
 from __future__ import annotations
 
-import difflib
 import hashlib
 import json
 import math
-from fractions import Fraction
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -169,6 +167,8 @@ class Layout:
                 raise UnknownLocationError(f"location {shown(key)} in layout {shown(self.name)} {reason}")
             known = list(self.stations)
             rest = "; locations are cells r<row>c<column>" + (f" and the stations {', '.join(known)}" if known else "")
+        import difflib  # only when a name is wrong: start-up time matters
+
         close = difflib.get_close_matches(key, known, n=3, cutoff=0.5)
         hint = f"; did you mean {', '.join(close)}?" if close else (rest if len(known) <= 12 else "")
         raise UnknownLocationError(f"unknown location {shown(key)} in layout {shown(self.name)}{hint}")
@@ -298,7 +298,12 @@ def build_layout(spec: dict, source: str = "<layout>", where: Where | None = Non
         raise LayoutError(f"{where(at)}: {what} names unknown location {shown(name)}{did_you_mean(name, known)}")
 
     priorities = _priorities(spec["priorities"], resolve, where)
-    slip = float(Fraction(spec["slip"])) if isinstance(spec.get("slip"), str) else float(spec.get("slip", 0.0))
+    if isinstance(spec.get("slip"), str):  # a fraction as written, "2/3"
+        from fractions import Fraction
+
+        slip = float(Fraction(spec["slip"]))
+    else:
+        slip = float(spec.get("slip", 0.0))
     if not 0.0 <= slip < 1.0:
         raise LayoutError(f"{where(('slip',))}: slip is a probability and must be in [0, 1), got {shown(spec['slip'])}")
     slip_to = spec.get("slip_to", "sides" if headings else "others")
