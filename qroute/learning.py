@@ -121,6 +121,8 @@ class Chunk:
     last: int
     td_error: float          # the largest |TD error| measured (every 4th episode and the chunk's last)
     policy_changed: float    # share of (location, goal) greedy moves that changed in the chunk
+    optimal_share: float | None = None  # share of trained pairs already on a shortest route (small
+                                        # deterministic trainings only, see OPTIMAL_SHARE_PAIRS)
 
 
 @dataclass
@@ -246,6 +248,21 @@ def train(plan: Plan, progress: Callable[[Progress], None] | None = None) -> Mod
         "history": [asdict(c) for c in result.history],
     }
     return Model(plan.layout, plan.goals, result.q, result.q_stay, plan.rewards, plan.slip, options, training)
+
+
+OPTIMAL_SHARE_LOCATIONS = 2_000   # a learning curve's "pairs already optimal" is measured at every chunk's
+OPTIMAL_SHARE_PAIRS = 250_000     # end up to this many locations and (location, goal) pairs, without slip
+
+
+def _optimal_share(env: Environment, plan: Plan, q: np.ndarray, q_stay: np.ndarray) -> float | None:
+    """The share of trained pairs whose greedy route is already shortest, where that is cheap."""
+    layout = env.layout
+    if plan.slip > 0 or layout.size > OPTIMAL_SHARE_LOCATIONS or layout.size * len(plan.goals) > OPTIMAL_SHARE_PAIRS:
+        return None
+    from qroute.optimality import check_model
+
+    now = Model(layout, plan.goals, q, q_stay, plan.rewards, plan.slip, {}, {})
+    return check_model(now, worst=0, hops=plan.hops).optimal_fraction
 
 
 @dataclass
@@ -410,7 +427,7 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
             best = table.best_moves(q)
             changed = float(np.mean(best != previous_best)) if best.size else 0.0
             previous_best = best
-            chunk = Chunk(chunk_first, episode, chunk_td, changed)
+            chunk = Chunk(chunk_first, episode, chunk_td, changed, _optimal_share(env, plan, q, q_stay))
             history.append(chunk)
             chunk_first, chunk_td = episode + 1, 0.0
             if progress:

@@ -89,3 +89,15 @@ def test_show_values_image_of_the_aima_world(run, model_path, tmp_path):
     assert result.exit_code == 0 and result.stdout.startswith("location,value\nr0c0,0.811")
     assert result.stderr == f"picture written to {tmp_path / 'values.png'}\n"
     assert imread(tmp_path / "values.png").shape[2] in (3, 4)
+
+
+def test_history_records_the_share_of_pairs_already_shortest(run, model_path):
+    from qroute.model import open_model
+
+    assert run(["train", SMALL, "-q"]).exit_code == 0
+    history = open_model(model_path).training["history"]
+    shares = [chunk["optimal_share"] for chunk in history]
+    assert shares[-1] == 1.0 and shares[0] < 1.0  # it learns: some routes are not shortest yet after 8 episodes
+    assert shares == sorted(shares)  # deterministic Q-learning here only ever gains shortest routes
+    assert run(["train", SMALL, "-q", "--slip", "0.1", "--episodes", "30"]).exit_code == 0
+    assert {chunk["optimal_share"] for chunk in open_model(model_path).training["history"]} == {None}  # not measured under slip
