@@ -572,7 +572,14 @@ def test_learning_curve_draws_td_error_on_a_log_scale_and_the_shares(out):
 
 
 def test_learning_curve_of_a_trained_model_without_optimal_shares(maze, out):
-    layout, model = maze
+    import copy
+
+    layout, trained = maze
+    assert all(chunk["optimal_share"] is not None for chunk in trained.training["history"])  # small: measured
+    model = copy.copy(trained)  # as a training under slip records it: no shares
+    model.training = {**trained.training, "history": [{**c, "optimal_share": None} for c in trained.training["history"]]}
+    with_shares = svg_groups(pictures.draw_curve(out / "with.svg", trained).path)
+    assert len(curve_points(with_shares["optimal-share"])) == len(trained.training["history"])
     picture = pictures.draw_curve(out / "curve.png", model)
     assert read_png(picture.path).shape[:2] == (600, 800)
     svg = pictures.draw_curve(out / "curve.svg", model)
