@@ -238,6 +238,9 @@ def train(
     blocked: str = typer.Option("", help="MovingAI map characters to read as blocked.", show_default=False),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No summary (errors and warnings are still shown)."),
     verbose: bool = typer.Option(False, "--verbose", "-v", help="The full convergence table in the summary."),
+    workers: Optional[int] = typer.Option(None, help="Train goal shards on a local Dask cluster of this many worker processes (needs qroute[dask]).", show_default=False),
+    scheduler: Optional[str] = typer.Option(None, envvar="QROUTE_SCHEDULER", help="Train goal shards on the running Dask cluster at this address. [env: QROUTE_SCHEDULER]", show_default=False, show_envvar=False),
+    shard_goals: Optional[int] = typer.Option(None, help="Goals per shard on a Dask cluster. [default: 2 shards per worker, each within half a worker's memory]", show_default=False),
 ) -> None:
     """Learn every route of a layout with Q-learning and save the model."""
     from qroute.layout import load_layout
@@ -253,6 +256,13 @@ def train(
     if both:
         raise OptionError(f"map character '{both[0]}' is given to both --passable and --blocked")
     legend = {c: "floor" for c in passable} | {c: "blocked" for c in blocked}
+    on_cluster = workers is not None or bool(scheduler)
+    if on_cluster:
+        from qroute.shards import check_cluster_options
+
+        check_cluster_options(workers, scheduler, shard_goals)  # before any work: Dask there, options that fit
+    elif shard_goals is not None:
+        raise OptionError("--shard-goals needs --workers N or --scheduler ADDRESS")
     target = model_target(model)  # refuses devices, folders, non-models, read-only files, missing folders
     path = target.path
     with Progress(streams) as progress:
@@ -273,37 +283,71 @@ def train(
                 + (f", up to {plan.budget:,} episodes" if plan.auto_stop else f", {plan.budget:,} episodes")
             )
         started = _now()
+        run = None
         try:
             with interrupts_raised():  # SIGTERM cleans up like Ctrl-C
-                if plan.options.method == "value-iteration":
-                    progress.update("value iteration")
-                    trained = run_training(plan)
+                if on_cluster:
+                    from qroute.model import open_model
+                    from qroute.shards import train_on_cluster
+
+                    replaced = peek_model(target.path) if target.existed else None
+                    progress.update("training shards on the Dask cluster")
+                    run = train_on_cluster(plan, target, workers, scheduler, shard_goals,
+                                           progress=lambda done, total: progress.update("training", done, total, "shards"))
+                    quality = run.check
+                    with open_model(target.path) as trained:  # the saved model's record; no Q-values are read
+                        pass
                 else:
-                    progress.update("training", 0, plan.budget, "episodes")
-                    trained = run_training(plan, progress=lambda step: progress.update("training", step.episode, plan.budget, "episodes"))
-                    ran = trained.training["episodes"]
-                    progress.update("training", ran, ran, "episodes")  # an early stop ends the bar where it stopped
-                progress.update("checking routes against the exact optimum")
-                quality = check_model(trained, hops=plan.hops)
-                trained.training["check"] = {"pairs": quality.pairs, "optimal": quality.optimal, "unreachable": quality.unreachable,
-                                             "measure": quality.measure}
-                replaced = peek_model(target.path) if target.existed else None
-                progress.update("saving the model")
-                save_model(trained, target)
+                    trained, quality, replaced = _train_here(plan, target, progress, run_training, check_model, save_model, peek_model)
         except KeyboardInterrupt as stop:
             raise interruption_error(stop, target) from None  # says whether the model was replaced
         elapsed = _now() - started
-    if replaced is not None and replaced.get("layout_hash") != trained.layout.content_hash:
-        old = replaced.get("layout") if isinstance(replaced.get("layout"), dict) else {}
-        streams.warn(f"the model replaced at {path} was trained on another layout, {shown(old.get('name') or replaced.get('layout_source') or '?')} "
-                     f"({shown(replaced.get('layout_source') or '?')}); its routes are gone")
+    _warn_replaced(streams, replaced, trained, path)
     if not quiet:
+        if run is not None:
+            _shards_summary(streams, trained, run)
         _training_summary(streams, trained, quality, elapsed, path, verbose)
     if episodes is not None and quality.optimal < quality.pairs:
         share = math.floor(1000 * quality.optimal_fraction) / 10
         what = "optimal" if quality.measure == "value" else "shortest"
         streams.warn(f"only {share:.1f}% of the trained pairs follow {'an optimal policy' if what == 'optimal' else 'a shortest route'} "
                      f"after {episodes:,} episodes; train with more --episodes (or leave it out to size the training from the layout)")
+
+
+def _warn_replaced(streams: Streams, replaced: dict | None, trained: "Model", path: Path) -> None:
+    if replaced is not None and replaced.get("layout_hash") != trained.layout.content_hash:
+        old = replaced.get("layout") if isinstance(replaced.get("layout"), dict) else {}
+        streams.warn(f"the model replaced at {path} was trained on another layout, {shown(old.get('name') or replaced.get('layout_source') or '?')} "
+                     f"({shown(replaced.get('layout_source') or '?')}); its routes are gone")
+
+
+def _train_here(plan, target, progress, run_training, check_model, save_model, peek_model):
+    """Train in this process, check and save: the model, its check and the replaced model's metadata."""
+    if plan.options.method == "value-iteration":
+        progress.update("value iteration")
+        trained = run_training(plan)
+    else:
+        progress.update("training", 0, plan.budget, "episodes")
+        trained = run_training(plan, progress=lambda step: progress.update("training", step.episode, plan.budget, "episodes"))
+        ran = trained.training["episodes"]
+        progress.update("training", ran, ran, "episodes")  # an early stop ends the bar where it stopped
+    progress.update("checking routes against the exact optimum")
+    quality = check_model(trained, hops=plan.hops)
+    trained.training["check"] = {"pairs": quality.pairs, "optimal": quality.optimal, "unreachable": quality.unreachable,
+                                 "measure": quality.measure}
+    replaced = peek_model(target.path) if target.existed else None
+    progress.update("saving the model")
+    save_model(trained, target)
+    return trained, quality, replaced
+
+
+def _shards_summary(streams: Streams, trained: "Model", run) -> None:
+    shards = trained.training["shards"]
+    seconds = [s["seconds"] for s in shards]
+    slowest = shards[trained.training["slowest_shard"]]
+    streams.note(f"{_plural(run.shards, 'shard')} on {_plural(run.workers, 'worker')}: {min(seconds):.2f}-{max(seconds):.2f} s each; "
+                 f"slowest shard: {_plural(slowest['goals'], 'goal')}, {_plural(slowest['episodes'], 'episode')} "
+                 f"({'converged' if slowest['converged'] else 'budget used'})")
 
 
 def _now() -> float:

@@ -37,7 +37,8 @@ from typing import Callable
 
 import numpy as np
 
-from qroute.environment import Q_DTYPE, Environment, Rewards, choose_rewards, number, route_values
+from qroute import streams
+from qroute.environment import Q_DTYPE, Environment, Rewards, choose_rewards, floor_value, number, route_values
 from qroute.errors import OptionError, ResourceError
 from qroute.exact import bellman_values, breadth_first_bands, shortest_distances
 from qroute.layout import REWARD_SCHEMES, Layout
@@ -211,19 +212,22 @@ def _goal_ids(layout: Layout, names: tuple[str, ...] | None) -> np.ndarray:
     return np.array(list(ids), dtype=np.int64)
 
 
-def train(plan: Plan, progress: Callable[[Progress], None] | None = None) -> Model:
-    """Run the planned training and return the model (nothing is written to disk here)."""
+def train(plan: Plan, progress: Callable[[Progress], None] | None = None, columns: np.ndarray | None = None) -> Model:
+    """Run the planned training and return the model (nothing is written to disk here).
+
+    ``columns``: train only these of the plan's goals (positions in ``plan.goals``), a shard; every
+    goal learns the same Q-values whichever goals are trained with it (Q-learning and SARSA
+    bit for bit; value iteration to within its tolerance)."""
     started = time.perf_counter()
-    env = Environment(plan.layout, plan.goals, plan.rewards, plan.slip)
+    goals = plan.goals if columns is None else plan.goals[np.asarray(columns, dtype=np.int64)]
+    env = goal_environment(plan, goals)
     rng = np.random.default_rng(plan.options.seed)
     if plan.options.method == "value-iteration":
         q, q_stay, sweeps = bellman_values(env, progress=progress)
         result = _Result(q.astype(Q_DTYPE), q_stay.astype(Q_DTYPE), sweeps, True, [])
     else:
         result = _temporal_difference(env, plan, rng, progress)
-    options = asdict(plan.options)
-    options.update(alpha=plan.alpha, epsilon=plan.epsilon, decay=plan.decay, gamma=plan.rewards.gamma, rewards=plan.rewards.scheme, slip=plan.slip,
-                   goals=[plan.layout.names[g] for g in plan.goals] if plan.options.goals else None)
+    options = model_options(plan)
     training = {
         "episodes": result.episodes,
         "budget": plan.budget if plan.options.method != "value-iteration" else None,
@@ -232,7 +236,29 @@ def train(plan: Plan, progress: Callable[[Progress], None] | None = None) -> Mod
         "longest_route": plan.longest_route,
         "history": [asdict(c) for c in result.history],
     }
-    return Model(plan.layout, plan.goals, result.q, result.q_stay, plan.rewards, plan.slip, options, training)
+    model = Model(plan.layout, goals, result.q, result.q_stay, plan.rewards, plan.slip, options, training)
+    model.__dict__["environment"] = env  # a shard's check uses the floor value of the whole training
+    return model
+
+
+def model_options(plan: Plan) -> dict:
+    """The options a model records: what was asked, with the defaults the plan chose filled in."""
+    options = asdict(plan.options)
+    options.update(alpha=plan.alpha, epsilon=plan.epsilon, decay=plan.decay, gamma=plan.rewards.gamma, rewards=plan.rewards.scheme, slip=plan.slip,
+                   goals=[plan.layout.names[g] for g in plan.goals] if plan.options.goals else None)
+    return options
+
+
+def goal_environment(plan: Plan, goals: np.ndarray, floor: float | None = None) -> Environment:
+    """The environment of some of the plan's goals, with the floor value of all of them (the
+    floor depends on the goal rewards' sum), so that a shard learns what the whole training does."""
+    env = Environment(plan.layout, goals, plan.rewards, plan.slip)
+    if floor is None and len(goals) != len(plan.goals):
+        bonus = np.array([plan.layout.goal_reward(g) for g in plan.goals], dtype=Q_DTYPE).astype(np.float64)
+        floor = floor_value(plan.rewards.terminal, float(np.abs(env.move_reward.astype(np.float64)).sum()), float(np.abs(bonus).sum()))
+    if floor is not None:
+        env.stuck_value = Q_DTYPE(floor)
+    return env
 
 
 @dataclass
@@ -306,13 +332,20 @@ def _blocks(layout: Layout, key: np.ndarray) -> list[_Block]:
 
 
 def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator, progress) -> _Result:
+    """Q-learning or SARSA for the environment's goals (all of the plan's, or a shard of them).
+
+    Each goal's values depend only on the seed, the layout, the plan and that goal: the transitions
+    all goals share (where a slipping robot lands) come from ``rng``, seeded alone and drawn for
+    every move whatever the goals; per-goal draws come from ``qroute.streams``, keyed by the goal;
+    and a goal whose TD errors fall below the tolerance stops learning (it is frozen) on its own."""
     opts = plan.options
     layout = env.layout
     table = env.moves
     sarsa = opts.method == "sarsa"
+    seed = opts.seed
     epsilon, temperature = plan.epsilon, opts.temperature
     # SARSA tries every move in every episode (exploring starts); its exploration rule is the policy
-    # whose next action a' it learns from. Q-learning's rule decides which moves the fleet tries.
+    # whose next action a' it learns from. Q-learning's rule decides which moves each goal's robots try.
     explore_all_moves = sarsa or (opts.explore == "epsilon" and epsilon >= 1.0 and plan.decay == 1.0)
     # When robots choose what to try, unknown moves must look promising or they are never tried:
     # start from the best value any route could have (optimism), and let experience lower it.
@@ -324,14 +357,17 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
         q_stay = np.zeros(env.goal_count, Q_DTYPE)
     else:
         q, q_stay = env.new_q(optimistic=not explore_all_moves)
+    q_out, stay_out = q, q_stay          # frozen goals' values are kept here
+    active = np.arange(env.goal_count)   # the columns of q_out still learning, in q's order
     alpha = Q_DTYPE(plan.alpha)
     tolerance = _tolerance(env, plan)
     # With every move tried and no slip, an episode's own TD errors are the full check.
     check_convergence = plan.auto_stop and plan.slip == 0 and not sarsa
     full_check_needed = not explore_all_moves
     chunk_size = max(1, plan.budget // 12)
-    orders = sweep_orders(layout, env.goal_count, plan.longest_route)
+    orders = sweep_orders(layout, len(plan.goals), plan.longest_route)  # the plan's goals, not the shard's
     measure_every = 2 if len(orders) > 1 else 4
+    all_moves = np.arange(layout.move_count)
     history: list[Chunk] = []
     previous_best = table.best_moves(q)
     chunk_first, chunk_td, converged, episode = 1, 0.0, False, 0
@@ -340,25 +376,25 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
         chunk_ends = episode % chunk_size == 0 or episode == plan.budget
         alpha = Q_DTYPE(step_size(plan, episode))
         v = env.values(q, q_stay)
-        tried = None
+        tried = None  # (M, G): which moves each goal's robots try; None: every move
         if not explore_all_moves:
-            tried = table.is_greedy(q, v) | _explored(env, q, v, opts.explore, epsilon, temperature, rng)
+            tried = _tried(env, q, v, opts.explore, epsilon, temperature, streams.key(seed, streams.EXPLORE, episode))
         # TD errors cost two passes over Q: measure them every 4th episode (2nd when band by band,
         # which converges in fewer) and at a chunk's end.
         measure = chunk_ends or episode % measure_every == 0
-        episode_td = 0.0
+        episode_td = np.zeros(env.goal_count)
         for block in orders[(episode - 1) % len(orders)]:
-            moves = np.arange(layout.move_count) if block.moves is None else block.moves
-            chosen = moves if tried is None else moves[tried[moves]]
-            whole = block.moves is None and tried is None
+            whole = block.moves is None
+            chosen = all_moves if whole else block.moves
             if len(chosen):
                 delta = None
                 informed = None
-                for _ in range(ROBOTS_PER_MOVE if plan.slip > 0 else 1):
+                for robot in range(ROBOTS_PER_MOVE if plan.slip > 0 else 1):
                     made = env.executed(chosen, rng)
                     arrived = layout.targets[made]
                     if sarsa:
-                        next_values = _next_action_values(env, q, v, arrived, opts.explore, epsilon, temperature, rng)
+                        next_values = _next_action_values(env, q, v, arrived, chosen, opts.explore, epsilon, temperature,
+                                                          streams.key(seed, episode, robot))
                     else:
                         next_values = v[arrived]
                     if unknown_start:
@@ -369,11 +405,13 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
                     delta /= ROBOTS_PER_MOVE
                 current = q if whole else q[chosen]
                 if unknown_start:
-                    episode_td = max(episode_td, _learn_from_floor(current, delta, informed, alpha, env.stuck_value, measure))
+                    np.maximum(episode_td, _learn_from_floor(current, delta, informed, alpha, env.stuck_value, measure), out=episode_td)
                 else:
                     delta -= current
-                    if measure:
-                        episode_td = max(episode_td, float(delta.max(initial=0.0)), float(-delta.min(initial=0.0)))
+                    if tried is not None:
+                        np.copyto(delta, 0.0, where=~(tried if whole else tried[chosen]))
+                    if measure and len(delta):
+                        np.maximum(episode_td, np.maximum(delta.max(axis=0), -delta.min(axis=0)), out=episode_td)
                     if alpha != 1.0:
                         delta *= alpha
                     current += delta
@@ -384,16 +422,26 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
                 env.settle_goals(v, q_stay)
         if not env.rewards.terminal:
             q_stay += alpha * (env.stay_targets(v) - q_stay)
-        chunk_td = max(chunk_td, episode_td)
+        chunk_td = max(chunk_td, float(episode_td.max(initial=0.0)))
         if opts.explore == "epsilon":
             epsilon *= plan.decay
         else:
             temperature = max(temperature * plan.decay, SMALLEST_TEMPERATURE)
+        done = None  # which active goals converged this episode
         if check_convergence and not full_check_needed and measure:
-            converged = episode_td <= tolerance
+            done = episode_td <= tolerance
+        elif check_convergence and full_check_needed and chunk_ends:
+            done = _full_td_errors(env, q, q_stay) <= tolerance
+        if done is not None and done.any() or done is not None and not len(done):
+            q_out[:, active[done]] = q[:, done]
+            stay_out[active[done]] = q_stay[done]
+            converged = bool(done.all())
+            if not converged:  # the others go on without the frozen goals
+                keep = ~done
+                active, q, q_stay, v = active[keep], q[:, keep], q_stay[keep], None
+                previous_best = previous_best[:, keep]
+                env = goal_environment(plan, env.goals[keep], env.stuck_value)
         if chunk_ends or converged:
-            if check_convergence and full_check_needed:
-                converged = _full_td_error(env, q, q_stay) <= tolerance
             best = table.best_moves(q)
             changed = float(np.mean(best != previous_best)) if best.size else 0.0
             previous_best = best
@@ -408,10 +456,13 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
         elif progress and time.perf_counter() - last_report >= REPORT_SECONDS:
             progress(Progress(episode, plan.budget, None, phase="training"))
             last_report = time.perf_counter()
-    return _Result(q, q_stay, episode, converged, history)
+    if not converged and q is not q_out:
+        q_out[:, active] = q
+        stay_out[active] = q_stay
+    return _Result(q_out, stay_out, episode, converged, history)
 
 
-def _learn_from_floor(current: np.ndarray, target: np.ndarray, informed: np.ndarray, alpha, floor, measure: bool) -> float:
+def _learn_from_floor(current: np.ndarray, target: np.ndarray, informed: np.ndarray, alpha, floor, measure: bool) -> np.ndarray:
     """The TD update, in place on ``current``, of Q-values that started at ``floor``: "no route known".
 
     A target is *informed* when the location it arrives at knows a route (its value is above the
@@ -419,13 +470,15 @@ def _learn_from_floor(current: np.ndarray, target: np.ndarray, informed: np.ndar
     it is. A Q-value's first informed target replaces it (step size 1: the floor it held was no
     estimate to average with, as a sample mean's first sample replaces its zero); after that, the
     TD update with step size alpha. The same fixed point, reached without first unlearning a guess.
-    Returns the largest |TD error| of the informed targets (0 unless ``measure``).
+    Returns each goal's largest |TD error| of the informed targets, (G,) (zeros unless ``measure``).
     """
     first = informed & (current <= floor)
     learned = target[first]  # set as they are: current + (target - current) would round at the floor's scale
     delta = np.subtract(target, current, out=target)
     delta[~informed] = 0.0
-    worst = max(float(delta.max(initial=0.0)), float(-delta.min(initial=0.0))) if measure else 0.0
+    worst = np.zeros(delta.shape[1])
+    if measure and len(delta):
+        worst = np.maximum(delta.max(axis=0), -delta.min(axis=0)).astype(np.float64)
     if alpha != 1.0:
         delta *= alpha
     current += delta
@@ -453,48 +506,63 @@ def _tolerance(env: Environment, plan: Plan) -> float:
     return 0.25 * float(gaps.min(initial=1.0))
 
 
-def _full_td_error(env: Environment, q: np.ndarray, q_stay: np.ndarray) -> float:
+
+def _tolerance(env: Environment, plan: Plan) -> float:
+    """A TD error below which no greedy choice can still flip: a quarter of the smallest value gap."""
+    if env.rewards.terminal and env.rewards.gamma == 1.0:
+        return 0.25 * env.rewards.living_penalty * float(env.layout.distances.min(initial=1.0))
+    first = 1 if env.rewards.terminal else 0  # a terminal destination has no route value of its own
+    values = route_values(env.rewards, np.arange(first, plan.longest_route + 2))
+    gaps = -np.diff(values)
+    return 0.25 * float(gaps.min(initial=1.0))
+
+
+def _full_td_errors(env: Environment, q: np.ndarray, q_stay: np.ndarray) -> np.ndarray:
+    """Each goal's largest |TD error| over every move (and its stay), (G,)."""
     v = env.values(q, q_stay)
     all_moves = np.arange(env.layout.move_count)
     delta = env.td_targets(all_moves, v[env.layout.targets])
     delta -= q
-    worst = float(np.abs(delta).max(initial=0.0))
+    worst = np.abs(delta).max(axis=0, initial=0.0).astype(np.float64)
     if not env.rewards.terminal:
-        worst = max(worst, float(np.abs(env.stay_targets(v) - q_stay).max(initial=0.0)))
+        worst = np.maximum(worst, np.abs(env.stay_targets(v) - q_stay))
     return worst
 
 
-def _explored(env: Environment, q, v, explore: str, epsilon: float, temperature: float, rng) -> np.ndarray:
-    """Which non-greedy moves the fleet's exploring robots try this episode, (M,) bool."""
-    m = env.layout.move_count
+def _tried(env: Environment, q, v, explore: str, epsilon: float, temperature: float, key: int) -> np.ndarray:
+    """Which moves each goal's robots try this episode, (M, G) bool: the greedy ones, and the others
+    with probability epsilon or (softmax) exp((Q - V) / T), drawn per goal from the key."""
+    gap = q - v[env.sources]
+    draws = streams.uniforms(key, np.arange(env.layout.move_count), env.goals)
     if explore == "epsilon":
-        return rng.random(m) < epsilon
-    # Boltzmann: a move is tried with probability exp((Q - V) / T), the largest over the goals.
-    advantage = (q - v[env.sources]).max(axis=1, initial=-np.inf) if q.shape[1] else np.full(m, -np.inf)
-    return rng.random(m) < np.exp(np.minimum(advantage, 0.0) / temperature)
+        explored = draws < epsilon
+    else:
+        explored = draws < np.exp(np.minimum(gap, 0.0) / temperature)
+    return (gap >= 0) | explored
 
 
-def _next_action_values(env: Environment, q, v, arrived, explore, epsilon, temperature, rng) -> np.ndarray:
-    """SARSA: Q(s', a') with a' drawn by the exploration rule, for every arrival and goal."""
+def _next_action_values(env: Environment, q, v, arrived, chosen, explore, epsilon, temperature, key: int) -> np.ndarray:
+    """SARSA: Q(s', a') with a' drawn by the exploration rule, for every arrival and goal; the draws
+    keyed by the chosen move and the goal."""
     layout = env.layout
-    k, g = len(arrived), env.goal_count
+    g = env.goal_count
     values = v[arrived]
     degree = env.moves.degrees[arrived]
     first = layout.indptr[arrived]
     columns = np.arange(g)
     if explore == "epsilon":
-        explores = (rng.random((k, g)) < epsilon) & (degree > 0)[:, None]
-        pick = (rng.random((k, g)) * np.maximum(degree, 1)[:, None]).astype(np.int64)
+        explores = (streams.uniforms(streams.key(key, streams.NEXT_EXPLORES), chosen, env.goals) < epsilon) & (degree > 0)[:, None]
+        pick = (streams.uniforms(streams.key(key, streams.NEXT_PICK), chosen, env.goals) * np.maximum(degree, 1)[:, None]).astype(np.int64)
         random_q = q[first[:, None] + pick, columns]
         values = np.where(explores, random_q, values)
     else:
         # Gumbel-max draws a' with probability proportional to exp(Q(s', a') / T).
-        best_score = np.full((k, g), -np.inf)
+        best_score = np.full((len(arrived), g), -np.inf)
         for j in range(int(degree.max(initial=0))):
-            has = degree > j
-            rows = np.flatnonzero(has)
+            rows = np.flatnonzero(degree > j)
             candidate = q[first[rows] + j]
-            score = candidate / temperature - np.log(-np.log(rng.random((len(rows), g))))
+            draws = streams.uniforms(streams.key(key, streams.NEXT_GUMBEL, j), chosen[rows], env.goals)
+            score = candidate / temperature - np.log(-np.log(draws))
             better = score > best_score[rows]
             best_score[rows] = np.where(better, score, best_score[rows])
             values[rows] = np.where(better, candidate, values[rows])

@@ -98,8 +98,8 @@ def test_learning_from_the_floor_replaces_then_averages_and_ignores_uninformed_t
     worst = _learn_from_floor(current, target.copy(), informed, Q_DTYPE(0.5), floor, measure=True)
     # first informed target replaces the floor exactly; a known value moves halfway; uninformed stays
     assert current.tolist() == [[5.0, float(floor)], [15.0, 7.0]]
-    assert worst == pytest.approx(7.0 - float(floor))
-    assert _learn_from_floor(current, target.copy(), informed, Q_DTYPE(0.5), floor, measure=False) == 0.0
+    assert worst.tolist() == pytest.approx([5.0 - float(floor), 7.0 - float(floor)])  # each goal's own
+    assert _learn_from_floor(current, target.copy(), informed, Q_DTYPE(0.5), floor, measure=False).tolist() == [0.0, 0.0]
 
 
 def test_floor_start_is_only_for_deterministic_q_learning_that_tries_every_move(write_layout):

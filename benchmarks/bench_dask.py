@@ -1,0 +1,110 @@
+"""Benchmark: all goals of a generated warehouse, one process against ``--workers 2`` (issue 11).
+
+Side by side in one run, as a user runs them: ``qroute train W.yaml`` and ``qroute train W.yaml
+--workers 2``, whole processes. Prints the wall times and their ratio, the client's peak resident
+memory (polled every 50 ms; the Dask workers are separate processes and reported apart), checks
+that the two model files hold the same Q-values, and prints a sizing table for 10^4, 10^5 and 10^6
+cells from the measured cost per Q-value update.
+
+    python benchmarks/bench_dask.py [CELLS]        # default 10,000 cells
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import psutil
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from warehouses import write_layout  # noqa: E402
+
+from qroute.layout import load_layout  # noqa: E402
+from qroute.learning import default_episodes, estimate_bytes  # noqa: E402
+from qroute.model import open_model  # noqa: E402
+
+
+def run(args: list[str]) -> tuple[float, int, int]:
+    """Wall seconds, the client's peak RSS and the workers' largest peak RSS (bytes) of ``qroute ARGS``."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    started = time.perf_counter()
+    child = subprocess.Popen([sys.executable, "-m", "qroute", *args], cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    client = psutil.Process(child.pid)
+    client_peak = worker_peak = 0
+    while child.poll() is None:
+        try:
+            client_peak = max(client_peak, client.memory_info().rss)
+            for worker in client.children(recursive=True):
+                worker_peak = max(worker_peak, worker.memory_info().rss)
+        except psutil.Error:
+            pass
+        time.sleep(0.05)
+    seconds = time.perf_counter() - started
+    if child.returncode != 0:
+        raise SystemExit(f"qroute {' '.join(args)} failed: {child.stderr.read()}")
+    return seconds, client_peak, worker_peak
+
+
+def main() -> None:
+    cells = int(sys.argv[1]) if len(sys.argv) > 1 else 10_000
+    with tempfile.TemporaryDirectory() as tmp:
+        layout_path = Path(tmp) / "warehouse.yaml"
+        floor = write_layout(layout_path, cells)
+        layout = load_layout(layout_path)
+        one, two = Path(tmp) / "one.npz", Path(tmp) / "two.npz"
+        t1, rss1, _ = run(["train", str(layout_path), "--model", str(one), "-q"])
+        t2, rss2, worker_rss = run(["train", str(layout_path), "--model", str(two), "--workers", "2", "-q"])
+        with open_model(one) as a, open_model(two) as b:
+            same = bool(np.array_equal(a.goals, b.goals)) and all(
+                np.array_equal(a.q_columns(np.arange(i, min(i + 256, len(a.goals)))), b.q_columns(np.arange(i, min(i + 256, len(b.goals)))))
+                for i in range(0, len(a.goals), 256))
+            training = a.training
+            shards = b.training.get("shards", [])
+        goals = len(a.goals)
+        updates = training["episodes"] * layout.move_count * goals
+        cost = training["seconds"] / updates
+        print(f"machine: {os.cpu_count()} cores, {psutil.virtual_memory().total / 1e9:.0f} GB; generated warehouse, {floor:,} cells, "
+              f"{layout.move_count:,} moves, all {goals:,} goals, {training['episodes']} episodes")
+        print("| run | whole process | client peak RSS | worker peak RSS |")
+        print("| --- | --- | --- | --- |")
+        print(f"| one process | {t1:.1f} s | {rss1 / 1e6:,.0f} MB | - |")
+        print(f"| --workers 2 ({len(shards)} shards) | {t2:.1f} s | {rss2 / 1e6:,.0f} MB | {worker_rss / 1e6:,.0f} MB |")
+        print(f"speed-up {t1 / t2:.2f}x (target >= 1.6x); same Q-values: {same}")
+        print(f"training cost: {cost * 1e9:.2f} ns per Q-value update ({updates:,} updates in {training['seconds']:.1f} s, one process)")
+        print()
+        print("| cells | moves | memory per goal | goals per 8 GB worker | workers for all goals at once | expected training, 16 workers |")
+        print("| --- | --- | --- | --- | --- | --- |")
+        moves_per_cell = layout.move_count / layout.size
+        longest_per_root = training["longest_route"] / math.sqrt(layout.size)
+        for n in (10**4, 10**5, 10**6):
+            m = int(n * moves_per_cell)
+            per_goal = 4 * (3 * m + 3 * n) + 16 * n
+            fits = int((8e9 * 0.5 - (64 * m + (64 << 20))) // per_goal)
+            workers = math.ceil(n / max(1, fits))
+            episodes = default_episodes(int(longest_per_root * math.sqrt(n)), 0.9, 1.0, 0.0)
+            seconds = cost * episodes * m * n / 16
+            print(f"| {n:,} | {m:,} | {per_goal / 1e6:.2f} MB | {fits:,} | {workers:,} | {_duration(seconds)} (up to {episodes:,} episodes) |")
+        _ = estimate_bytes  # the table's memory per goal is estimate_bytes' per-goal term
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.0f} min"
+    if seconds < 2 * 86400:
+        return f"{seconds / 3600:.1f} h"
+    return f"{seconds / 86400:.1f} days"
+
+
+if __name__ == "__main__":
+    main()
