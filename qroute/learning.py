@@ -5,11 +5,11 @@ any start -> goal query is answered without retraining. Every sampled transition
 Q-value of its move for every goal, with that goal's reward.
 
 **An episode.** In one episode the robot fleet explores every location at once: at each location,
-for every goal, a robot chooses a move by the exploration rule. The fleet therefore tries each
-location's current best move for every goal (exploitation) and each of its other moves with
-probability epsilon (``--explore epsilon``) or with its Boltzmann weight exp((Q - V) / T), the
-largest over the goals (``--explore softmax``). With epsilon = 1 every allowed move is tried in
-every episode, which is the seed's "random location, random move" iteration done for all of them.
+for every goal, a robot chooses a move by the exploration rule. Each goal's robots therefore try
+the location's current best move for that goal (exploitation) and each of its other moves with
+probability epsilon (``--explore epsilon``) or with its Boltzmann weight exp((Q - V) / T) for that
+goal (``--explore softmax``). With epsilon = 1 every allowed move is tried in every episode, which
+is the seed's "random location, random move" iteration done for all of them.
 SARSA always tries every move (exploring starts) and uses the rule for its next action a'.
 Each tried move is one sampled transition (s, a, r, s'): under slip, s' is where the robot actually
 ended up, and ``ROBOTS_PER_MOVE`` robots try each move, their targets averaged. An episode's
@@ -24,8 +24,16 @@ moves needs a little more than D episodes; band by band, they travel many moves 
 long winding corridors need a handful. Without slip, Q-learning that tries every move under the
 living penalty starts from "no route known" (the floor value) rather than from a guess, so that
 no value first has to unlearn a wrong one (see ``_learn_from_floor``). When ``episodes`` is not
-given, qroute sizes the budget from the layout and, for deterministic Q-learning, stops once every
-TD error is below a quarter of the gap between neighbouring route values.
+given, qroute sizes the budget from the layout and, for deterministic Q-learning, freezes each goal
+once its TD errors are below a quarter of the gap between neighbouring route values, and stops
+when every goal is frozen.
+
+**Shards.** A goal's Q-values depend only on the seed, the layout, the plan and that goal, not on
+which other goals are trained with it (``train(plan, columns=...)``, used by ``qroute.shards``):
+the draws all goals share (where slipping robots land) come from one generator seeded with the
+seed and are drawn for every move whatever the goals; the per-goal draws (exploration, SARSA's
+a') are counter-based (``qroute.streams``), keyed by the goal; the sweep order and the floor value
+come from the plan's goals; and each goal freezes on its own.
 """
 
 from __future__ import annotations

@@ -98,9 +98,14 @@ def default_shard_goals(plan: Plan, workers: int, worker_memory: int | None) -> 
     return size
 
 
-def train_shard(plan: Plan, first: int, stop: int, hops: np.ndarray) -> ShardResult:
-    """On a worker: train and check the plan's goals ``first``..``stop - 1``."""
+def train_shard(plan: Plan, first: int, stop: int) -> ShardResult:
+    """On a worker: train and check the plan's goals ``first``..``stop - 1``. The shard searches
+    its goals' shortest routes itself (a breadth-first search in C, small beside the training)
+    rather than receive them: the client need not keep them, nor send (N, G) of them."""
+    from qroute.exact import shortest_distances
+
     started = time.perf_counter()
+    hops = shortest_distances(plan.layout, plan.goals[first:stop], hops=True, phase="checking")
     plan = replace(plan, hops=hops)
     model = train(plan, columns=np.arange(first, stop))
     report = check_model(model, hops=hops)
@@ -123,7 +128,8 @@ def train_on_cluster(plan: Plan, target: ModelTarget, workers: int | None = None
 
     ``workers``: start a local cluster of that many worker processes for this run (closed after
     it, whatever happens); else ``scheduler`` (or ``$QROUTE_SCHEDULER``): the address of a running
-    one. ``progress(finished_shards, shards)``."""
+    one. ``progress(finished_shards, shards)``. The plan's ``hops`` are dropped (set to None) to
+    keep the client's memory to about one shard."""
     check_cluster_options(workers, scheduler, shard_goals)
     distributed = import_dask()
     address = (scheduler or os.environ.get(SCHEDULER_ENV)) if workers is None else None
@@ -159,30 +165,24 @@ def _run(distributed, client, plan: Plan, target: ModelTarget, shard_goals: int 
     worker_memory = min((w.get("memory_limit") or 0 for w in info.values()), default=0) or None
     size = shard_goals or default_shard_goals(plan, len(info), worker_memory)
     bounds = shard_bounds(len(plan.goals), size)
-    base = client.scatter(replace(plan, hops=None), broadcast=True)
-    futures = [client.submit(train_shard, base, first, stop, plan.hops[:, first:stop], pure=False,
+    plan.hops = None  # (N, G): the largest thing the client holds; the shards search their own
+    base = client.scatter(plan, broadcast=True)
+    futures = [client.submit(train_shard, base, first, stop, pure=False,
                              key=f"qroute-shard-{first}-{stop}-{os.getpid()}-{time.monotonic_ns()}")
                for first, stop in bounds]
-    finished = 0
+    results: list[dict] = []
     if progress:
         progress(0, len(bounds))
-    done_keys = set()
 
-    def count_finished():
-        nonlocal finished
-        for f in futures:
-            if f.key not in done_keys and f.done():
-                done_keys.add(f.key)
-                finished += 1
+    def count_finished():  # the shards written, and those done that wait for their turn
         if progress:
-            progress(finished, len(bounds))
+            progress(len(results) + sum(f.done() for f in futures[len(results):]), len(bounds))
 
-    results: list[dict] = []
     checks: list[CheckReport] = []
     started = time.perf_counter()
     try:
         writer = None
-        for i, future in enumerate(futures):
+        for future in futures:
             while True:
                 try:
                     shard = future.result(timeout=0.5)
@@ -203,8 +203,8 @@ def _run(distributed, client, plan: Plan, target: ModelTarget, shard_goals: int 
         check = merged_check(checks)
         training["check"] = {"pairs": check.pairs, "optimal": check.optimal, "unreachable": check.unreachable, "measure": check.measure}
         writer.metadata["training"] = training
-        writer.__exit__(None, None, None)
-        writer = None
+        finishing, writer = writer, None
+        finishing.__exit__(None, None, None)  # checks the file, renames it over the old model (or cleans up and raises)
     except BaseException as exc:
         if writer is not None:
             writer.__exit__(type(exc), exc, None)  # removes the temporary file, keeps the old model
