@@ -203,6 +203,8 @@ def _complete_location(ctx: typer.Context, incomplete: str) -> list[str]:
 
 
 ModelOption = typer.Option(None, "--model", help=_model_help(), show_default=False)
+ShownGoalOption = typer.Option(None, "--goal", help="The goal. [default: the top-priority location, else the first trained goal]",
+                               autocompletion=_complete_location, show_default=False)
 
 
 def _model_path(model: Optional[Path]) -> Path:
@@ -271,6 +273,9 @@ def train(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No summary (errors and warnings are still shown)."),
     verbose: bool = typer.Option(False, "--verbose", "-v", help="The full convergence table in the summary."),
     curve: Optional[Path] = typer.Option(None, "--curve", help="Draw the learning curve (TD error, greedy moves changed, pairs already optimal) into this PNG or SVG file.", show_default=False),
+    workers: Optional[int] = typer.Option(None, help="Train goal shards on a local Dask cluster of this many worker processes (needs qroute[dask]).", show_default=False),
+    scheduler: Optional[str] = typer.Option(None, envvar="QROUTE_SCHEDULER", help="Train goal shards on the running Dask cluster at this address. [env: QROUTE_SCHEDULER]", show_default=False, show_envvar=False),
+    shard_goals: Optional[int] = typer.Option(None, help="Goals per shard on a Dask cluster. [default: 2 shards per worker, each within half a worker's memory]", show_default=False),
 ) -> None:
     """Learn every route of a layout with Q-learning and save the model."""
     from qroute.layout import load_layout
@@ -289,6 +294,13 @@ def train(
     if curve is not None and method is Method.value_iteration:
         raise OptionError("--curve draws a learning curve; value iteration plans in sweeps and has none")
     curve = _image_path(curve, "--curve")
+    on_cluster = workers is not None or bool(scheduler)
+    if on_cluster:
+        from qroute.shards import check_cluster_options
+
+        check_cluster_options(workers, scheduler, shard_goals)  # before any work: Dask there, options that fit
+    elif shard_goals is not None:
+        raise OptionError("--shard-goals needs --workers N or --scheduler ADDRESS")
     target = model_target(model)  # refuses devices, folders, non-models, read-only files, missing folders
     path = target.path
     with Progress(streams) as progress:
@@ -316,28 +328,29 @@ def train(
                 + (f", up to {plan.budget:,} episodes" if plan.auto_stop else f", {plan.budget:,} episodes")
             )
         started = _now()
+        run = None
         try:
             with interrupts_raised():  # SIGTERM cleans up like Ctrl-C
-                if plan.options.method != "value-iteration":
-                    progress.update("training", 0, plan.budget)
-                trained = run_training(plan, progress=progress.core)
-                if plan.options.method != "value-iteration":
-                    ran = trained.training["episodes"]
-                    progress.update("training", ran, ran)  # an early stop ends the bar where it stopped
-                quality = check_model(trained, hops=plan.hops, progress=progress.core)
-                trained.training["check"] = {"pairs": quality.pairs, "optimal": quality.optimal, "unreachable": quality.unreachable,
-                                             "measure": quality.measure}
-                replaced = peek_model(target.path) if target.existed else None
-                progress.update("saving the model")
-                save_model(trained, target)
+                if on_cluster:
+                    from qroute.model import open_model
+                    from qroute.shards import train_on_cluster
+
+                    replaced = peek_model(target.path) if target.existed else None
+                    progress.update("training shards on the Dask cluster")
+                    run = train_on_cluster(plan, target, workers, scheduler, shard_goals,
+                                           progress=lambda done, total: progress.update("training", done, total, "shards"))
+                    quality = run.check
+                    with open_model(target.path) as trained:  # the saved model's record; no Q-values are read
+                        pass
+                else:
+                    trained, quality, replaced = _train_here(plan, target, progress, run_training, check_model, save_model, peek_model)
         except KeyboardInterrupt as stop:
             raise interruption_error(stop, target) from None  # says whether the model was replaced
         elapsed = _now() - started
-    if replaced is not None and replaced.get("layout_hash") != trained.layout.content_hash:
-        old = replaced.get("layout") if isinstance(replaced.get("layout"), dict) else {}
-        streams.warn(f"the model replaced at {path} was trained on another layout, {shown(old.get('name') or replaced.get('layout_source') or '?')} "
-                     f"({shown(replaced.get('layout_source') or '?')}); its routes are gone")
+    _warn_replaced(streams, replaced, trained, path)
     if not quiet:
+        if run is not None:
+            _shards_summary(streams, trained, run)
         _training_summary(streams, trained, quality, elapsed, path, verbose)
     if curve is not None:
         from qroute.pictures import draw_curve
@@ -362,6 +375,39 @@ def _scenario_goals(streams: Streams, layout: "Layout", path: Path, buckets: Opt
         which = f" in bucket {', '.join(map(str, sorted(set(buckets))))}" if buckets else ""
         raise InputError(f"{path}: the scenario file has no line{which}: nothing to train")
     return [layout.names[g] for g in scenario.goals]
+
+
+def _warn_replaced(streams: Streams, replaced: dict | None, trained: "Model", path: Path) -> None:
+    if replaced is not None and replaced.get("layout_hash") != trained.layout.content_hash:
+        old = replaced.get("layout") if isinstance(replaced.get("layout"), dict) else {}
+        streams.warn(f"the model replaced at {path} was trained on another layout, {shown(old.get('name') or replaced.get('layout_source') or '?')} "
+                     f"({shown(replaced.get('layout_source') or '?')}); its routes are gone")
+
+
+def _train_here(plan, target, progress, run_training, check_model, save_model, peek_model):
+    """Train in this process, check and save: the model, its check and the replaced model's metadata."""
+    if plan.options.method != "value-iteration":
+        progress.update("training", 0, plan.budget)
+    trained = run_training(plan, progress=progress.core)
+    if plan.options.method != "value-iteration":
+        ran = trained.training["episodes"]
+        progress.update("training", ran, ran)  # an early stop ends the bar where it stopped
+    quality = check_model(trained, hops=plan.hops, progress=progress.core)
+    trained.training["check"] = {"pairs": quality.pairs, "optimal": quality.optimal, "unreachable": quality.unreachable,
+                                 "measure": quality.measure}
+    replaced = peek_model(target.path) if target.existed else None
+    progress.update("saving the model")
+    save_model(trained, target)
+    return trained, quality, replaced
+
+
+def _shards_summary(streams: Streams, trained: "Model", run) -> None:
+    shards = trained.training["shards"]
+    seconds = [s["seconds"] for s in shards]
+    slowest = shards[trained.training["slowest_shard"]]
+    streams.note(f"{_plural(run.shards, 'shard')} on {_plural(run.workers, 'worker')}: {min(seconds):.2f}-{max(seconds):.2f} s each; "
+                 f"slowest shard: {_plural(slowest['goals'], 'goal')}, {_plural(slowest['episodes'], 'episode')} "
+                 f"({'converged' if slowest['converged'] else 'budget used'})")
 
 
 def _now() -> float:
@@ -676,7 +722,7 @@ def show_rewards(
 
 @app.command("show-policy", epilog=_examples('qroute show-policy --goal Packing', 'qroute show-policy --goal L1 --format json'))
 def show_policy(
-    goal: Optional[str] = typer.Option(None, help="The goal. [default: the top-priority location, else the first trained goal]", autocompletion=_complete_location, show_default=False),
+    goal: Optional[str] = ShownGoalOption,
     model: Optional[Path] = ModelOption,
     fmt: Optional[PolicyFormat] = typer.Option(None, "--format", help="Output format. [default: map for a grid on a terminal, else csv]", show_default=False),
     image: Optional[Path] = ImageOption,
@@ -732,7 +778,7 @@ def _draw_policy(streams: Streams, image: Optional[Path], trained: "Model", targ
 
 @app.command("show-values", epilog=_examples('qroute show-values --goal r0c3', 'qroute show-values --format csv > values.csv'))
 def show_values(
-    goal: Optional[str] = typer.Option(None, help="The goal. [default: the top-priority location, else the first trained goal]", autocompletion=_complete_location, show_default=False),
+    goal: Optional[str] = ShownGoalOption,
     model: Optional[Path] = ModelOption,
     fmt: Optional[TableFormat] = typer.Option(None, "--format", help="Output format. [default: table on a terminal (a map of the values for a grid), else csv]", show_default=False),
     numbers: bool = typer.Option(False, "--numbers", help="On a colour terminal: write the values in the heat map's cells."),
