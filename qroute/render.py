@@ -115,8 +115,10 @@ def rewards_table(layout: Layout, per_move: np.ndarray, stay: float | None, goal
 
 
 def grid_picture(layout: Layout, marks: dict[int, str], path: set[int] | None = None) -> Text:
-    """The grid drawn with ``marks`` (location -> character) over floor (.) and blocked (#) cells."""
+    """The grid drawn with ``marks`` (location -> character) over floor (.), hazard (X) and blocked
+    (#) cells."""
     assert layout.grid is not None
+    hazards = getattr(layout, "hazards", None) or {}
     text = Text()
     for r, row in enumerate(layout.grid.rows):
         for c, char in enumerate(row):
@@ -126,6 +128,8 @@ def grid_picture(layout: Layout, marks: dict[int, str], path: set[int] | None = 
                 text.append(marks[loc], style=style)
             elif loc < 0:
                 text.append("#", style="dim")
+            elif loc in hazards:
+                text.append("X", style="bold magenta")
             else:
                 text.append("." if char not in "<>^v" else char, style="dim")
         text.append("\n")

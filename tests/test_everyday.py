@@ -333,3 +333,10 @@ def test_untrained_station_goal_advice_keeps_the_trained_goals(run):
     assert_clean_error(result, 1, "the model was not trained for goal 'r0c3' (trained: Dock, Packing); to keep those and add it: "
                                   f"qroute train {SMALL} --goal Dock --goal Packing --goal r0c3")
     assert run(["route", "r0c0", "Charger"]).stderr.endswith("--goal Dock --goal Packing --goal Charger\n")
+
+
+def test_route_map_shows_the_hazards_it_avoids(run, model_path):
+    assert run(["train", ROOT / "layouts" / "cliff-walking.yaml", "-q"]).exit_code == 0
+    lines = run(["route", "Start", "Goal", "--map"]).stdout.splitlines()
+    assert lines[3] == "SXXXXXXXXXXG"  # the cliff between start and goal
+    assert lines[2] == "→" * 11 + "↓"
