@@ -555,17 +555,6 @@ def _tolerance(env: Environment, plan: Plan) -> float:
     return 0.25 * float(gaps.min(initial=1.0))
 
 
-
-def _tolerance(env: Environment, plan: Plan) -> float:
-    """A TD error below which no greedy choice can still flip: a quarter of the smallest value gap."""
-    if env.rewards.terminal and env.rewards.gamma == 1.0:
-        return 0.25 * env.rewards.living_penalty * float(env.layout.distances.min(initial=1.0))
-    first = 1 if env.rewards.terminal else 0  # a terminal destination has no route value of its own
-    values = route_values(env.rewards, np.arange(first, plan.longest_route + 2))
-    gaps = -np.diff(values)
-    return 0.25 * float(gaps.min(initial=1.0))
-
-
 def _full_td_errors(env: Environment, q: np.ndarray, q_stay: np.ndarray) -> np.ndarray:
     """Each goal's largest |TD error| over every move (and its stay), (G,)."""
     v = env.values(q, q_stay)
