@@ -18,6 +18,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import psutil
@@ -31,6 +32,7 @@ from warehouses import write_layout  # noqa: E402
 from qroute.layout import load_layout  # noqa: E402
 from qroute.learning import default_episodes, estimate_bytes  # noqa: E402
 from qroute.model import open_model  # noqa: E402
+from qroute.shards import SHARD_MEMORY_SHARE  # noqa: E402
 
 
 def run(args: list[str]) -> tuple[float, int, int]:
@@ -81,19 +83,22 @@ def main() -> None:
         print(f"speed-up {t1 / t2:.2f}x (target >= 1.6x); same Q-values: {same}")
         print(f"training cost: {cost * 1e9:.2f} ns per Q-value update ({updates:,} updates in {training['seconds']:.1f} s, one process)")
         print()
-        print("| cells | moves | memory per goal | goals per 8 GB worker | workers for all goals at once | expected training, 16 workers |")
-        print("| --- | --- | --- | --- | --- | --- |")
+        print("| cells | moves | memory per goal | goals per 8 GB worker | workers for all goals at once | "
+              f"training, 16 workers, {training['episodes']} episodes (as measured) | the same, at the episode budget |")
+        print("| --- | --- | --- | --- | --- | --- | --- |")
         moves_per_cell = layout.move_count / layout.size
         longest_per_root = training["longest_route"] / math.sqrt(layout.size)
         for n in (10**4, 10**5, 10**6):
             m = int(n * moves_per_cell)
-            per_goal = 4 * (3 * m + 3 * n) + 16 * n
-            fits = int((8e9 * 0.5 - (64 * m + (64 << 20))) // per_goal)
+            site = SimpleNamespace(size=n, move_count=m)
+            fixed = estimate_bytes(site, 0)
+            per_goal = estimate_bytes(site, 1) - fixed
+            fits = int((8e9 * SHARD_MEMORY_SHARE - fixed) // per_goal)
             workers = math.ceil(n / max(1, fits))
-            episodes = default_episodes(int(longest_per_root * math.sqrt(n)), 0.9, 1.0, 0.0)
-            seconds = cost * episodes * m * n / 16
-            print(f"| {n:,} | {m:,} | {per_goal / 1e6:.2f} MB | {fits:,} | {workers:,} | {_duration(seconds)} (up to {episodes:,} episodes) |")
-        _ = estimate_bytes  # the table's memory per goal is estimate_bytes' per-goal term
+            budget = default_episodes(int(longest_per_root * math.sqrt(n)), 0.9, 1.0, 0.0)
+            per_episode = cost * m * n / 16
+            print(f"| {n:,} | {m:,} | {per_goal / 1e6:.2f} MB | {fits:,} | {workers:,} | {_duration(per_episode * training['episodes'])} "
+                  f"| {_duration(per_episode * budget)} ({budget:,} episodes) |")
 
 
 def _duration(seconds: float) -> str:

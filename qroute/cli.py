@@ -307,8 +307,9 @@ def train(
         progress.update("reading the layout")
         memory = _available_memory()
         # Before anything proportional to the layout is built: would its training fit in memory?
+        # (On a cluster, each shard must fit its worker instead: checked once the workers are known.)
         early_check = lambda size: check_memory(size, len(set(goal)) if goal else size.size, memory, Path(layout_file).stem)  # noqa: E731
-        layout = load_layout(layout_file, legend, check_size=early_check, moves=int(moves.value) if moves else None,
+        layout = load_layout(layout_file, legend, check_size=None if on_cluster else early_check, moves=int(moves.value) if moves else None,
                              slip_to=slip_to.value if slip_to else None)
         if scenarios is not None:
             goal = _scenario_goals(streams, layout, scenarios, bucket, goal)
@@ -319,34 +320,22 @@ def train(
             temperature=temperature, decay=decay, seed=seed, rewards=rewards.value if rewards else None, slip=slip,
             goals=tuple(goal) if goal else None,
         )
-        plan = plan_training(layout, options, memory_limit=memory, progress=progress.core)
-        if not quiet:
-            streams.note(
-                f"training '{layout.name}': {_plural(layout.size, 'location')}, {_plural(len(plan.goals), 'goal')}, {plan.options.method}, "
-                f"{plan.rewards.scheme} rewards, alpha {plan.alpha:g}, gamma {plan.rewards.gamma:.10g}"
-                + (f", slip {plan.slip:g}" if plan.slip else "")
-                + (f", up to {plan.budget:,} episodes" if plan.auto_stop else f", {plan.budget:,} episodes")
-            )
-        started = _now()
         run = None
         try:
-            with interrupts_raised():  # SIGTERM cleans up like Ctrl-C
-                if on_cluster:
-                    from qroute.model import open_model
-                    from qroute.shards import train_on_cluster
-
-                    replaced = peek_model(target.path) if target.existed else None
-                    progress.update("training shards on the Dask cluster")
-                    run = train_on_cluster(plan, target, workers, scheduler, shard_goals,
-                                           progress=lambda done, total: progress.update("training", done, total, "shards"))
-                    quality = run.check
-                    with open_model(target.path) as trained:  # the saved model's record; no Q-values are read
-                        pass
-                else:
+            if on_cluster:
+                with interrupts_raised():  # SIGTERM cleans up like Ctrl-C, and closes a local cluster
+                    trained, quality, replaced, run, elapsed = _train_on_cluster(
+                        streams, progress, layout, options, target, workers, scheduler, shard_goals, quiet)
+            else:
+                plan = plan_training(layout, options, memory_limit=memory, progress=progress.core)
+                if not quiet:
+                    _announce(streams, layout, plan)
+                started = _now()
+                with interrupts_raised():  # SIGTERM cleans up like Ctrl-C
                     trained, quality, replaced = _train_here(plan, target, progress, run_training, check_model, save_model, peek_model)
+                elapsed = _now() - started
         except KeyboardInterrupt as stop:
             raise interruption_error(stop, target) from None  # says whether the model was replaced
-        elapsed = _now() - started
     _warn_replaced(streams, replaced, trained, path)
     if not quiet:
         if run is not None:
@@ -382,6 +371,39 @@ def _warn_replaced(streams: Streams, replaced: dict | None, trained: "Model", pa
         old = replaced.get("layout") if isinstance(replaced.get("layout"), dict) else {}
         streams.warn(f"the model replaced at {path} was trained on another layout, {shown(old.get('name') or replaced.get('layout_source') or '?')} "
                      f"({shown(replaced.get('layout_source') or '?')}); its routes are gone")
+
+
+def _announce(streams: Streams, layout: "Layout", plan) -> None:
+    streams.note(
+        f"training '{layout.name}': {_plural(layout.size, 'location')}, {_plural(len(plan.goals), 'goal')}, {plan.options.method}, "
+        f"{plan.rewards.scheme} rewards, alpha {plan.alpha:g}, gamma {plan.rewards.gamma:.10g}"
+        + (f", slip {plan.slip:g}" if plan.slip else "")
+        + (f", up to {plan.budget:,} episodes" if plan.auto_stop else f", {plan.budget:,} episodes")
+    )
+
+
+def _train_on_cluster(streams, progress, layout, options, target, workers, scheduler, shard_goals, quiet):
+    """Plan and train in goal shards on a Dask cluster, which saves the model: the model's record,
+    its check, the replaced model's metadata, the cluster's run and the training's seconds."""
+    from qroute.learning import plan_training
+    from qroute.model import open_model
+    from qroute.shards import open_cluster
+    from qroute.store import peek_model
+
+    replaced = peek_model(target.path) if target.existed else None
+    progress.update("starting the Dask cluster" if workers is not None else "connecting to the Dask cluster")
+    with open_cluster(target, workers, scheduler, shard_goals) as cluster:
+        searched = lambda done, total: progress.update("planning", done, total, "shards")  # noqa: E731
+        # the client holds no training-sized memory: each shard must fit its worker instead
+        plan = plan_training(layout, options, search=lambda goals: cluster.search(layout, goals, searched))
+        if not quiet:
+            _announce(streams, layout, plan)
+        started = _now()
+        run = cluster.train(plan, progress=lambda done, total: progress.update("training", done, total, "shards"))
+        elapsed = _now() - started
+    with open_model(target.path) as trained:  # the saved model's record; no Q-values are read
+        pass
+    return trained, run.check, replaced, run, elapsed
 
 
 def _train_here(plan, target, progress, run_training, check_model, save_model, peek_model):

@@ -150,26 +150,57 @@ class Plan:
     longest_route: int
     bytes_needed: int
     options: TrainingOptions
-    hops: np.ndarray  # (N, G) shortest route in moves from every location to every goal; inf if none
+    # (N, G) shortest route in moves from every location to every goal, inf if none; None when the
+    # routes were searched elsewhere (a cluster's shards keep theirs)
+    hops: np.ndarray | None
 
 
-def plan_training(layout: Layout, options: TrainingOptions, memory_limit: int | None = None,
-                  progress: Callable[[Progress], None] | None = None) -> Plan:
-    """Check the options against the layout and decide the training (``Plan``), before any learning.
+@dataclass(frozen=True)
+class RouteExtent:
+    """The longest of the shortest routes to some goals (from every location that reaches them):
+    in moves, and in distance on a weighted layout (else None). It sizes the training."""
 
-    Searches the exact shortest routes to every goal (phase "planning" of ``progress``)."""
-    options.check()
-    goals = _goal_ids(layout, options.goals)
-    slip = layout.slip if options.slip is None else options.slip
-    bytes_needed = check_memory(layout, len(goals), memory_limit, layout.name)
-    hops = shortest_distances(layout, goals, hops=True, progress=progress, phase="planning")
+    moves: int
+    distance: float | None
+
+    @staticmethod
+    def longest(extents: list["RouteExtent"]) -> "RouteExtent":
+        """The extent of the goals of all ``extents`` together."""
+        distances = [e.distance for e in extents if e.distance is not None]
+        return RouteExtent(max((e.moves for e in extents), default=0), max(distances) if distances else None)
+
+
+def search_routes(layout: Layout, goals: np.ndarray, progress: Callable[[Progress], None] | None = None,
+                  phase: str = "planning") -> tuple[np.ndarray, RouteExtent]:
+    """The exact shortest routes in moves to ``goals`` (N, G) and their extent."""
+    hops = shortest_distances(layout, goals, hops=True, progress=progress, phase=phase)
     reachable = np.isfinite(hops)
     longest = int(np.max(hops, where=reachable, initial=0))
     longest_distance = None
     if layout.weighted:  # float32 must hold the longest route's value too
-        distances = shortest_distances(layout, goals, progress=progress, phase="planning")
+        distances = shortest_distances(layout, goals, progress=progress, phase=phase)
         longest_distance = float(np.max(distances, where=reachable, initial=0.0))
         del distances
+    return hops, RouteExtent(longest, longest_distance)
+
+
+def plan_training(layout: Layout, options: TrainingOptions, memory_limit: int | None = None,
+                  progress: Callable[[Progress], None] | None = None,
+                  search: Callable[[np.ndarray], RouteExtent] | None = None) -> Plan:
+    """Check the options against the layout and decide the training (``Plan``), before any learning.
+
+    Searches the exact shortest routes to every goal (phase "planning" of ``progress``), unless
+    ``search(goals)`` finds their extent elsewhere (a cluster's shards); the plan then holds no
+    routes."""
+    options.check()
+    goals = _goal_ids(layout, options.goals)
+    slip = layout.slip if options.slip is None else options.slip
+    bytes_needed = check_memory(layout, len(goals), memory_limit, layout.name)
+    if search is None:
+        hops, extent = search_routes(layout, goals, progress)
+    else:
+        hops, extent = None, search(goals)
+    longest, longest_distance = extent.moves, extent.distance
     goal_reward = max((abs(layout.goal_reward(g)) for g in goals), default=layout.rewards["goal"])
     rewards = choose_rewards(layout, options.rewards, options.gamma, longest, goal_reward, len(goals), longest_distance)
     alpha = options.alpha if options.alpha is not None else (0.1 if slip > 0 else 0.9)

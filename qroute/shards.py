@@ -1,17 +1,24 @@
 """Training goal shards on a Dask cluster (``qroute train --workers N`` / ``--scheduler ADDRESS``).
 
-The plan is made once, by the client. The plan's goals are cut into shards of consecutive goals;
-each shard is one Dask task that trains its goals with ``learning.train`` (the same code as a
-single-process training, which gives every goal the same Q-values whatever else is trained with
-it) and checks them against the exact optimum. The client takes the shards' rows in goal order,
-one shard at a time, and streams them into the model file's writer: it never holds more than one
-shard of Q-values (shards that finish early wait on their workers). The writer renames the file
-over the old model only once every row is in; any failure, interruption or lost shard leaves the
-old model, and no temporary file (workers write nothing: their rows travel to the client).
+The plan's goals are cut into shards of consecutive goals, and each shard is worked on in two
+Dask tasks, so that no process ever holds the routes or the Q-values of every goal:
+
+1. **Planning.** A task searches the shard's exact shortest routes and keeps them on its worker;
+   the client gathers only each shard's longest route (``RouteExtent``), from which it plans the
+   training as a single process would (rewards, episode budget, sweep order).
+2. **Training.** A task, on the worker that holds the shard's routes, trains the shard's goals with
+   ``learning.train`` (the same code as a single-process training, which gives every goal the same
+   Q-values whatever else is trained with it) and checks them against those routes.
+
+The client takes the shards' rows in goal order, one shard at a time, and streams them into the
+model file's writer: it holds about one shard of Q-values (shards that finish early wait on their
+workers). The writer renames the file over the old model only once every row is in; any failure,
+interruption or lost shard leaves the old model, and no temporary file (workers write nothing:
+their rows travel to the client).
 
 Dask is imported only here, and only when a cluster is asked for. A worker that dies makes Dask
-run its shard again elsewhere (up to its ``distributed.scheduler.allowed-failures``); past that the
-run fails with one line.
+run its tasks again elsewhere (up to its ``distributed.scheduler.allowed-failures``), the search of
+routes it held included; past that the run fails with one line.
 """
 
 from __future__ import annotations
@@ -19,13 +26,15 @@ from __future__ import annotations
 import math
 import os
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
-from typing import Callable
+from typing import Callable, Iterator
 
 import numpy as np
 
 from qroute.errors import OptionError, QrouteError, ResourceError, shown
-from qroute.learning import Plan, estimate_bytes, model_options, train
+from qroute.layout import Layout
+from qroute.learning import Plan, RouteExtent, estimate_bytes, model_options, search_routes, train
 from qroute.optimality import CheckReport, check_model
 from qroute.store import ModelTarget, ModelWriter, model_metadata
 
@@ -82,33 +91,45 @@ def shard_bounds(goal_count: int, shard_goals: int) -> list[tuple[int, int]]:
     return [(first, min(first + shard_goals, goal_count)) for first in range(0, goal_count, shard_goals)]
 
 
-def default_shard_goals(plan: Plan, workers: int, worker_memory: int | None) -> int:
+def default_shard_goals(layout: Layout, goal_count: int, workers: int, worker_memory: int | None) -> int:
     """Goals per shard when --shard-goals is not given: the goals split into ``SHARDS_PER_WORKER``
     shards per worker, but no more than fit in ``SHARD_MEMORY_SHARE`` of a worker's memory."""
-    goals = len(plan.goals)
-    size = max(1, math.ceil(goals / max(1, workers * SHARDS_PER_WORKER)))
+    size = max(1, math.ceil(goal_count / max(1, workers * SHARDS_PER_WORKER)))
     if worker_memory:
-        fixed = estimate_bytes(plan.layout, 0)
-        per_goal = max(1, estimate_bytes(plan.layout, 1) - fixed)
+        fixed = estimate_bytes(layout, 0)
+        per_goal = max(1, estimate_bytes(layout, 1) - fixed)
         fits = int((worker_memory * SHARD_MEMORY_SHARE - fixed) // per_goal)
         if fits < 1:
-            raise ResourceError(f"one goal of '{plan.layout.name}' needs about {(fixed + per_goal) / 1e6:,.0f} MB, "
+            raise ResourceError(f"one goal of '{layout.name}' needs about {(fixed + per_goal) / 1e6:,.0f} MB, "
                                 f"more than {SHARD_MEMORY_SHARE:.0%} of a worker's {worker_memory / 1e6:,.0f} MB")
         size = min(size, fits)
     return size
 
 
-def train_shard(plan: Plan, first: int, stop: int) -> ShardResult:
-    """On a worker: train and check the plan's goals ``first``..``stop - 1``. The shard searches
-    its goals' shortest routes itself (a breadth-first search in C, small beside the training)
-    rather than receive them: the client need not keep them, nor send (N, G) of them."""
-    from qroute.exact import shortest_distances
+@dataclass
+class ShardRoutes:
+    """On a worker: a shard's exact shortest routes in moves, (N, k), kept there for its training."""
 
+    hops: np.ndarray
+    extent: RouteExtent
+
+
+def search_shard(layout: Layout, goals: np.ndarray) -> ShardRoutes:
+    """On a worker: the shortest routes to a shard's goals (a breadth-first search in C or numpy)."""
+    hops, extent = search_routes(layout, goals, phase="planning")
+    return ShardRoutes(hops, extent)
+
+
+def route_extent(routes: ShardRoutes) -> RouteExtent:
+    return routes.extent
+
+
+def train_shard(plan: Plan, first: int, stop: int, routes: ShardRoutes) -> ShardResult:
+    """On a worker: train and check the plan's goals ``first``..``stop - 1``."""
     started = time.perf_counter()
-    hops = shortest_distances(plan.layout, plan.goals[first:stop], hops=True, phase="checking")
-    plan = replace(plan, hops=hops)
+    plan = replace(plan, hops=routes.hops)
     model = train(plan, columns=np.arange(first, stop))
-    report = check_model(model, hops=hops)
+    report = check_model(model, hops=routes.hops)
     rows = np.ascontiguousarray(model.q.T)
     return ShardResult(first, rows, model.q_stay, model.training, report, time.perf_counter() - started, _worker_name())
 
@@ -122,108 +143,151 @@ def _worker_name() -> str:
         return "local"
 
 
-def train_on_cluster(plan: Plan, target: ModelTarget, workers: int | None = None, scheduler: str | None = None,
-                     shard_goals: int | None = None, progress: Callable[[int, int], None] | None = None) -> ClusterTraining:
-    """Train the plan in shards on a cluster and save the model to ``target``.
+@contextmanager
+def open_cluster(target: ModelTarget, workers: int | None = None, scheduler: str | None = None,
+                 shard_goals: int | None = None) -> Iterator["Cluster"]:
+    """A Dask cluster for one training that will save to ``target``.
 
-    ``workers``: start a local cluster of that many worker processes for this run (closed after
-    it, whatever happens); else ``scheduler`` (or ``$QROUTE_SCHEDULER``): the address of a running
-    one. ``progress(finished_shards, shards)``. The plan's ``hops`` are dropped (set to None) to
-    keep the client's memory to about one shard."""
+    ``workers``: start a local cluster of that many worker processes (closed on leaving, whatever
+    happens); else ``scheduler`` (or ``$QROUTE_SCHEDULER``): the address of a running one, which is
+    left running."""
     check_cluster_options(workers, scheduler, shard_goals)
     distributed = import_dask()
     address = (scheduler or os.environ.get(SCHEDULER_ENV)) if workers is None else None
     if workers is None and not address:
         raise OptionError(f"give --workers N for a local cluster, or --scheduler ADDRESS (or ${SCHEDULER_ENV}) for a running one")
-    cluster = None
+    local = None
     try:
         if workers is not None:
             import dask
 
             # silence Dask's own logging on the user's terminal; errors reach the user as one line
             dask.config.set({"distributed.logging.distributed": "error", "logging.distributed": "error"})
-            cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                               dashboard_address=None, silence_logs=50)
-            client = distributed.Client(cluster)
+            local = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                             dashboard_address=None, silence_logs=50)
+            client = distributed.Client(local)
         else:
             try:
                 client = distributed.Client(address, timeout="10s")
             except (OSError, TimeoutError) as exc:
                 raise OptionError(f"cannot reach the Dask scheduler at {shown(address)}: {(str(exc).splitlines() or [type(exc).__name__])[0]}") from None
         with client:
-            return _run(distributed, client, plan, target, shard_goals, progress)
+            yield Cluster(distributed, client, target, shard_goals)
     finally:
-        if cluster is not None:
-            cluster.close()
+        if local is not None:
+            local.close()
 
 
-def _run(distributed, client, plan: Plan, target: ModelTarget, shard_goals: int | None, progress) -> ClusterTraining:
-    info = client.scheduler_info()["workers"]
-    if not info:
-        client.wait_for_workers(1, timeout=30)
+class Cluster:
+    """A training's use of a Dask cluster: ``search`` plans the shards' routes (phase 1), ``train``
+    trains them and saves the model (phase 2)."""
+
+    def __init__(self, distributed, client, target: ModelTarget, shard_goals: int | None):
+        self._distributed, self._client, self._target, self._shard_goals = distributed, client, target, shard_goals
         info = client.scheduler_info()["workers"]
-    worker_memory = min((w.get("memory_limit") or 0 for w in info.values()), default=0) or None
-    size = shard_goals or default_shard_goals(plan, len(info), worker_memory)
-    bounds = shard_bounds(len(plan.goals), size)
-    plan.hops = None  # (N, G): the largest thing the client holds; the shards search their own
-    base = client.scatter(plan, broadcast=True)
-    futures = [client.submit(train_shard, base, first, stop, pure=False,
-                             key=f"qroute-shard-{first}-{stop}-{os.getpid()}-{time.monotonic_ns()}")
-               for first, stop in bounds]
-    results: list[dict] = []
-    if progress:
-        progress(0, len(bounds))
+        if not info:
+            client.wait_for_workers(1, timeout=30)
+            info = client.scheduler_info()["workers"]
+        self.workers = len(info)
+        self.worker_memory = min((w.get("memory_limit") or 0 for w in info.values()), default=0) or None
+        self._goals: np.ndarray | None = None
+        self._bounds: list[tuple[int, int]] = []
+        self._layout = None  # the future of the layout, on every worker
+        self._routes: list = []  # one future per shard, of its ShardRoutes on a worker
+        self._shards: list = []  # one future per shard, of its ShardResult
+        self._tag = f"{os.getpid()}-{time.monotonic_ns()}"
 
-    def count_finished():  # the shards written, and those done that wait for their turn
-        if progress:
-            progress(len(results) + sum(f.done() for f in futures[len(results):]), len(bounds))
+    def search(self, layout: Layout, goals: np.ndarray, progress: Callable[[int, int], None] | None = None) -> RouteExtent:
+        """Search every shard's shortest routes on the workers, where they stay; the goals' extent."""
+        size = self._shard_goals or default_shard_goals(layout, len(goals), self.workers, self.worker_memory)
+        self._goals, self._bounds = goals, shard_bounds(len(goals), size)
+        with self._failures():
+            # kept while the cluster is used: a worker's death makes Dask search its shards again
+            self._layout = self._client.scatter(layout, broadcast=True)
+            self._routes = [self._client.submit(search_shard, self._layout, goals[first:stop], pure=False, key=self._key("search", first, stop))
+                            for first, stop in self._bounds]
+            extents = [self._client.submit(route_extent, routes, pure=False, key=self._key("extent", first, stop))
+                       for routes, (first, stop) in zip(self._routes, self._bounds)]
+            self._wait_all(extents, progress and (lambda: progress(sum(f.done() for f in extents), len(extents))))
+            return RouteExtent.longest(self._client.gather(extents))
 
-    checks: list[CheckReport] = []
-    started = time.perf_counter()
-    try:
-        writer = None
-        for future in futures:
-            while True:
-                try:
-                    shard = future.result(timeout=0.5)
-                    break
-                except distributed.TimeoutError:
-                    count_finished()
-            if writer is None:
-                meta = model_metadata(plan.layout, plan.rewards, plan.slip, model_options(plan), {})
-                writer = ModelWriter(target, meta, plan.goals, plan.layout.move_count, layout=plan.layout).__enter__()
-            writer.write(shard.rows, shard.q_stay)
-            results.append({"goals": len(shard.rows), "seconds": round(shard.seconds, 4), "episodes": shard.training["episodes"],
-                            "converged": shard.training["converged"], "history": shard.training["history"], "worker": shard.worker})
-            checks.append(shard.check)
-            future.release()
-            del shard
+    def train(self, plan: Plan, progress: Callable[[int, int], None] | None = None) -> "ClusterTraining":
+        """Train the searched shards of ``plan`` and save the model to the target."""
+        if self._goals is None or not np.array_equal(plan.goals, self._goals):
+            raise ValueError("the plan's goals are not the goals searched on the cluster")
+        client, bounds = self._client, self._bounds
+        started = time.perf_counter()
+        with self._failures():
+            base = client.scatter(plan, broadcast=True)
+            futures = self._shards = [client.submit(train_shard, base, first, stop, routes, pure=False, key=self._key("shard", first, stop))
+                                      for routes, (first, stop) in zip(self._routes, bounds)]
+            results: list[dict] = []
+            checks: list[CheckReport] = []
+
+            def count_finished():  # the shards written, and those done that wait for their turn
+                if progress:
+                    progress(len(results) + sum(f.done() for f in futures[len(results):]), len(bounds))
+
             count_finished()
-        training = merged_training(plan, results, time.perf_counter() - started)
-        check = merged_check(checks)
-        training["check"] = {"pairs": check.pairs, "optimal": check.optimal, "unreachable": check.unreachable, "measure": check.measure}
-        writer.metadata["training"] = training
-        finishing, writer = writer, None
-        finishing.__exit__(None, None, None)  # checks the file, renames it over the old model (or cleans up and raises)
-    except BaseException as exc:
-        if writer is not None:
-            writer.__exit__(type(exc), exc, None)  # removes the temporary file, keeps the old model
-        for future in futures:
-            future.cancel()
-        if isinstance(exc, (QrouteError, KeyboardInterrupt)):
-            raise
-        left = "the model there was left as it was" if target.existed else "no model was saved"
-        if isinstance(exc, distributed.KilledWorker):
-            raise ResourceError(f"a Dask worker died while training {_shard_of(exc)}, more often than the cluster retries a shard; {left}") from None
-        first_line = str(exc).splitlines()[0] if str(exc) else ""
-        raise ResourceError(f"a shard failed on the Dask cluster ({type(exc).__name__}: {shown(first_line)}); {left}") from None
-    return ClusterTraining(training, check, len(bounds), len(info))
+            meta = model_metadata(plan.layout, plan.rewards, plan.slip, model_options(plan), {})
+            with ModelWriter(self._target, meta, plan.goals, plan.layout.move_count, layout=plan.layout) as writer:
+                for i, future in enumerate(futures):
+                    self._wait_all([future], count_finished)
+                    shard = future.result()
+                    writer.write(shard.rows, shard.q_stay)
+                    results.append({"goals": len(shard.rows), "seconds": round(shard.seconds, 4), "episodes": shard.training["episodes"],
+                                    "converged": shard.training["converged"], "history": shard.training["history"], "worker": shard.worker})
+                    checks.append(shard.check)
+                    future.release()
+                    self._routes[i].release()
+                    del shard
+                    count_finished()
+                training = merged_training(plan, results, time.perf_counter() - started)
+                check = merged_check(checks)
+                training["check"] = {"pairs": check.pairs, "optimal": check.optimal, "unreachable": check.unreachable, "measure": check.measure}
+                writer.metadata["training"] = training
+            # leaving the writer checked the file and renamed it over the old model (or cleaned up and raised)
+        return ClusterTraining(training, check, len(bounds), self.workers)
+
+    def _key(self, phase: str, first: int, stop: int) -> str:
+        return f"qroute-{phase}-{first}-{stop}-{self._tag}"
+
+    def _wait_all(self, futures: list, tick: Callable[[], None] | None) -> None:
+        # Wait, then fetch: Future.result(timeout=) would start fetching a large shard again each
+        # time the timeout ran out, and never finish fetching it.
+        while not all(f.done() for f in futures):
+            try:
+                self._distributed.wait(futures, timeout=0.5)
+            except self._distributed.TimeoutError:
+                pass
+            if tick:
+                tick()
+
+    @contextmanager
+    def _failures(self) -> Iterator[None]:
+        """A failure on the cluster as one line; the futures cancelled."""
+        try:
+            yield
+        except BaseException as exc:
+            for future in self._routes + self._shards:
+                future.cancel()
+            if isinstance(exc, (QrouteError, KeyboardInterrupt)):
+                raise
+            left = "the model there was left as it was" if self._target.existed else "no model was saved"
+            if isinstance(exc, self._distributed.KilledWorker):
+                raise ResourceError(f"a Dask worker died while {_shard_of(exc)}, more often than the cluster retries a shard; {left}") from None
+            first_line = str(exc).splitlines()[0] if str(exc) else ""
+            raise ResourceError(f"a shard failed on the Dask cluster ({type(exc).__name__}: {shown(first_line)}); {left}") from None
 
 
 def _shard_of(exc) -> str:
+    """What the task named in a KilledWorker was doing, from its key."""
     key = str(exc.args[0]) if exc.args else ""
     parts = key.split("-")
-    return f"the shard of goals {parts[2]}..{int(parts[3]) - 1}" if len(parts) >= 4 and parts[2].isdigit() and parts[3].isdigit() else "a shard"
+    if len(parts) >= 4 and parts[2].isdigit() and parts[3].isdigit():
+        doing = "training" if parts[1] == "shard" else "searching the routes of"
+        return f"{doing} the shard of goals {parts[2]}..{int(parts[3]) - 1}"
+    return "working on a shard"
 
 
 def merged_training(plan: Plan, shards: list[dict], seconds: float) -> dict:

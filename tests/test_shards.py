@@ -226,24 +226,27 @@ def test_a_killed_worker_never_leaves_a_model_with_missing_goals(retries, tmp_pa
         assert trained_guitar.read_bytes() == before
 
 
-def test_sigterm_during_cluster_training_keeps_the_old_model_and_stops_the_cluster(tmp_path, trained_guitar):
+@pytest.mark.parametrize("stop, code, said", [("SIGTERM", 143, "interrupted by SIGTERM"), ("SIGINT", 130, "interrupted")], ids=["SIGTERM", "Ctrl-C"])
+def test_a_stop_during_cluster_training_keeps_the_old_model_and_stops_the_cluster(stop, code, said, tmp_path, trained_guitar):
     import signal
 
     import psutil
 
     layout, options = slow_layout(tmp_path)
     before = trained_guitar.read_bytes()
+    # a shell's background job ignores SIGINT; the user's qroute at a terminal does not
     child = subprocess.Popen([sys.executable, "-m", "qroute", "train", layout, "--model", trained_guitar, "--workers", "2", *options],
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)),
+                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         workers = busy_worker_processes(child.pid)
-        child.send_signal(signal.SIGTERM)
+        child.send_signal(getattr(signal, stop))
         out, err = child.communicate(timeout=120)
     finally:
         if child.poll() is None:
             child.kill()
-    assert child.returncode == 143, err
-    assert err.splitlines()[-1] == f"error: interrupted by SIGTERM; the model at {trained_guitar} was left as it was"
+    assert child.returncode == code, err
+    assert err.splitlines()[-1] == f"error: {said}; the model at {trained_guitar} was left as it was"
     assert trained_guitar.read_bytes() == before
     assert sorted(p.name for p in tmp_path.glob("*.npz*")) == ["model.npz"]
     assert not any(w.is_running() and w.status() != psutil.STATUS_ZOMBIE for w in workers)  # the local cluster was closed
