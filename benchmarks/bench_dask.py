@@ -83,9 +83,13 @@ def main() -> None:
         print(f"speed-up {t1 / t2:.2f}x (target >= 1.6x); same Q-values: {same}")
         print(f"training cost: {cost * 1e9:.2f} ns per Q-value update ({updates:,} updates in {training['seconds']:.1f} s, one process)")
         print()
-        print("| cells | moves | memory per goal | goals per 8 GB worker | workers for all goals at once | "
-              f"training, 16 workers, {training['episodes']} episodes (as measured) | the same, at the episode budget |")
-        print("| --- | --- | --- | --- | --- | --- | --- |")
+        episodes = training["episodes"]
+        print(f"Sizing from {cost * 1e9:.2f} ns per update (measured here at {layout.size:,} cells; it grows with the layout, so the "
+              f"times below are lower bounds), {episodes} episodes as measured here, and 8 GB workers, a shard in half of one:")
+        print()
+        print("| cells | moves | memory per goal | goals per 8 GB worker | workers for all goals at once | training on them "
+              f"| on 16 workers | on 16 workers, the whole episode budget |")
+        print("| --- | --- | --- | --- | --- | --- | --- | --- |")
         moves_per_cell = layout.move_count / layout.size
         longest_per_root = training["longest_route"] / math.sqrt(layout.size)
         for n in (10**4, 10**5, 10**6):
@@ -96,12 +100,14 @@ def main() -> None:
             fits = int((8e9 * SHARD_MEMORY_SHARE - fixed) // per_goal)
             workers = math.ceil(n / max(1, fits))
             budget = default_episodes(int(longest_per_root * math.sqrt(n)), 0.9, 1.0, 0.0)
-            per_episode = cost * m * n / 16
-            print(f"| {n:,} | {m:,} | {per_goal / 1e6:.2f} MB | {fits:,} | {workers:,} | {_duration(per_episode * training['episodes'])} "
-                  f"| {_duration(per_episode * budget)} ({budget:,} episodes) |")
+            work = cost * m * n  # seconds of one episode, all goals, one worker
+            print(f"| {n:,} | {m:,} | {per_goal / 1e6:.2f} MB | {fits:,} | {workers:,} | {_duration(work * episodes / workers)} "
+                  f"| {_duration(work * episodes / 16)} | {_duration(work * budget / 16)} ({budget:,} episodes) |")
 
 
 def _duration(seconds: float) -> str:
+    if seconds < 10:
+        return f"{seconds:.1f} s"
     if seconds < 120:
         return f"{seconds:.0f} s"
     if seconds < 7200:

@@ -120,6 +120,22 @@ def test_two_workers_write_the_same_q_values_as_one_process(extra, write_layout,
     assert checked[1].stdout == checked[0].stdout.replace(str(alone), str(shards))
 
 
+def test_on_an_8_connected_grid_the_cluster_plans_from_the_longest_distance_as_one_process_does(write_layout, tmp_path):
+    # diagonal moves are sqrt(2) long: the plan's float32 rule needs the longest route's distance,
+    # which the shards find and the client takes the largest of
+    layout = write_layout("name: octile\nmoves: 8\ngrid: |\n  ........\n  .##.##..\n  ........\n  .#..#.#.\n  ........\n", name="octile.yaml")
+    alone, shards = tmp_path / "alone.npz", tmp_path / "shards.npz"
+    first = qroute_process(["train", layout, "--model", alone, "-q"])
+    assert first.returncode == 0, first.stderr
+    second = qroute_process(["train", layout, "--model", shards, "-q", "--workers", "2", "--shard-goals", "9"])
+    assert second.returncode == 0, second.stderr
+    a, b = load_model(alone), load_model(shards)
+    assert b.rewards == a.rewards and b.training["longest_route"] == a.training["longest_route"]
+    np.testing.assert_array_equal(b.q, a.q)
+    assert [s["goals"] for s in b.training["shards"]] == [9, 9, 9, 6]
+    assert b.training["check"] == a.training["check"] and b.training["check"]["optimal"] == b.training["check"]["pairs"]
+
+
 def test_without_dask_the_cluster_options_are_one_line_errors(run, monkeypatch):
     monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed raises ImportError
     assert_clean_error(run(["train", GUITAR, "--workers", "2"]), 2, "--workers needs Dask: pip install 'qroute[dask]'")
