@@ -83,26 +83,33 @@ def main() -> None:
         print(f"speed-up {t1 / t2:.2f}x (target >= 1.6x); same Q-values: {same}")
         print(f"training cost: {cost * 1e9:.2f} ns per Q-value update ({updates:,} updates in {training['seconds']:.1f} s, one process)")
         print()
-        episodes = training["episodes"]
-        print(f"Sizing from {cost * 1e9:.2f} ns per update (measured here at {layout.size:,} cells; it grows with the layout, so the "
-              f"times below are lower bounds), {episodes} episodes as measured here, and 8 GB workers, a shard in half of one:")
-        print()
-        print("| cells | moves | memory per goal | goals per 8 GB worker | workers for all goals at once | training on them "
-              f"| on 16 workers | on 16 workers, the whole episode budget |")
-        print("| --- | --- | --- | --- | --- | --- | --- | --- |")
-        moves_per_cell = layout.move_count / layout.size
-        longest_per_root = training["longest_route"] / math.sqrt(layout.size)
-        for n in (10**4, 10**5, 10**6):
-            m = int(n * moves_per_cell)
-            site = SimpleNamespace(size=n, move_count=m)
-            fixed = estimate_bytes(site, 0)
-            per_goal = estimate_bytes(site, 1) - fixed
-            fits = int((8e9 * SHARD_MEMORY_SHARE - fixed) // per_goal)
-            workers = math.ceil(n / max(1, fits))
-            budget = default_episodes(int(longest_per_root * math.sqrt(n)), 0.9, 1.0, 0.0)
-            work = cost * m * n  # seconds of one episode, all goals, one worker
-            print(f"| {n:,} | {m:,} | {per_goal / 1e6:.2f} MB | {fits:,} | {workers:,} | {_duration(work * episodes / workers)} "
-                  f"| {_duration(work * episodes / 16)} | {_duration(work * budget / 16)} ({budget:,} episodes) |")
+        print_sizing(cost, training["episodes"], layout.size, layout.move_count / layout.size,
+                     training["longest_route"] / math.sqrt(layout.size))
+
+
+def print_sizing(cost: float, episodes: int, cells: int, moves_per_cell: float, longest_per_root: float) -> None:
+    """The sizing table for 10^4, 10^5 and 10^6 cells from a measured cost per Q-value update."""
+    print(f"Sizing from {cost * 1e9:.2f} ns per update (measured here at {cells:,} cells; it grows with the layout, so the "
+          f"times below are lower bounds), {episodes} episodes as measured here, and 8 GB workers, a shard in half of one:")
+    print()
+    print("| cells | moves | memory per goal | goals per 8 GB worker | workers for all goals at once | model file, all goals "
+          "| training on them | on 16 workers | on 16 workers, the whole episode budget |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    for n in (10**4, 10**5, 10**6):
+        m = int(n * moves_per_cell)
+        site = SimpleNamespace(size=n, move_count=m)
+        fixed = estimate_bytes(site, 0)
+        per_goal = estimate_bytes(site, 1) - fixed
+        fits = int((8e9 * SHARD_MEMORY_SHARE - fixed) // per_goal)
+        workers = math.ceil(n / max(1, fits))
+        budget = default_episodes(int(longest_per_root * math.sqrt(n)), 0.9, 1.0, 0.0)
+        work = cost * m * n  # seconds of one episode, all goals, one worker
+        print(f"| {n:,} | {m:,} | {per_goal / 1e6:.2f} MB | {fits:,} | {workers:,} | {_bytes(4 * m * n)} | {_duration(work * episodes / workers)} "
+              f"| {_duration(work * episodes / 16)} | {_duration(work * budget / 16)} ({budget:,} episodes) |")
+
+
+def _bytes(n: float) -> str:
+    return f"{n / 1e12:.1f} TB" if n >= 1e12 else f"{n / 1e9:.1f} GB" if n >= 1e9 else f"{n / 1e6:.0f} MB"
 
 
 def _duration(seconds: float) -> str:
