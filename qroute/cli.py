@@ -329,7 +329,7 @@ def train(
             else:
                 plan = plan_training(layout, options, memory_limit=memory, progress=progress.core)
                 if not quiet:
-                    _announce(streams, layout, plan)
+                    _announce(progress, layout, plan)
                 started = _now()
                 with interrupts_raised():  # SIGTERM cleans up like Ctrl-C
                     trained, quality, replaced = _train_here(plan, target, progress, run_training, check_model, save_model, peek_model)
@@ -373,8 +373,8 @@ def _warn_replaced(streams: Streams, replaced: dict | None, trained: "Model", pa
                      f"({shown(replaced.get('layout_source') or '?')}); its routes are gone")
 
 
-def _announce(streams: Streams, layout: "Layout", plan) -> None:
-    streams.note(
+def _announce(progress: Progress, layout: "Layout", plan) -> None:
+    progress.note(
         f"training '{layout.name}': {_plural(layout.size, 'location')}, {_plural(len(plan.goals), 'goal')}, {plan.options.method}, "
         f"{plan.rewards.scheme} rewards, alpha {plan.alpha:g}, gamma {plan.rewards.gamma:.10g}"
         + (f", slip {plan.slip:g}" if plan.slip else "")
@@ -397,9 +397,10 @@ def _train_on_cluster(streams, progress, layout, options, target, workers, sched
         # the client holds no training-sized memory: each shard must fit its worker instead
         plan = plan_training(layout, options, search=lambda goals: cluster.search(layout, goals, searched))
         if not quiet:
-            _announce(streams, layout, plan)
+            _announce(progress, layout, plan)
         started = _now()
-        run = cluster.train(plan, progress=lambda done, total: progress.update("training", done, total, "shards"))
+        run = cluster.train(plan, progress=lambda done, total: progress.update("training", done, total, "shards"),
+                            saving=lambda: progress.update("saving the model"))
         elapsed = _now() - started
     with open_model(target.path) as trained:  # the saved model's record; no Q-values are read
         pass

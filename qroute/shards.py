@@ -211,8 +211,10 @@ class Cluster:
             self._wait_all(extents, progress and (lambda: progress(sum(f.done() for f in extents), len(extents))))
             return RouteExtent.longest(self._client.gather(extents))
 
-    def train(self, plan: Plan, progress: Callable[[int, int], None] | None = None) -> "ClusterTraining":
-        """Train the searched shards of ``plan`` and save the model to the target."""
+    def train(self, plan: Plan, progress: Callable[[int, int], None] | None = None,
+              saving: Callable[[], None] | None = None) -> "ClusterTraining":
+        """Train the searched shards of ``plan`` and save the model to the target. ``progress(
+        finished_shards, shards)``; ``saving()`` once every row is in and the file is being finished."""
         if self._goals is None or not np.array_equal(plan.goals, self._goals):
             raise ValueError("the plan's goals are not the goals searched on the cluster")
         client, bounds = self._client, self._bounds
@@ -246,6 +248,8 @@ class Cluster:
                 check = merged_check(checks)
                 training["check"] = {"pairs": check.pairs, "optimal": check.optimal, "unreachable": check.unreachable, "measure": check.measure}
                 writer.metadata["training"] = training
+                if saving:
+                    saving()
             # leaving the writer checked the file and renamed it over the old model (or cleaned up and raised)
         return ClusterTraining(training, check, len(bounds), self.workers)
 

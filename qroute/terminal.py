@@ -125,6 +125,13 @@ class Progress:
             self._phase = phase
         self._progress.update(self._task, completed=done, total=total, unit=unit)
 
+    def note(self, message: str) -> None:
+        """``Streams.note``, above the bar while one is shown (not glued to its line)."""
+        if self._progress is None:
+            self.streams.note(message)
+        else:
+            self._progress.console.print(message, markup=False, emoji=False, highlight=False, soft_wrap=True)
+
     def __exit__(self, *exc) -> None:
         if self._progress is not None:
             self._progress.stop()
