@@ -200,6 +200,11 @@ class Cluster:
     def search(self, layout: Layout, goals: np.ndarray, progress: Callable[[int, int], None] | None = None) -> RouteExtent:
         """Search every shard's shortest routes on the workers, where they stay; the goals' extent."""
         size = self._shard_goals or default_shard_goals(layout, len(goals), self.workers, self.worker_memory)
+        needs = estimate_bytes(layout, min(size, len(goals)))
+        if self.worker_memory and needs > self.worker_memory:
+            fits = default_shard_goals(layout, len(goals), 1, self.worker_memory)
+            raise OptionError(f"--shard-goals {size:,}: a shard would need about {needs / 1e6:,.0f} MB, more than a worker's "
+                              f"{self.worker_memory / 1e6:,.0f} MB memory limit; give at most {fits:,} (half a worker)")
         self._goals, self._bounds = goals, shard_bounds(len(goals), size)
         with self._failures():
             # kept while the cluster is used: a worker's death makes Dask search its shards again

@@ -176,6 +176,22 @@ def test_an_existing_scheduler_is_used_by_address(write_layout, tmp_path, monkey
         np.testing.assert_array_equal(load_model(tmp_path / name).q, load_model(tmp_path / "alone.npz").q)
 
 
+def test_a_shard_larger_than_a_worker_is_refused_before_any_work(tmp_path, trained_guitar):
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from warehouses import write_layout as write_warehouse
+
+    layout = tmp_path / "warehouse.yaml"
+    write_warehouse(layout, 3000)
+    before = trained_guitar.read_bytes()
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None, memory_limit="200MB") as cluster:
+        result = qroute_process(["train", layout, "--model", trained_guitar, "--scheduler", cluster.scheduler_address, "--shard-goals", "2000"])
+    assert result.returncode == 2
+    assert result.stderr == ("error: --shard-goals 2,000: a shard would need about 416 MB, more than a worker's 200 MB memory limit; "
+                             "give at most 185 (half a worker)\n")
+    assert trained_guitar.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.glob("*.npz*")) == ["model.npz"]
+
+
 def test_an_unreachable_scheduler_is_a_one_line_error(tmp_path):
     result = qroute_process(["train", GUITAR, "--model", tmp_path / "m.npz", "--scheduler", "tcp://127.0.0.1:9", "-q"])
     assert result.returncode == 2
