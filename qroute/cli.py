@@ -385,14 +385,16 @@ def _announce(progress: Progress, layout: "Layout", plan) -> None:
 def _train_on_cluster(streams, progress, layout, options, target, workers, scheduler, shard_goals, quiet):
     """Plan and train in goal shards on a Dask cluster, which saves the model: the model's record,
     its check, the replaced model's metadata, the cluster's run and the training's seconds."""
-    from qroute.learning import plan_training
+    from qroute.learning import goal_ids, plan_training
     from qroute.model import open_model
     from qroute.shards import open_cluster
     from qroute.store import peek_model
 
+    options.check()  # mistakes in the options and goals before a cluster is started
+    goal_ids(layout, options.goals)
     replaced = peek_model(target.path) if target.existed else None
     progress.update("starting the Dask cluster" if workers is not None else "connecting to the Dask cluster")
-    with open_cluster(target, workers, scheduler, shard_goals) as cluster:
+    with open_cluster(target, workers, scheduler, shard_goals, client_memory=_available_memory()) as cluster:
         searched = lambda done, total: progress.update("planning", done, total, "shards")  # noqa: E731
         # the client holds no training-sized memory: each shard must fit its worker instead
         plan = plan_training(layout, options, search=lambda goals: cluster.search(layout, goals, searched))

@@ -193,7 +193,7 @@ def plan_training(layout: Layout, options: TrainingOptions, memory_limit: int | 
     ``search(goals)`` finds their extent elsewhere (a cluster's shards); the plan then holds no
     routes."""
     options.check()
-    goals = _goal_ids(layout, options.goals)
+    goals = goal_ids(layout, options.goals)
     slip = layout.slip if options.slip is None else options.slip
     bytes_needed = check_memory(layout, len(goals), memory_limit, layout.name)
     if search is None:
@@ -254,7 +254,8 @@ def _gb(n: int) -> str:
     return f"{n / 1e9:.1f} GB" if n >= 1e8 else f"{n / 1e6:.0f} MB"
 
 
-def _goal_ids(layout: Layout, names: tuple[str, ...] | None) -> np.ndarray:
+def goal_ids(layout: Layout, names: tuple[str, ...] | None) -> np.ndarray:
+    """The locations of the goals ``names`` (in order, each once), or every location but the hazards."""
     if not names:  # every location but the hazards, which are never destinations
         keep = np.ones(layout.size, dtype=bool)
         keep[list(layout.hazards)] = False

@@ -25,7 +25,10 @@ from __future__ import annotations
 
 import math
 import os
+import signal
+import threading
 import time
+import warnings
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from typing import Callable, Iterator
@@ -44,6 +47,16 @@ SHARD_MEMORY_SHARE = 0.5
 # Without --shard-goals, this many shards per worker at least, so that a slow shard does not leave
 # the other workers idle for long at the end.
 SHARDS_PER_WORKER = 2
+# At most this many shards per worker are trained or wait to be written at once, so that finished
+# shards waiting for the client (which writes them in goal order) cannot fill the workers.
+SHARDS_IN_FLIGHT_PER_WORKER = 2
+# The shards' routes stay on the workers from planning to training when all of them together take
+# at most this share of the cluster's memory (or 1 GB if the workers have no memory limit); else
+# each shard searches its routes again before its training.
+ROUTES_MEMORY_SHARE = 0.1
+# The client holds about this many shards' rows at once (the one being written, the one arriving
+# and its copy as it is unpacked), within half of its available memory.
+CLIENT_SHARD_COPIES = 3
 
 
 @dataclass
@@ -91,33 +104,51 @@ def shard_bounds(goal_count: int, shard_goals: int) -> list[tuple[int, int]]:
     return [(first, min(first + shard_goals, goal_count)) for first in range(0, goal_count, shard_goals)]
 
 
-def default_shard_goals(layout: Layout, goal_count: int, workers: int, worker_memory: int | None) -> int:
-    """Goals per shard when --shard-goals is not given: the goals split into ``SHARDS_PER_WORKER``
-    shards per worker, but no more than fit in ``SHARD_MEMORY_SHARE`` of a worker's memory."""
+def shard_size(layout: Layout, goal_count: int, workers: int, worker_memory: int | None,
+               client_memory: int | None = None, asked: int | None = None) -> int:
+    """Goals per shard: ``asked`` (--shard-goals) if the shard fits a worker's memory limit and the
+    client's memory, else a one-line error; by default the goals split into ``SHARDS_PER_WORKER``
+    shards per worker, each within ``SHARD_MEMORY_SHARE`` of a worker's memory and its rows within
+    half of the client's."""
+    fixed = estimate_bytes(layout, 0)
+    per_goal = max(1, estimate_bytes(layout, 1) - fixed)
+    fits_worker = int((worker_memory * SHARD_MEMORY_SHARE - fixed) // per_goal) if worker_memory else None
+    per_goal_client = CLIENT_SHARD_COPIES * 4 * max(1, layout.move_count)
+    fits_client = int(client_memory * 0.5 // per_goal_client) if client_memory else None
+    if fits_worker is not None and fits_worker < 1:
+        raise ResourceError(f"one goal of '{layout.name}' needs about {(fixed + per_goal) / 1e6:,.0f} MB, "
+                            f"more than {SHARD_MEMORY_SHARE:.0%} of a worker's {worker_memory / 1e6:,.0f} MB")
+    if fits_client is not None and fits_client < 1:
+        raise ResourceError(f"one goal of '{layout.name}' has {4 * layout.move_count / 1e6:,.0f} MB of Q-values, more than this "
+                            f"machine's {client_memory / 1e6:,.0f} MB of free memory can pass on to the model file")
+    limits = [f for f in (fits_worker, fits_client) if f is not None]
+    if asked is not None:
+        size = min(asked, max(1, goal_count))
+        needs, rows = fixed + per_goal * size, per_goal_client * size
+        if worker_memory and needs > worker_memory:
+            raise OptionError(f"--shard-goals {asked:,}: a shard would need about {needs / 1e6:,.0f} MB, more than a worker's "
+                              f"{worker_memory / 1e6:,.0f} MB memory limit; give at most {fits_worker:,} (half a worker)")
+        if client_memory and rows > client_memory:
+            raise OptionError(f"--shard-goals {asked:,}: the client would hold about {rows / 1e6:,.0f} MB of a shard's rows, more than "
+                              f"this machine's {client_memory / 1e6:,.0f} MB of free memory; give at most {min(limits):,}")
+        return size
     size = max(1, math.ceil(goal_count / max(1, workers * SHARDS_PER_WORKER)))
-    if worker_memory:
-        fixed = estimate_bytes(layout, 0)
-        per_goal = max(1, estimate_bytes(layout, 1) - fixed)
-        fits = int((worker_memory * SHARD_MEMORY_SHARE - fixed) // per_goal)
-        if fits < 1:
-            raise ResourceError(f"one goal of '{layout.name}' needs about {(fixed + per_goal) / 1e6:,.0f} MB, "
-                                f"more than {SHARD_MEMORY_SHARE:.0%} of a worker's {worker_memory / 1e6:,.0f} MB")
-        size = min(size, fits)
-    return size
+    return min([size, *limits])
 
 
 @dataclass
 class ShardRoutes:
-    """On a worker: a shard's exact shortest routes in moves, (N, k), kept there for its training."""
+    """On a worker: a shard's exact shortest routes in moves, (N, k), kept there for its training
+    (None when the cluster cannot keep every shard's routes: the training searches them again)."""
 
-    hops: np.ndarray
+    hops: np.ndarray | None
     extent: RouteExtent
 
 
-def search_shard(layout: Layout, goals: np.ndarray) -> ShardRoutes:
+def search_shard(layout: Layout, goals: np.ndarray, keep: bool) -> ShardRoutes:
     """On a worker: the shortest routes to a shard's goals (a breadth-first search in C or numpy)."""
     hops, extent = search_routes(layout, goals, phase="planning")
-    return ShardRoutes(hops, extent)
+    return ShardRoutes(hops if keep else None, extent)
 
 
 def route_extent(routes: ShardRoutes) -> RouteExtent:
@@ -127,11 +158,18 @@ def route_extent(routes: ShardRoutes) -> RouteExtent:
 def train_shard(plan: Plan, first: int, stop: int, routes: ShardRoutes) -> ShardResult:
     """On a worker: train and check the plan's goals ``first``..``stop - 1``."""
     started = time.perf_counter()
-    plan = replace(plan, hops=routes.hops)
+    hops = routes.hops if routes.hops is not None else search_routes(plan.layout, plan.goals[first:stop], phase="checking")[0]
+    plan = replace(plan, hops=hops)
     model = train(plan, columns=np.arange(first, stop))
-    report = check_model(model, hops=routes.hops)
+    report = check_model(model, hops=hops)
     rows = np.ascontiguousarray(model.q.T)
     return ShardResult(first, rows, model.q_stay, model.training, report, time.perf_counter() - started, _worker_name())
+
+
+def given(value):
+    """On a worker: ``value``. Data that a task returns, unlike scattered data, is computed again
+    when the worker holding it dies (Dask also trims scattered copies to one)."""
+    return value
 
 
 def _worker_name() -> str:
@@ -145,71 +183,97 @@ def _worker_name() -> str:
 
 @contextmanager
 def open_cluster(target: ModelTarget, workers: int | None = None, scheduler: str | None = None,
-                 shard_goals: int | None = None) -> Iterator["Cluster"]:
+                 shard_goals: int | None = None, client_memory: int | None = None) -> Iterator["Cluster"]:
     """A Dask cluster for one training that will save to ``target``.
 
     ``workers``: start a local cluster of that many worker processes (closed on leaving, whatever
     happens); else ``scheduler`` (or ``$QROUTE_SCHEDULER``): the address of a running one, which is
-    left running."""
+    left running. ``client_memory``: this process's available memory, which bounds the shards."""
     check_cluster_options(workers, scheduler, shard_goals)
     distributed = import_dask()
     address = (scheduler or os.environ.get(SCHEDULER_ENV)) if workers is None else None
     if workers is None and not address:
         raise OptionError(f"give --workers N for a local cluster, or --scheduler ADDRESS (or ${SCHEDULER_ENV}) for a running one")
     local = None
-    try:
-        if workers is not None:
-            import dask
+    with warnings.catch_warnings():
+        # Dask's warnings about its HTTP port or a large task are not the user's business
+        warnings.filterwarnings("ignore", message=r"Port \d+ is already in use")
+        warnings.filterwarnings("ignore", message="Large object of size")
+        try:
+            if workers is not None:
+                import dask
 
-            # silence Dask's own logging on the user's terminal; errors reach the user as one line
-            dask.config.set({"distributed.logging.distributed": "error", "logging.distributed": "error"})
-            local = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                             dashboard_address=None, silence_logs=50)
-            client = distributed.Client(local)
-        else:
-            try:
-                client = distributed.Client(address, timeout="10s")
-            except (OSError, TimeoutError) as exc:
-                raise OptionError(f"cannot reach the Dask scheduler at {shown(address)}: {(str(exc).splitlines() or [type(exc).__name__])[0]}") from None
-        with client:
-            yield Cluster(distributed, client, target, shard_goals)
+                # silence Dask's own logging on the user's terminal; errors reach the user as one line
+                dask.config.set({"distributed.logging.distributed": "error", "logging.distributed": "error"})
+                with _sigint_ignored():
+                    local = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                                     dashboard_address=None, silence_logs=50)
+                    client = distributed.Client(local)
+                where = "the local Dask cluster"
+            else:
+                try:
+                    client = distributed.Client(address, timeout="10s")
+                except (OSError, TimeoutError, ValueError, TypeError) as exc:
+                    raise OptionError(f"cannot reach the Dask scheduler at {shown(address)}: {(str(exc).splitlines() or [type(exc).__name__])[0]}") from None
+                where = f"the Dask scheduler at {shown(address)}"
+            with client:
+                yield Cluster(distributed, client, target, shard_goals, client_memory, where)
+        finally:
+            if local is not None:
+                local.close()
+
+
+@contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored while a local cluster starts. The worker processes it starts inherit that,
+    so a Ctrl-C at the terminal (sent to every process of the group) reaches only qroute, which
+    closes them cleanly instead of each printing its own KeyboardInterrupt. (A Ctrl-C in that
+    second or two is not seen; the next one is.)"""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
     finally:
-        if local is not None:
-            local.close()
+        signal.signal(signal.SIGINT, previous)
 
 
 class Cluster:
     """A training's use of a Dask cluster: ``search`` plans the shards' routes (phase 1), ``train``
     trains them and saves the model (phase 2)."""
 
-    def __init__(self, distributed, client, target: ModelTarget, shard_goals: int | None):
-        self._distributed, self._client, self._target, self._shard_goals = distributed, client, target, shard_goals
+    def __init__(self, distributed, client, target: ModelTarget, shard_goals: int | None, client_memory: int | None, where: str):
+        self._distributed, self._client, self._target = distributed, client, target
+        self._shard_goals, self._client_memory = shard_goals, client_memory
         info = client.scheduler_info()["workers"]
         if not info:
-            client.wait_for_workers(1, timeout=30)
+            try:
+                client.wait_for_workers(1, timeout=30)
+            except TimeoutError:
+                raise ResourceError(f"{where} has no workers: none joined within 30 s") from None
             info = client.scheduler_info()["workers"]
         self.workers = len(info)
-        self.worker_memory = min((w.get("memory_limit") or 0 for w in info.values()), default=0) or None
+        limits = [w.get("memory_limit") or 0 for w in info.values()]
+        self.worker_memory = min(limits) or None
+        self.cluster_memory = sum(limits) if all(limits) else None
         self._goals: np.ndarray | None = None
         self._bounds: list[tuple[int, int]] = []
-        self._layout = None  # the future of the layout, on every worker
+        self._layout = None  # the future of the layout
         self._routes: list = []  # one future per shard, of its ShardRoutes on a worker
-        self._shards: list = []  # one future per shard, of its ShardResult
+        self._shards: dict = {}  # shard number -> the future of its ShardResult, while submitted and not written
         self._tag = f"{os.getpid()}-{time.monotonic_ns()}"
 
     def search(self, layout: Layout, goals: np.ndarray, progress: Callable[[int, int], None] | None = None) -> RouteExtent:
-        """Search every shard's shortest routes on the workers, where they stay; the goals' extent."""
-        size = self._shard_goals or default_shard_goals(layout, len(goals), self.workers, self.worker_memory)
-        needs = estimate_bytes(layout, min(size, len(goals)))
-        if self.worker_memory and needs > self.worker_memory:
-            fits = default_shard_goals(layout, len(goals), 1, self.worker_memory)
-            raise OptionError(f"--shard-goals {size:,}: a shard would need about {needs / 1e6:,.0f} MB, more than a worker's "
-                              f"{self.worker_memory / 1e6:,.0f} MB memory limit; give at most {fits:,} (half a worker)")
+        """Search every shard's shortest routes on the workers (kept there if they fit); the goals' extent."""
+        size = shard_size(layout, len(goals), self.workers, self.worker_memory, self._client_memory, self._shard_goals)
         self._goals, self._bounds = goals, shard_bounds(len(goals), size)
+        routes_bytes = 4 * layout.size * len(goals)
+        keep = routes_bytes <= (ROUTES_MEMORY_SHARE * self.cluster_memory if self.cluster_memory else 1e9)
         with self._failures():
-            # kept while the cluster is used: a worker's death makes Dask search its shards again
-            self._layout = self._client.scatter(layout, broadcast=True)
-            self._routes = [self._client.submit(search_shard, self._layout, goals[first:stop], pure=False, key=self._key("search", first, stop))
+            self._layout = self._client.submit(given, layout, pure=False, key=self._key("layout", 0, len(goals)))
+            self._routes = [self._client.submit(search_shard, self._layout, goals[first:stop], keep, pure=False,
+                                                key=self._key("search", first, stop))
                             for first, stop in self._bounds]
             extents = [self._client.submit(route_extent, routes, pure=False, key=self._key("extent", first, stop))
                        for routes, (first, stop) in zip(self._routes, self._bounds)]
@@ -223,31 +287,40 @@ class Cluster:
         if self._goals is None or not np.array_equal(plan.goals, self._goals):
             raise ValueError("the plan's goals are not the goals searched on the cluster")
         client, bounds = self._client, self._bounds
+        in_flight = SHARDS_IN_FLIGHT_PER_WORKER * self.workers
         started = time.perf_counter()
         with self._failures():
-            base = client.scatter(plan, broadcast=True)
-            futures = self._shards = [client.submit(train_shard, base, first, stop, routes, pure=False, key=self._key("shard", first, stop))
-                                      for routes, (first, stop) in zip(self._routes, bounds)]
+            base = client.submit(given, plan, pure=False, key=self._key("plan", 0, len(plan.goals)))
             results: list[dict] = []
             checks: list[CheckReport] = []
 
+            def submit_more():  # keep up to in_flight shards training or waiting to be written
+                for i in range(len(results), min(len(bounds), len(results) + in_flight)):
+                    if i not in self._shards:
+                        first, stop = bounds[i]
+                        self._shards[i] = client.submit(train_shard, base, first, stop, self._routes[i], pure=False,
+                                                        key=self._key("shard", first, stop))
+
             def count_finished():  # the shards written, and those done that wait for their turn
                 if progress:
-                    progress(len(results) + sum(f.done() for f in futures[len(results):]), len(bounds))
+                    progress(len(results) + sum(f.done() for f in self._shards.values()), len(bounds))
 
+            submit_more()
             count_finished()
             meta = model_metadata(plan.layout, plan.rewards, plan.slip, model_options(plan), {})
             with ModelWriter(self._target, meta, plan.goals, plan.layout.move_count, layout=plan.layout) as writer:
-                for i, future in enumerate(futures):
+                for i in range(len(bounds)):
+                    future = self._shards[i]
                     self._wait_all([future], count_finished)
                     shard = future.result()
                     writer.write(shard.rows, shard.q_stay)
                     results.append({"goals": len(shard.rows), "seconds": round(shard.seconds, 4), "episodes": shard.training["episodes"],
                                     "converged": shard.training["converged"], "history": shard.training["history"], "worker": shard.worker})
                     checks.append(shard.check)
+                    del self._shards[i], shard
                     future.release()
                     self._routes[i].release()
-                    del shard
+                    submit_more()
                     count_finished()
                 training = merged_training(plan, results, time.perf_counter() - started)
                 check = merged_check(checks)
@@ -278,7 +351,7 @@ class Cluster:
         try:
             yield
         except BaseException as exc:
-            for future in self._routes + self._shards:
+            for future in [*self._routes, *self._shards.values()]:
                 future.cancel()
             if isinstance(exc, (QrouteError, KeyboardInterrupt)):
                 raise
@@ -286,6 +359,8 @@ class Cluster:
             if isinstance(exc, self._distributed.KilledWorker):
                 raise ResourceError(f"a Dask worker died while {_shard_of(exc)}, more often than the cluster retries a shard; {left}") from None
             first_line = str(exc).splitlines()[0] if str(exc) else ""
+            if "cancel" in type(exc).__name__.lower():
+                raise ResourceError(f"the Dask cluster dropped a shard ({shown(first_line)}); {left}") from None
             raise ResourceError(f"a shard failed on the Dask cluster ({type(exc).__name__}: {shown(first_line)}); {left}") from None
 
 
@@ -294,6 +369,8 @@ def _shard_of(exc) -> str:
     key = str(exc.args[0]) if exc.args else ""
     parts = key.split("-")
     if len(parts) >= 4 and parts[2].isdigit() and parts[3].isdigit():
+        if parts[1] in ("layout", "plan"):
+            return "holding the training's plan"
         doing = "training" if parts[1] == "shard" else "searching the routes of"
         return f"{doing} the shard of goals {parts[2]}..{int(parts[3]) - 1}"
     return "working on a shard"

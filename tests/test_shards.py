@@ -151,12 +151,35 @@ def test_without_the_cluster_options_dask_is_not_imported(tmp_path):
     assert result.stdout.strip().splitlines()[-1] == "False False", result.stderr
 
 
+def test_shard_size_follows_the_workers_and_the_clients_memory():
+    from types import SimpleNamespace
+
+    from qroute.errors import OptionError, ResourceError
+    from qroute.shards import shard_size
+
+    site = SimpleNamespace(name="site", size=10_000, move_count=25_000)  # 0.58 MB a goal to train, 0.1 MB of Q-values
+    assert shard_size(site, 10_000, 2, None) == 2_500  # 2 shards per worker
+    assert shard_size(site, 10_000, 2, 8e9) == 2_500
+    assert shard_size(site, 10_000, 2, 1e9) == 743  # within half a worker: (500 MB - 68.7 MB fixed) / 0.58 MB
+    assert shard_size(site, 10_000, 2, None, client_memory=1e9) == 1_666  # 3 copies of the rows in half the client's memory
+    assert shard_size(site, 10_000, 2, None, asked=10) == 10
+    with pytest.raises(OptionError, match=r"^--shard-goals 2,000: the client would hold about 600 MB of a shard's rows, "
+                                          r"more than this machine's 500 MB of free memory; give at most 833$"):
+        shard_size(site, 10_000, 2, None, client_memory=5e8, asked=2_000)
+    with pytest.raises(ResourceError, match=r"^one goal of 'site' needs about 69 MB, more than 50% of a worker's 100 MB$"):
+        shard_size(site, 10_000, 2, 1e8)
+
+
 def test_cluster_option_mistakes(run):
     assert_clean_error(run(["train", GUITAR, "--shard-goals", "3"]), 2, "--shard-goals needs --workers N or --scheduler ADDRESS")
     assert_clean_error(run(["train", GUITAR, "--workers", "0"]), 2, "--workers must be at least 1, got 0")
     assert_clean_error(run(["train", GUITAR, "--workers", "2", "--shard-goals", "0"]), 2, "--shard-goals must be at least 1, got 0")
     assert_clean_error(run(["train", GUITAR, "--workers", "2", "--scheduler", "tcp://127.0.0.1:1"]), 2,
                        "--workers starts a local cluster and --scheduler uses a running one: give one of them")
+    # the options and goals are checked before a cluster is started or reached
+    assert_clean_error(run(["train", GUITAR, "--workers", "2", "--goal", "L10"]), 2, startswith="unknown location 'L10'")
+    assert_clean_error(run(["train", GUITAR, "--scheduler", "tcp://127.0.0.1:9", "--alpha", "5"]), 2, startswith="--alpha must be")
+    assert_clean_error(run(["train", GUITAR, "--scheduler", "foo"]), 2, "cannot reach the Dask scheduler at 'foo': missing port number in address 'foo'")
 
 
 def test_an_existing_scheduler_is_used_by_address(write_layout, tmp_path, monkeypatch):
@@ -266,19 +289,24 @@ def test_a_stop_during_cluster_training_keeps_the_old_model_and_stops_the_cluste
 
     layout, options = slow_layout(tmp_path)
     before = trained_guitar.read_bytes()
-    # a shell's background job ignores SIGINT; the user's qroute at a terminal does not
+    # A shell's background job ignores SIGINT; the user's qroute at a terminal does not. Ctrl-C at
+    # a terminal signals the whole process group: the workers too.
     child = subprocess.Popen([sys.executable, "-m", "qroute", "train", layout, "--model", trained_guitar, "--workers", "2", *options],
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)),
-                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL), start_new_session=True)
     try:
         workers = busy_worker_processes(child.pid)
-        child.send_signal(getattr(signal, stop))
+        if stop == "SIGINT":
+            os.killpg(child.pid, signal.SIGINT)
+        else:
+            child.send_signal(signal.SIGTERM)
         out, err = child.communicate(timeout=120)
     finally:
         if child.poll() is None:
             child.kill()
     assert child.returncode == code, err
     assert err.splitlines()[-1] == f"error: {said}; the model at {trained_guitar} was left as it was"
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
     assert trained_guitar.read_bytes() == before
     assert sorted(p.name for p in tmp_path.glob("*.npz*")) == ["model.npz"]
     assert not any(w.is_running() and w.status() != psutil.STATUS_ZOMBIE for w in workers)  # the local cluster was closed
