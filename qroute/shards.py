@@ -254,6 +254,7 @@ class Cluster:
                 raise ResourceError(f"{where} has no workers: none joined within 30 s") from None
             info = client.scheduler_info()["workers"]
         self.workers = len(info)
+        self._addresses = sorted(info)
         limits = [w.get("memory_limit") or 0 for w in info.values()]
         self.worker_memory = min(limits) or None
         self.cluster_memory = sum(limits) if all(limits) else None
@@ -273,8 +274,8 @@ class Cluster:
         with self._failures():
             self._layout = self._client.submit(given, layout, pure=False, key=self._key("layout", 0, len(goals)))
             self._routes = [self._client.submit(search_shard, self._layout, goals[first:stop], keep, pure=False,
-                                                key=self._key("search", first, stop))
-                            for first, stop in self._bounds]
+                                                key=self._key("search", first, stop), **self._place(i))
+                            for i, (first, stop) in enumerate(self._bounds)]
             extents = [self._client.submit(route_extent, routes, pure=False, key=self._key("extent", first, stop))
                        for routes, (first, stop) in zip(self._routes, self._bounds)]
             self._wait_all(extents, progress and (lambda: progress(sum(f.done() for f in extents), len(extents))))
@@ -299,7 +300,7 @@ class Cluster:
                     if i not in self._shards:
                         first, stop = bounds[i]
                         self._shards[i] = client.submit(train_shard, base, first, stop, self._routes[i], pure=False,
-                                                        key=self._key("shard", first, stop))
+                                                        key=self._key("shard", first, stop), **self._place(i))
 
             def count_finished():  # the shards written, and those done that wait for their turn
                 if progress:
@@ -330,6 +331,12 @@ class Cluster:
                     saving()
             # leaving the writer checked the file and renamed it over the old model (or cleaned up and raised)
         return ClusterTraining(training, check, len(bounds), self.workers)
+
+    def _place(self, shard: int) -> dict:
+        # Shards go round the workers, a shard's training where its routes were searched. Dask
+        # alone would put every task that needs the layout (or the plan) on the one worker that
+        # holds it; "loose" lets a shard run elsewhere when its worker is gone.
+        return {"workers": [self._addresses[shard % len(self._addresses)]], "allow_other_workers": True}
 
     def _key(self, phase: str, first: int, stop: int) -> str:
         return f"qroute-{phase}-{first}-{stop}-{self._tag}"
