@@ -39,7 +39,7 @@ from qroute.errors import OptionError, QrouteError, ResourceError, shown
 from qroute.layout import Layout
 from qroute.learning import Plan, RouteExtent, estimate_bytes, model_options, search_routes, train
 from qroute.optimality import CheckReport, check_model
-from qroute.store import ModelTarget, ModelWriter, model_metadata
+from qroute.store import ModelTarget, ModelWriter, model_metadata, signals_held
 
 SCHEDULER_ENV = "QROUTE_SCHEDULER"
 # A shard may use at most this share of a worker's memory limit (the rest: Dask, the rows in transit).
@@ -194,7 +194,7 @@ def open_cluster(target: ModelTarget, workers: int | None = None, scheduler: str
     address = (scheduler or os.environ.get(SCHEDULER_ENV)) if workers is None else None
     if workers is None and not address:
         raise OptionError(f"give --workers N for a local cluster, or --scheduler ADDRESS (or ${SCHEDULER_ENV}) for a running one")
-    local = None
+    local = client = None
     with warnings.catch_warnings():
         # Dask's warnings about its HTTP port or a large task are not the user's business
         warnings.filterwarnings("ignore", message=r"Port \d+ is already in use")
@@ -205,7 +205,8 @@ def open_cluster(target: ModelTarget, workers: int | None = None, scheduler: str
 
                 # silence Dask's own logging on the user's terminal; errors reach the user as one line
                 dask.config.set({"distributed.logging.distributed": "error", "logging.distributed": "error"})
-                with _sigint_ignored():
+                # a SIGTERM while the cluster starts is acted on once it is up, so that it is closed whole
+                with signals_held(), _sigint_ignored():
                     local = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                                      dashboard_address=None, silence_logs=50)
                     client = distributed.Client(local)
@@ -220,6 +221,8 @@ def open_cluster(target: ModelTarget, workers: int | None = None, scheduler: str
                 yield Cluster(distributed, client, target, shard_goals, client_memory, where)
         finally:
             if local is not None:
+                if client is not None:
+                    client.close()  # (closed already unless the start was interrupted)
                 local.close()
 
 
