@@ -210,6 +210,8 @@ def open_cluster(target: ModelTarget, workers: int | None = None, scheduler: str
                     local = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                                      dashboard_address=None, silence_logs=50)
                     client = distributed.Client(local)
+                    # and workers that a nanny starts again after a crash ignore it too
+                    client.register_plugin(_ignoring_interrupts(distributed), name="qroute-ignore-sigint")
                 where = "the local Dask cluster"
             else:
                 try:
@@ -240,6 +242,17 @@ def _sigint_ignored() -> Iterator[None]:
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
+
+
+def _ignoring_interrupts(distributed):
+    """A worker plugin: the worker ignores SIGINT (qroute alone acts on a Ctrl-C, and closes it)."""
+
+    class IgnoreInterrupts(distributed.WorkerPlugin):
+        def setup(self, worker):
+            if threading.current_thread() is threading.main_thread():
+                signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    return IgnoreInterrupts()
 
 
 class Cluster:
@@ -282,7 +295,10 @@ class Cluster:
             extents = [self._client.submit(route_extent, routes, pure=False, key=self._key("extent", first, stop))
                        for routes, (first, stop) in zip(self._routes, self._bounds)]
             self._wait_all(extents, progress and (lambda: progress(sum(f.done() for f in extents), len(extents))))
-            return RouteExtent.longest(self._client.gather(extents))
+            extent = RouteExtent.longest(self._client.gather(extents))
+            for future in extents:
+                future.release()
+            return extent
 
     def train(self, plan: Plan, progress: Callable[[int, int], None] | None = None,
               saving: Callable[[], None] | None = None) -> "ClusterTraining":
@@ -324,6 +340,7 @@ class Cluster:
                     del self._shards[i], shard
                     future.release()
                     self._routes[i].release()
+                    self._routes[i] = None
                     submit_more()
                     count_finished()
                 training = merged_training(plan, results, time.perf_counter() - started)
@@ -361,8 +378,9 @@ class Cluster:
         try:
             yield
         except BaseException as exc:
-            for future in [*self._routes, *self._shards.values()]:
-                future.cancel()
+            live = [f for f in [*self._routes, *self._shards.values()] if f is not None]
+            if live:  # (not those already released: Dask's scheduler asserts on cancelling a key nobody wants)
+                self._client.cancel(live)
             if isinstance(exc, (QrouteError, KeyboardInterrupt)):
                 raise
             left = "the model there was left as it was" if self._target.existed else "no model was saved"
