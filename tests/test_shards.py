@@ -179,7 +179,6 @@ def test_cluster_option_mistakes(run):
     # the options and goals are checked before a cluster is started or reached
     assert_clean_error(run(["train", GUITAR, "--workers", "2", "--goal", "L10"]), 2, startswith="unknown location 'L10'")
     assert_clean_error(run(["train", GUITAR, "--scheduler", "tcp://127.0.0.1:9", "--alpha", "5"]), 2, startswith="--alpha must be")
-    assert_clean_error(run(["train", GUITAR, "--scheduler", "foo"]), 2, "cannot reach the Dask scheduler at 'foo': missing port number in address 'foo'")
 
 
 def test_an_existing_scheduler_is_used_by_address(write_layout, tmp_path, monkeypatch):
@@ -220,6 +219,9 @@ def test_an_unreachable_scheduler_is_a_one_line_error(tmp_path):
     assert result.returncode == 2
     assert result.stderr.startswith("error: cannot reach the Dask scheduler at 'tcp://127.0.0.1:9'") and result.stderr.count("\n") == 1
     assert not (tmp_path / "m.npz").exists()
+    # (in a process of its own: the half-made Dask client left behind would stall the next cluster a test starts)
+    result = qroute_process(["train", GUITAR, "--model", tmp_path / "m.npz", "--scheduler", "foo"])
+    assert (result.returncode, result.stderr) == (2, "error: cannot reach the Dask scheduler at 'foo': missing port number in address 'foo'\n")
 
 
 def busy_worker_processes(parent_pid: int, timeout: float = 60.0):
