@@ -47,6 +47,10 @@ SHARD_MEMORY_SHARE = 0.5
 # Without --shard-goals, this many shards per worker at least, so that a slow shard does not leave
 # the other workers idle for long at the end.
 SHARDS_PER_WORKER = 2
+# ... and shards of at most about this many bytes of Q-values: smaller arrays train faster per
+# update, and the last shards, written while the workers wait, are small. Measured at 9,800 cells
+# on 2 workers: shards of 2,450 goals (223 MB) 48 s, 1,225 goals 42 s, 613 goals (56 MB) 35 s.
+SHARD_Q_BYTES = 64 << 20
 # At most this many shards per worker are trained or wait to be written at once, so that finished
 # shards waiting for the client (which writes them in goal order) cannot fill the workers.
 SHARDS_IN_FLIGHT_PER_WORKER = 2
@@ -108,8 +112,8 @@ def shard_size(layout: Layout, goal_count: int, workers: int, worker_memory: int
                client_memory: int | None = None, asked: int | None = None) -> int:
     """Goals per shard: ``asked`` (--shard-goals) if the shard fits a worker's memory limit and the
     client's memory, else a one-line error; by default the goals split into ``SHARDS_PER_WORKER``
-    shards per worker, each within ``SHARD_MEMORY_SHARE`` of a worker's memory and its rows within
-    half of the client's."""
+    shards per worker at least, each of at most ``SHARD_Q_BYTES`` of Q-values, within
+    ``SHARD_MEMORY_SHARE`` of a worker's memory and its rows within half of the client's."""
     fixed = estimate_bytes(layout, 0)
     per_goal = max(1, estimate_bytes(layout, 1) - fixed)
     fits_worker = int((worker_memory * SHARD_MEMORY_SHARE - fixed) // per_goal) if worker_memory else None
@@ -133,7 +137,7 @@ def shard_size(layout: Layout, goal_count: int, workers: int, worker_memory: int
                               f"this machine's {client_memory / 1e6:,.0f} MB of free memory; give at most {min(limits):,}")
         return size
     size = max(1, math.ceil(goal_count / max(1, workers * SHARDS_PER_WORKER)))
-    return min([size, *limits])
+    return min([size, max(1, SHARD_Q_BYTES // (4 * max(1, layout.move_count))), *limits])
 
 
 @dataclass
@@ -276,7 +280,7 @@ class Cluster:
         self.cluster_memory = sum(limits) if all(limits) else None
         self._goals: np.ndarray | None = None
         self._bounds: list[tuple[int, int]] = []
-        self._layout = None  # the future of the layout
+        self._layouts: list = []  # one future of the layout per worker
         self._routes: list = []  # one future per shard, of its ShardRoutes on a worker
         self._shards: dict = {}  # shard number -> the future of its ShardResult, while submitted and not written
         self._tag = f"{os.getpid()}-{time.monotonic_ns()}"
@@ -288,8 +292,8 @@ class Cluster:
         routes_bytes = 4 * layout.size * len(goals)
         keep = routes_bytes <= (ROUTES_MEMORY_SHARE * self.cluster_memory if self.cluster_memory else 1e9)
         with self._failures():
-            self._layout = self._client.submit(given, layout, pure=False, key=self._key("layout", 0, len(goals)))
-            self._routes = [self._client.submit(search_shard, self._layout, goals[first:stop], keep, pure=False,
+            self._layouts = self._copies(layout, "layout")
+            self._routes = [self._client.submit(search_shard, self._layouts[i % len(self._layouts)], goals[first:stop], keep, pure=False,
                                                 key=self._key("search", first, stop), **self._place(i))
                             for i, (first, stop) in enumerate(self._bounds)]
             extents = [self._client.submit(route_extent, routes, pure=False, key=self._key("extent", first, stop))
@@ -310,7 +314,7 @@ class Cluster:
         in_flight = SHARDS_IN_FLIGHT_PER_WORKER * self.workers
         started = time.perf_counter()
         with self._failures():
-            base = client.submit(given, plan, pure=False, key=self._key("plan", 0, len(plan.goals)))
+            plans = self._copies(plan, "plan")
             results: list[dict] = []
             checks: list[CheckReport] = []
 
@@ -318,7 +322,7 @@ class Cluster:
                 for i in range(len(results), min(len(bounds), len(results) + in_flight)):
                     if i not in self._shards:
                         first, stop = bounds[i]
-                        self._shards[i] = client.submit(train_shard, base, first, stop, self._routes[i], pure=False,
+                        self._shards[i] = client.submit(train_shard, plans[i % len(plans)], first, stop, self._routes[i], pure=False,
                                                         key=self._key("shard", first, stop), **self._place(i))
 
             def count_finished():  # the shards written, and those done that wait for their turn
@@ -353,10 +357,16 @@ class Cluster:
         return ClusterTraining(training, check, len(bounds), self.workers)
 
     def _place(self, shard: int) -> dict:
-        # Shards go round the workers, a shard's training where its routes were searched. Dask
-        # alone would put every task that needs the layout (or the plan) on the one worker that
-        # holds it; "loose" lets a shard run elsewhere when its worker is gone.
+        # Shards go round the workers, a shard's training where its routes were searched, each
+        # with its worker's copy of the layout and plan: Dask puts a task where its inputs are (and
+        # steals work to balance), so with one copy every shard went to the worker holding it.
+        # "Loose": a shard, or a copy, is computed elsewhere when its worker is gone.
         return {"workers": [self._addresses[shard % len(self._addresses)]], "allow_other_workers": True}
+
+    def _copies(self, value, name: str) -> list:
+        """A future of ``value`` on each worker, as the result of a task (see ``given``)."""
+        return [self._client.submit(given, value, pure=False, key=self._key(f"{name}{w}", 0, 0), **self._place(w))
+                for w in range(len(self._addresses))]
 
     def _key(self, phase: str, first: int, stop: int) -> str:
         return f"qroute-{phase}-{first}-{stop}-{self._tag}"
@@ -397,7 +407,7 @@ def _shard_of(exc) -> str:
     key = str(exc.args[0]) if exc.args else ""
     parts = key.split("-")
     if len(parts) >= 4 and parts[2].isdigit() and parts[3].isdigit():
-        if parts[1] in ("layout", "plan"):
+        if parts[1].startswith(("layout", "plan")):
             return "holding the training's plan"
         doing = "training" if parts[1] == "shard" else "searching the routes of"
         return f"{doing} the shard of goals {parts[2]}..{int(parts[3]) - 1}"

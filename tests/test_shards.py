@@ -158,10 +158,11 @@ def test_shard_size_follows_the_workers_and_the_clients_memory():
     from qroute.shards import shard_size
 
     site = SimpleNamespace(name="site", size=10_000, move_count=25_000)  # 0.58 MB a goal to train, 0.1 MB of Q-values
-    assert shard_size(site, 10_000, 2, None) == 2_500  # 2 shards per worker
-    assert shard_size(site, 10_000, 2, 8e9) == 2_500
-    assert shard_size(site, 10_000, 2, 1e9) == 743  # within half a worker: (500 MB - 68.7 MB fixed) / 0.58 MB
-    assert shard_size(site, 10_000, 2, None, client_memory=1e9) == 1_666  # 3 copies of the rows in half the client's memory
+    assert shard_size(site, 1_000, 2, None) == 250  # 2 shards per worker
+    assert shard_size(site, 10_000, 2, None) == 671  # at most 64 MiB of Q-values a shard
+    assert shard_size(site, 10_000, 2, 8e9) == 671
+    assert shard_size(site, 10_000, 2, 5e8) == 312  # within half a worker: (250 MB - 68.7 MB fixed) / 0.58 MB
+    assert shard_size(site, 10_000, 2, None, client_memory=2e8) == 333  # 3 copies of the rows in half the client's memory
     assert shard_size(site, 10_000, 2, None, asked=10) == 10
     with pytest.raises(OptionError, match=r"^--shard-goals 2,000: the client would hold about 600 MB of a shard's rows, "
                                           r"more than this machine's 500 MB of free memory; give at most 833$"):
