@@ -81,16 +81,18 @@ def main() -> None:
         print(f"| one process | {t1:.1f} s | {rss1 / 1e6:,.0f} MB | - |")
         print(f"| --workers 2 ({len(shards)} shards) | {t2:.1f} s | {rss2 / 1e6:,.0f} MB | {worker_rss / 1e6:,.0f} MB |")
         print(f"speed-up {t1 / t2:.2f}x (target >= 1.6x); same Q-values: {same}")
-        print(f"training cost: {cost * 1e9:.2f} ns per Q-value update ({updates:,} updates in {training['seconds']:.1f} s, one process)")
+        shard_cost = sum(s["seconds"] for s in shards) / updates
+        print(f"training cost: {cost * 1e9:.2f} ns per Q-value update in one process ({updates:,} updates in {training['seconds']:.1f} s); "
+              f"{shard_cost * 1e9:.2f} ns in the shards (their seconds summed, training and check)")
         print()
-        print_sizing(cost, training["episodes"], layout.size, layout.move_count / layout.size,
+        print_sizing(shard_cost, training["episodes"], layout.size, layout.move_count / layout.size,
                      training["longest_route"] / math.sqrt(layout.size))
 
 
 def print_sizing(cost: float, episodes: int, cells: int, moves_per_cell: float, longest_per_root: float) -> None:
     """The sizing table for 10^4, 10^5 and 10^6 cells from a measured cost per Q-value update."""
-    print(f"Sizing from {cost * 1e9:.2f} ns per update (measured here at {cells:,} cells; it grows with the layout, so the "
-          f"times below are lower bounds), {episodes} episodes as measured here, and 8 GB workers, a shard in half of one:")
+    print(f"Sizing from {cost * 1e9:.2f} ns per update (the shards', measured here at {cells:,} cells; it grows with the layout, "
+          f"so the times below are lower bounds), {episodes} episodes as measured here, and 8 GB workers, a shard in half of one:")
     print()
     print("| cells | moves | memory per goal | goals per 8 GB worker | workers for all goals at once | model file, all goals "
           "| training on them | on 16 workers | on 16 workers, the whole episode budget |")
