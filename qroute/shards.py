@@ -361,6 +361,10 @@ class Cluster:
         # with its worker's copy of the layout and plan: Dask puts a task where its inputs are (and
         # steals work to balance), so with one copy every shard went to the worker holding it.
         # "Loose": a shard, or a copy, is computed elsewhere when its worker is gone.
+        # (Not with one worker: when it dies, Dask keeps a task bound to its old address waiting even
+        # after the worker that replaces it joins.)
+        if len(self._addresses) < 2:
+            return {}
         return {"workers": [self._addresses[shard % len(self._addresses)]], "allow_other_workers": True}
 
     def _copies(self, value, name: str) -> list:
