@@ -325,7 +325,7 @@ def train(
             if on_cluster:
                 with interrupts_raised():  # SIGTERM cleans up like Ctrl-C, and closes a local cluster
                     trained, quality, replaced, run, elapsed = _train_on_cluster(
-                        streams, progress, layout, options, target, workers, scheduler, shard_goals, quiet)
+                        progress, layout, options, target, workers, scheduler, shard_goals, memory, quiet)
             else:
                 plan = plan_training(layout, options, memory_limit=memory, progress=progress.core)
                 if not quiet:
@@ -382,7 +382,7 @@ def _announce(progress: Progress, layout: "Layout", plan) -> None:
     )
 
 
-def _train_on_cluster(streams, progress, layout, options, target, workers, scheduler, shard_goals, quiet):
+def _train_on_cluster(progress, layout, options, target, workers, scheduler, shard_goals, memory, quiet):
     """Plan and train in goal shards on a Dask cluster, which saves the model: the model's record,
     its check, the replaced model's metadata, the cluster's run and the training's seconds."""
     from qroute.learning import goal_ids, plan_training
@@ -394,7 +394,7 @@ def _train_on_cluster(streams, progress, layout, options, target, workers, sched
     goal_ids(layout, options.goals)
     replaced = peek_model(target.path) if target.existed else None
     progress.update("starting the Dask cluster" if workers is not None else "connecting to the Dask cluster")
-    with open_cluster(target, workers, scheduler, shard_goals, client_memory=_available_memory()) as cluster:
+    with open_cluster(target, workers, scheduler, shard_goals, client_memory=memory) as cluster:
         searched = lambda done, total: progress.update("planning", done, total, "shards")  # noqa: E731
         # the client holds no training-sized memory: each shard must fit its worker instead
         plan = plan_training(layout, options, search=lambda goals: cluster.search(layout, goals, searched))

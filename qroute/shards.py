@@ -36,6 +36,7 @@ from typing import Callable, Iterator
 import numpy as np
 
 from qroute.errors import OptionError, QrouteError, ResourceError, shown
+from qroute.exact import shortest_distances
 from qroute.layout import Layout
 from qroute.learning import Plan, RouteExtent, estimate_bytes, model_options, search_routes, train
 from qroute.optimality import CheckReport, check_model
@@ -162,7 +163,9 @@ def route_extent(routes: ShardRoutes) -> RouteExtent:
 def train_shard(plan: Plan, first: int, stop: int, routes: ShardRoutes) -> ShardResult:
     """On a worker: train and check the plan's goals ``first``..``stop - 1``."""
     started = time.perf_counter()
-    hops = routes.hops if routes.hops is not None else search_routes(plan.layout, plan.goals[first:stop], phase="checking")[0]
+    hops = routes.hops
+    if hops is None:  # not kept since planning: search again (the routes only, not their extent)
+        hops = shortest_distances(plan.layout, plan.goals[first:stop], hops=True, phase="checking")
     plan = replace(plan, hops=hops)
     model = train(plan, columns=np.arange(first, stop))
     report = check_model(model, hops=hops)
