@@ -43,13 +43,13 @@ from warehouses import write_layout  # noqa: E402
 
 
 def _load(path: str):
-    from qroute.layout import load_layout
+    from qroute.layouts.layout import load_layout
 
     return load_layout(path)
 
 
 def _bfs_hops(layout, goals):
-    from qroute.exact import shortest_distances
+    from qroute.mdp.exact import shortest_distances
 
     return shortest_distances(layout, np.asarray(goals), hops=True)
 
@@ -75,8 +75,8 @@ def _policy_share(layout, next_of, dist):
 
 
 def work_qroute(path: str, goals: int | None) -> dict:
-    from qroute.learning import TrainingOptions, plan_training, train
-    from qroute.optimality import check_model
+    from qroute.learning.training import TrainingOptions, plan_training, train
+    from qroute.checking.optimality import check_model
 
     layout = _load(path)
     names = None

@@ -9,7 +9,7 @@ prints its median over ``--repeat`` runs. Measured:
 - building a grid layout from its spec (what every model load does), 10^5 and 10^6 cells;
 - loading the same grids from a YAML file (reading included);
 - loading a 200,000-location chain written as a graph layout;
-- the start-up cost a model load pays for the layout module (``import qroute.model``), and
+- the start-up cost a model load pays for the layout module (``import qroute.model.trained``), and
   whether it imports yaml;
 - hostile inputs, new code only unless the old one survives them: a 9-level alias bomb
   (458 bytes), a 7000 x 7000 grid (peak memory of the refusal).
@@ -39,16 +39,16 @@ WORKER = textwrap.dedent("""
     started = time.perf_counter()
     out = {}
     if kind == "import":
-        import qroute.model
+        import qroute.model.trained
         out["yaml_imported"] = "yaml" in sys.modules
     elif kind == "build":
-        from qroute.layout import build_layout
+        from qroute.layouts.layout import build_layout
         spec = json.load(open(arg))
         started = time.perf_counter()
         layout = build_layout(spec)
         out["locations"], out["moves"] = layout.size, layout.move_count
     elif kind == "load":
-        from qroute.layout import load_layout
+        from qroute.layouts.layout import load_layout
         started = time.perf_counter()
         try:
             layout = load_layout(arg)
@@ -147,7 +147,7 @@ def main() -> None:
         results = {v: median_of(d, "load", str(inputs["chain"]), max(1, args.repeat // 2)) for v, d in versions.items()}
         row("load_layout, 200,000-location chain (YAML)", results["before"], results["now"])
         results = {v: median_of(d, "import", "-", args.repeat) for v, d in versions.items()}
-        row("import qroute.model", results["before"], results["now"])
+        row("import qroute.model.trained", results["before"], results["now"])
         print(f"  yaml imported by a model load: before {results['before'].get('yaml_imported')}, now {results['now'].get('yaml_imported')}")
         print("hostile inputs (before: under a 2 GiB address-space limit and a 60 s timeout):")
         for case in ("bomb", "giant"):

@@ -6,7 +6,7 @@ warehouses: shelving between one-cell aisles), the heat map with a route (``show
 ``route --image``), the heat map with policy arrows (``show-policy --image``; the arrows are
 left out above 64 x 64 cells), and visits of simulated trips, each as PNG and as SVG. Prints the
 median of ``--runs`` drawings, the file size and the process's peak memory, and the import times
-of ``qroute.pictures`` (no matplotlib) and of matplotlib's Figure (what the first picture pays).
+of ``qroute.output.pictures.draw`` (no matplotlib) and of matplotlib's Figure (what the first picture pays).
 
     python benchmarks/bench_pictures.py [--runs 3]
 """
@@ -28,8 +28,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from benchmarks.warehouses import warehouse_grid  # noqa: E402
-from qroute import pictures  # noqa: E402
-from qroute.layout import build_layout  # noqa: E402
+from qroute.output.pictures import draw as pictures  # noqa: E402
+from qroute.layouts.layout import build_layout  # noqa: E402
 
 
 def import_seconds(statement: str, runs: int) -> float:
@@ -65,9 +65,9 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=3)
     args = parser.parse_args()
     floor = import_seconds("import numpy", 5)
-    with_pictures = import_seconds("import qroute.pictures, qroute.graphdraw, qroute.palette", 5)
+    with_pictures = import_seconds("import qroute.output.pictures.draw, qroute.output.pictures.graphlayout, qroute.output.palette", 5)
     with_matplotlib = import_seconds("import numpy, matplotlib.figure, matplotlib.backends.backend_agg", 5)
-    print(f"import numpy: {floor * 1000:.0f} ms; import qroute.pictures, graphdraw, palette: {with_pictures * 1000:.0f} ms "
+    print(f"import numpy: {floor * 1000:.0f} ms; import qroute.output.pictures.draw, graphdraw, palette: {with_pictures * 1000:.0f} ms "
           f"(+{(with_pictures - floor) * 1000:.0f} ms); numpy + matplotlib's Figure and Agg: {with_matplotlib * 1000:.0f} ms "
           f"(+{(with_matplotlib - floor) * 1000:.0f} ms, paid by the first picture only)")
     print()

@@ -128,8 +128,8 @@ def in_worker(name: str, *args):
 
 
 def work_names(model: str) -> list[str]:
-    from qroute.layout import build_layout
-    from qroute.store import peek_model
+    from qroute.layouts.layout import build_layout
+    from qroute.model.store import peek_model
 
     return list(build_layout(peek_model(model)["layout"]).names)
 
@@ -151,9 +151,9 @@ def work_synthetic(path: str, cells: int, goal_count: int) -> dict:
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import shortest_path
 
-    from qroute.environment import Rewards
-    from qroute.layout import build_layout
-    from qroute.store import ModelWriter, model_metadata
+    from qroute.mdp.environment import Rewards
+    from qroute.layouts.layout import build_layout
+    from qroute.model.store import ModelWriter, model_metadata
 
     started = time.perf_counter()
     layout = build_layout({"name": "synthetic-warehouse", "grid": synthetic_grid(cells)}, source="bench_store.py")
@@ -195,8 +195,8 @@ def synthetic_route(runs: int, work: Path, synthetic: dict) -> dict:
 
 
 def work_rebuild(models: dict[str, str], synthetic_spec: dict, repeats: int = 5) -> list[dict]:
-    from qroute.layout import build_layout
-    from qroute.store import peek_model
+    from qroute.layouts.layout import build_layout
+    from qroute.model.store import peek_model
 
     specs = {name: peek_model(path)["layout"] for name, path in models.items()} | {"synthetic": synthetic_spec}
     rows = []
@@ -211,8 +211,8 @@ def work_rebuild(models: dict[str, str], synthetic_spec: dict, repeats: int = 5)
 
 
 def work_save(work: str, repeats: int = 3) -> dict:
-    from qroute.model import load_model, save_model
-    from qroute.store import ModelFile
+    from qroute.model.trained import load_model, save_model
+    from qroute.model.store import ModelFile
 
     work = Path(work)
     model = load_model(work / "new-large.npz")

@@ -43,9 +43,9 @@ BASELINE = "f52cfb9"  # main before the scipy yardsticks and long-corridor learn
 
 
 def work_phases(path: str, goals: list[str]) -> dict:
-    from qroute.layout import load_layout
-    from qroute.learning import TrainingOptions, plan_training, train
-    from qroute.optimality import check_model
+    from qroute.layouts.layout import load_layout
+    from qroute.learning.training import TrainingOptions, plan_training, train
+    from qroute.checking.optimality import check_model
 
     layout = load_layout(path)
     started = time.perf_counter()
@@ -60,8 +60,8 @@ def work_phases(path: str, goals: list[str]) -> dict:
 
 
 def work_plan(path: str, goals: list[str]) -> dict:
-    from qroute.layout import load_layout
-    from qroute.learning import TrainingOptions, plan_training
+    from qroute.layouts.layout import load_layout
+    from qroute.learning.training import TrainingOptions, plan_training
 
     started = time.perf_counter()
     layout = load_layout(path)
@@ -71,8 +71,8 @@ def work_plan(path: str, goals: list[str]) -> dict:
 
 
 def work_judge(path: str, model_path: str) -> dict:
-    from qroute.model import load_model
-    from qroute.optimality import check_model
+    from qroute.model.trained import load_model
+    from qroute.checking.optimality import check_model
 
     report = check_model(load_model(model_path))
     return {"optimal": report.optimal_fraction, "pairs": report.pairs, "episodes": load_model(model_path).training["episodes"]}

@@ -30,13 +30,14 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from qroute import pictures, render  # noqa: E402
-from qroute.layout import load_layout  # noqa: E402
-from qroute.learning import TrainingOptions, plan_training, train  # noqa: E402
-from qroute.montecarlo import simulate  # noqa: E402
-from qroute.picturedata import location_values, policy_next_hops  # noqa: E402
-from qroute.routes import plan_route  # noqa: E402
-from qroute.terminal import ARROWS  # noqa: E402
+from qroute.output import render  # noqa: E402
+from qroute.output.pictures import draw as pictures  # noqa: E402
+from qroute.layouts.layout import load_layout  # noqa: E402
+from qroute.learning.training import TrainingOptions, plan_training, train  # noqa: E402
+from qroute.checking.montecarlo import simulate  # noqa: E402
+from qroute.output.pictures.data import location_values, policy_next_hops  # noqa: E402
+from qroute.routing.routes import plan_route  # noqa: E402
+from qroute.output.terminal import ARROWS  # noqa: E402
 
 DOCS = ROOT / "docs"
 LAYOUTS = ROOT / "layouts"

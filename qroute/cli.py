@@ -23,12 +23,12 @@ from typer.core import TyperGroup
 
 from qroute import __version__
 from qroute.errors import ExitCode, InputError, OptionError, QrouteError, RouteError, shown
-from qroute.paths import MODEL_ENV, default_model_path
-from qroute.terminal import Progress, Streams, make_output_safe
+from qroute.model.location import MODEL_ENV, default_model_path
+from qroute.output.terminal import Progress, Streams, make_output_safe
 
 if TYPE_CHECKING:
-    from qroute.layout import Layout
-    from qroute.model import Model
+    from qroute.layouts.layout import Layout
+    from qroute.model.trained import Model
 
 __all__ = ["app", "main", "Streams"]
 
@@ -193,7 +193,7 @@ def _model_help() -> str:
 def _complete_location(ctx: typer.Context, incomplete: str) -> list[str]:
     """Shell completion of location names from the model the command would read."""
     try:
-        from qroute.model import open_model
+        from qroute.model.trained import open_model
 
         path = ctx.params.get("model") or default_model_path()
         names = open_model(path).layout.names  # no Q-values read
@@ -229,7 +229,7 @@ def _image_path(image: Optional[Path], option: str = "--image") -> Optional[Path
     """Refuse, before any work, an image that cannot be written (format, folder, matplotlib)."""
     if image is None:
         return None
-    from qroute.pictures import check_image_path
+    from qroute.output.pictures.draw import check_image_path
 
     return check_image_path(image, option)
 
@@ -278,11 +278,11 @@ def train(
     shard_goals: Optional[int] = typer.Option(None, help="Goals per shard on a Dask cluster. [default: 2 shards per worker, each within half a worker's memory]", show_default=False),
 ) -> None:
     """Learn every route of a layout with Q-learning and save the model."""
-    from qroute.layout import load_layout
-    from qroute.learning import TrainingOptions, check_memory, plan_training, train as run_training
-    from qroute.model import save_model
-    from qroute.optimality import check_model
-    from qroute.store import interruption_error, interrupts_raised, model_target, peek_model
+    from qroute.layouts.layout import load_layout
+    from qroute.learning.training import TrainingOptions, check_memory, plan_training, train as run_training
+    from qroute.model.trained import save_model
+    from qroute.checking.optimality import check_model
+    from qroute.model.store import interruption_error, interrupts_raised, model_target, peek_model
 
     streams = Streams.current()
     if quiet and verbose:
@@ -296,7 +296,7 @@ def train(
     curve = _image_path(curve, "--curve")
     on_cluster = workers is not None or bool(scheduler)
     if on_cluster:
-        from qroute.shards import check_cluster_options
+        from qroute.learning.cluster import check_cluster_options
 
         check_cluster_options(workers, scheduler, shard_goals)  # before any work: Dask there, options that fit
     elif shard_goals is not None:
@@ -342,7 +342,7 @@ def train(
             _shards_summary(streams, trained, run)
         _training_summary(streams, trained, quality, elapsed, path, verbose)
     if curve is not None:
-        from qroute.pictures import draw_curve
+        from qroute.output.pictures.draw import draw_curve
 
         _drew(streams, draw_curve(curve, trained))
     if episodes is not None and quality.optimal < quality.pairs:
@@ -353,7 +353,7 @@ def train(
 
 
 def _scenario_goals(streams: Streams, layout: "Layout", path: Path, buckets: Optional[list[int]], goals: Optional[list[str]]) -> list[str]:
-    from qroute.scenarios import read_scenario
+    from qroute.layouts.scenarios import read_scenario
 
     if goals:
         raise OptionError("--goal and --scenarios do not go together: the scenario file names the goals")
@@ -385,10 +385,10 @@ def _announce(progress: Progress, layout: "Layout", plan) -> None:
 def _train_on_cluster(progress, layout, options, target, workers, scheduler, shard_goals, memory, quiet):
     """Plan and train in goal shards on a Dask cluster, which saves the model: the model's record,
     its check, the replaced model's metadata, the cluster's run and the training's seconds."""
-    from qroute.learning import goal_ids, plan_training
-    from qroute.model import open_model
-    from qroute.shards import open_cluster
-    from qroute.store import peek_model
+    from qroute.learning.training import goal_ids, plan_training
+    from qroute.model.trained import open_model
+    from qroute.learning.cluster import open_cluster
+    from qroute.model.store import peek_model
 
     options.check()  # mistakes in the options and goals before a cluster is started
     goal_ids(layout, options.goals)
@@ -498,9 +498,9 @@ def route(
     image: Optional[Path] = ImageOption,
 ) -> None:
     """Print the learned route from START to GOAL."""
-    from qroute import formats
-    from qroute.model import open_model
-    from qroute.routes import plan_route
+    from qroute.output import formats
+    from qroute.model.trained import open_model
+    from qroute.routing.routes import plan_route
 
     streams = Streams.current()
     if draw_map and (pairs is not None or fmt is not RouteFormat.text):
@@ -522,7 +522,7 @@ def route(
     stops = tuple(layout.index(v) for v in via or ())
     found = plan_route(trained, origin, target, stops)
     if draw_map:
-        from qroute import render
+        from qroute.output import render
 
         if layout.grid is None:
             raise OptionError("--map draws grid layouts only; this layout is a list of locations")
@@ -530,7 +530,7 @@ def route(
         streams.console().print(render.grid_picture(layout, marks, set(found.stops)), end="")
     _print_routes(streams, [formats.route_record(layout.names, found)], fmt, single=True)
     if image is not None:
-        from qroute.pictures import draw_route
+        from qroute.output.pictures.draw import draw_route
 
         _drew(streams, draw_route(image, trained, found))
 
@@ -545,7 +545,7 @@ def _goal_or_default(layout: "Layout", goal: Optional[str]) -> int:
 
 
 def _print_routes(streams: Streams, records: list[dict], fmt: RouteFormat, single: bool = False) -> None:
-    from qroute import formats
+    from qroute.output import formats
 
     out = streams.out
     if fmt is RouteFormat.text:
@@ -563,9 +563,9 @@ def _print_routes(streams: Streams, records: list[dict], fmt: RouteFormat, singl
 
 
 def _route_batch(streams: Streams, trained: "Model", source: str, pairs_format: str, fmt: RouteFormat, via: tuple[str, ...]) -> None:
-    from qroute import formats
-    from qroute.readers import read_pairs
-    from qroute.routes import Route, plan_route, plan_routes
+    from qroute.output import formats
+    from qroute.routing.pairs import read_pairs
+    from qroute.routing.routes import Route, plan_route, plan_routes
 
     layout = trained.layout
     label = "stdin" if source == "-" else source
@@ -653,15 +653,15 @@ def show_qtable(
     fmt: Optional[TableFormat] = typer.Option(None, "--format", help="Output format. [default: table on a terminal, else csv]", show_default=False),
 ) -> None:
     """Print the learned Q-values."""
-    from qroute import formats
-    from qroute.model import open_model
+    from qroute.output import formats
+    from qroute.model.trained import open_model
 
     streams = Streams.current()
     trained = open_model(_model_path(model))  # reads the goals shown, one at a time
     layout = trained.layout
     fmt = _table_format(streams, fmt)
     if fmt is TableFormat.table:
-        from qroute import render
+        from qroute.output import render
 
         streams.console().print(render.qtable(trained, _shown_goal(trained, goal)))
         return
@@ -680,7 +680,7 @@ def _long_columns(layout: "Layout", value: str) -> tuple[str, ...]:
 
 
 def _long_rows(layout: "Layout", goal: int, per_move, stay: float | None):
-    from qroute.render import heading_names
+    from qroute.output.render import heading_names
 
     names = layout.names
     g = names[goal]
@@ -708,13 +708,13 @@ def show_rewards(
     fmt: Optional[TableFormat] = typer.Option(None, "--format", help="Output format. [default: table on a terminal, else csv]", show_default=False),
 ) -> None:
     """Print the reward table the layout builds for a goal."""
-    from qroute import formats
+    from qroute.output import formats
 
     streams = Streams.current()
     if layout_file is not None:
-        from qroute.environment import Environment
-        from qroute.layout import load_layout
-        from qroute.learning import TrainingOptions, plan_training
+        from qroute.mdp.environment import Environment
+        from qroute.layouts.layout import load_layout
+        from qroute.learning.training import TrainingOptions, plan_training
 
         layout = load_layout(layout_file)
         goals = [layout.index(goal)] if goal is not None else list(range(layout.size))
@@ -722,7 +722,7 @@ def show_rewards(
         env = Environment(layout, plan.goals, plan.rewards, plan.slip)
         shown_goal = layout.index(goal) if goal is not None else (layout.top_priority if layout.top_priority is not None else 0)
     else:
-        from qroute.model import open_model
+        from qroute.model.trained import open_model
 
         if rewards is not None:
             raise OptionError("--rewards goes with --layout; a model keeps the scheme it was trained with")
@@ -734,7 +734,7 @@ def show_rewards(
         shown_goal = _shown_goal(trained, goal)
     fmt = _table_format(streams, fmt)
     if fmt is TableFormat.table:
-        from qroute import render
+        from qroute.output import render
 
         per_move, stay = env.reward_table(shown_goal)
         streams.console().print(render.rewards_table(layout, per_move, stay, shown_goal, env.rewards.scheme))
@@ -755,9 +755,9 @@ def show_policy(
     """Show the best move from every location toward a goal (on a terminal in colour: over a heat map of the values)."""
     import numpy as np
 
-    from qroute import formats
-    from qroute.exact import shortest_distances
-    from qroute.model import open_model
+    from qroute.output import formats
+    from qroute.mdp.exact import shortest_distances
+    from qroute.model.trained import open_model
 
     streams = Streams.current()
     image = _image_path(image)
@@ -772,13 +772,13 @@ def show_policy(
     arrives = np.isfinite(shortest_distances(layout, np.array([target]), hops=True)[:, 0])
     next_hops = np.where(arrives, next_hops, -1)
     if fmt is PolicyFormat.map:
-        from qroute import render
+        from qroute.output import render
 
         if layout.grid is None:
             raise OptionError("--format map draws grid layouts only; use csv, tsv or json")
         marks = render.policy_marks(layout, next_hops, target, streams.arrows())
         if render.shows_colour(streams):
-            from qroute.picturedata import layout_hazards, location_values
+            from qroute.output.pictures.data import layout_hazards, location_values
 
             streams.console().print(render.value_heatmap(layout, location_values(trained, target), goal=target,
                                                          hazards=layout_hazards(layout), marks=marks))
@@ -796,7 +796,7 @@ def show_policy(
 
 def _draw_policy(streams: Streams, image: Optional[Path], trained: "Model", target: int) -> None:
     if image is not None:
-        from qroute.pictures import draw_policy
+        from qroute.output.pictures.draw import draw_policy
 
         _drew(streams, draw_policy(image, trained, target))
 
@@ -810,9 +810,9 @@ def show_values(
     image: Optional[Path] = ImageOption,
 ) -> None:
     """Print V(s) = max_a Q(s, a) of every location for a goal (empty where the goal cannot be reached)."""
-    from qroute import formats
-    from qroute.model import open_model
-    from qroute.picturedata import layout_hazards, location_values
+    from qroute.output import formats
+    from qroute.model.trained import open_model
+    from qroute.output.pictures.data import layout_hazards, location_values
 
     streams = Streams.current()
     image = _image_path(image)
@@ -824,7 +824,7 @@ def show_values(
     fmt = _table_format(streams, fmt)
     names = layout.names
     if fmt is TableFormat.table:
-        from qroute import render
+        from qroute.output import render
 
         if layout.grid is not None:
             colour = render.shows_colour(streams)
@@ -836,7 +836,7 @@ def show_values(
         writer = formats.TableWriter(streams.out, fmt.value, ("location", "value"))
         writer.rows((names[s], float(v)) for s, v in enumerate(values.tolist()))
     if image is not None:
-        from qroute.pictures import draw_values
+        from qroute.output.pictures.draw import draw_values
 
         _drew(streams, draw_values(image, trained, target))
 
@@ -855,9 +855,9 @@ def check(
     scenarios: Optional[Path] = typer.Option(None, "--scenarios", help="Instead: route every line of this MovingAI .scen file and compare with its optimal length.", show_default=False),
 ) -> None:
     """Compare the learned routes of every trained pair with the exact optimum."""
-    from qroute import formats
-    from qroute.model import load_model
-    from qroute.optimality import check_model, default_tolerance
+    from qroute.output import formats
+    from qroute.model.trained import load_model
+    from qroute.checking.optimality import check_model, default_tolerance
 
     streams = Streams.current()
     if scenarios is not None:
@@ -896,8 +896,8 @@ def check(
 
 
 def _check_scenarios(streams: Streams, trained: "Model", path: Path, worst: int, fmt: ReportFormat) -> None:
-    from qroute import formats
-    from qroute.scenarios import check_scenario, read_scenario, scenario_report
+    from qroute.output import formats
+    from qroute.layouts.scenarios import check_scenario, read_scenario, scenario_report
 
     if worst < 0:
         raise OptionError(f"--worst must be 0 or more, got {worst}")
@@ -928,8 +928,8 @@ def show_training(
 ) -> None:
     """Print the training history: per chunk of episodes, the largest TD error, the share of greedy
     moves that changed and (small layouts) the share of pairs already optimal."""
-    from qroute import formats
-    from qroute.model import open_model
+    from qroute.output import formats
+    from qroute.model.trained import open_model
 
     streams = Streams.current()
     with open_model(_model_path(model)) as trained:
@@ -956,15 +956,15 @@ def info(
     fmt: ReportFormat = typer.Option(ReportFormat.text, "--format", help="Output format."),
 ) -> None:
     """Say which model this is: its layout, goals, options and how well it learned."""
-    from qroute.model import open_model
-    from qroute.modelinfo import describe, info_lines
+    from qroute.model.trained import open_model
+    from qroute.output.info import describe, info_lines
 
     streams = Streams.current()
     path = _model_path(model)
     with open_model(path) as trained:  # checks the metadata and hashes, reads no Q-values
         described = describe(trained, path)
     if fmt is ReportFormat.json:
-        from qroute import formats
+        from qroute.output import formats
 
         formats.write_json(streams.out, described)
     else:
@@ -986,10 +986,10 @@ def simulate(
     """Monte Carlo trips under the model's slip, following its learned policy."""
     import numpy as np
 
-    from qroute import formats
-    from qroute.exact import shortest_distances
-    from qroute.model import open_model
-    from qroute.montecarlo import LOG_COLUMNS, simulate as run_trips
+    from qroute.output import formats
+    from qroute.mdp.exact import shortest_distances
+    from qroute.model.trained import open_model
+    from qroute.checking.montecarlo import LOG_COLUMNS, simulate as run_trips
 
     streams = Streams.current()
     if seed < 0:
@@ -1037,7 +1037,7 @@ def simulate(
     if lost > 0:
         streams.warn(f"{100 * lost:.1f}% of the trips did not arrive within {cap:,} moves")
     if image is not None:
-        from qroute.pictures import draw_trips
+        from qroute.output.pictures.draw import draw_trips
 
         _drew(streams, draw_trips(image, trained, result, origin, target))
 
@@ -1050,8 +1050,8 @@ def values_command(
     fmt: Optional[TableFormat] = typer.Option(None, "--format", help="Output format. [default: table on a terminal, else csv]", show_default=False),
 ) -> None:
     """Monte Carlo prediction: each location's value from logged trips."""
-    from qroute import formats
-    from qroute.montecarlo import monte_carlo_values, read_trip_log
+    from qroute.output import formats
+    from qroute.checking.montecarlo import monte_carlo_values, read_trip_log
 
     streams = Streams.current()
     if not 0.0 <= gamma <= 1.0:

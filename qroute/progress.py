@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from qroute.learning import Chunk
+    from qroute.learning.training import Chunk
 
 PHASES = ("planning", "training", "value-iteration", "checking")
 SWEEPS_PER_REPORT = 1000

@@ -159,7 +159,7 @@ def assert_routes_are_shortest(run, model, graph: nx.DiGraph, goals: list[str]) 
 def assert_layout_refused(run, path, expected: str, model_path: Path) -> None:
     """A broken layout: the loader's exact message, the same one-line CLI error, no model written."""
     from qroute.errors import LayoutError
-    from qroute.layout import load_layout
+    from qroute.layouts.layout import load_layout
 
     with pytest.raises(LayoutError) as err:
         load_layout(path)

@@ -18,10 +18,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from qroute.layout import load_layout
-from qroute.learning import TrainingOptions, plan_training, train
-from qroute.model import save_model
-from qroute.store import content_hash
+from qroute.layouts.layout import load_layout
+from qroute.learning.training import TrainingOptions, plan_training, train
+from qroute.model.trained import save_model
+from qroute.model.store import content_hash
 
 from conftest import GUITAR
 

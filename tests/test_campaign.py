@@ -122,7 +122,7 @@ def test_mutated_model_files_are_refused_or_read(model_path, good_model, command
 
 def test_every_single_byte_flip_in_the_q_values_is_caught_by_check(model_path, good_model):
     """The content hash covers the whole model: a flipped Q-value byte anywhere fails `check`."""
-    from qroute.model import load_model
+    from qroute.model.trained import load_model
 
     model = load_model(model_path)
     q_bytes = model.q.astype("<f4")

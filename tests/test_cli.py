@@ -12,8 +12,8 @@ import sys
 import numpy as np
 import pytest
 
-from qroute.layout import load_layout
-from qroute.model import load_model
+from qroute.layouts.layout import load_layout
+from qroute.model.trained import load_model
 
 from conftest import GUITAR, ROOT, assert_clean_error
 

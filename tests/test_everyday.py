@@ -213,7 +213,7 @@ def test_odd_names_survive_csv_tsv_and_json(run, odd_names):
         assert len(rows) == 2
         record = dict(zip(rows[0], rows[1]))
         assert (record["start"], record["goal"]) == (start, goal)
-        from qroute.formats import split_stops
+        from qroute.output.formats import split_stops
 
         assert split_stops(record["route"]) == NAMES
         again = run(["route", "--pairs", "-", "--format", "json", "--model", odd_names], input=result.stdout)
@@ -311,7 +311,7 @@ def test_info_json_lists_every_goal_stations_first(run):
     assert info["all_locations_are_goals"] is True
     assert info["rewards"]["scheme"] == "destination-bonus" and info["slip"] == 0
     assert info["check"] == {"pairs": 2256, "optimal": 2256, "unreachable": 0, "measure": "hops"}
-    assert info["layout_hash"] == __import__("qroute.layout", fromlist=["load_layout"]).load_layout(SMALL).content_hash
+    assert info["layout_hash"] == __import__("qroute.layouts.layout", fromlist=["load_layout"]).load_layout(SMALL).content_hash
 
 
 def test_info_without_a_model(run, model_path):

@@ -10,14 +10,14 @@ import networkx as nx
 import numpy as np
 import pytest
 
-import qroute.exact
-import qroute.learning
+import qroute.mdp.exact
+import qroute.learning.training
 import qroute.progress
-from qroute.exact import bellman_values, breadth_first_bands, shortest_distances
-from qroute.layout import load_layout
-from qroute.learning import TrainingOptions, plan_training, train
-from qroute.model import Model
-from qroute.optimality import check_model
+from qroute.mdp.exact import bellman_values, breadth_first_bands, shortest_distances
+from qroute.layouts.layout import load_layout
+from qroute.learning.training import TrainingOptions, plan_training, train
+from qroute.model.trained import Model
+from qroute.checking.optimality import check_model
 
 from conftest import GUITAR, LAYOUTS, ROOT
 from test_optimality import oracle_graph, random_layout_yaml
@@ -69,9 +69,9 @@ def networkx_distances(layout, goals, weighted: bool) -> np.ndarray:
 def search(request, monkeypatch):
     """Small searches run in numpy, others in scipy: both must give the same answers."""
     numpy = request.param == "numpy"
-    monkeypatch.setattr(qroute.exact, "SMALL_SEARCH", 1 << 40 if numpy else 0)
-    monkeypatch.setattr(qroute.exact, "NUMPY_LEVEL_SECONDS", 0.0 if numpy else float("inf"))
-    monkeypatch.setattr(qroute.exact, "SCIPY_ENTRY_SECONDS", 1.0 if numpy else 0.0)
+    monkeypatch.setattr(qroute.mdp.exact, "SMALL_SEARCH", 1 << 40 if numpy else 0)
+    monkeypatch.setattr(qroute.mdp.exact, "NUMPY_LEVEL_SECONDS", 0.0 if numpy else float("inf"))
+    monkeypatch.setattr(qroute.mdp.exact, "SCIPY_ENTRY_SECONDS", 1.0 if numpy else 0.0)
     return request.param
 
 
@@ -95,11 +95,11 @@ def test_shortest_distances_match_networkx_with_islands_and_one_way_moves(seed, 
 
 
 def test_shortest_distances_in_batches_report_progress_and_agree(monkeypatch, write_layout):
-    monkeypatch.setattr(qroute.exact, "SMALL_SEARCH", 0)
+    monkeypatch.setattr(qroute.mdp.exact, "SMALL_SEARCH", 0)
     layout = load_layout(write_layout(islands_yaml(3, weighted=True)))
     goals = np.array([5, 0, 7, 2, 11, 3, 1])
     whole = shortest_distances(layout, goals)
-    monkeypatch.setattr(qroute.exact, "SEARCH_BATCH", 2 * (layout.size + layout.move_count))  # two goals a batch
+    monkeypatch.setattr(qroute.mdp.exact, "SEARCH_BATCH", 2 * (layout.size + layout.move_count))  # two goals a batch
     reports = []
     batched = shortest_distances(layout, goals, progress=reports.append, phase="checking")
     assert np.array_equal(batched, whole)
@@ -127,11 +127,11 @@ def test_breadth_first_bands_are_distances_from_a_far_location_of_each_island(wr
 
 def test_scipy_is_imported_only_for_a_search_too_large_for_numpy():
     code = (
-        "import sys, numpy as np; import qroute.cli, qroute.learning, qroute.optimality, qroute.exact; "
+        "import sys, numpy as np; import qroute.cli, qroute.learning.training, qroute.checking.optimality, qroute.mdp.exact; "
         "seen = ['scipy' in sys.modules]; "
-        "from qroute.layout import load_layout; layout = load_layout(sys.argv[1]); "
-        "small = qroute.exact.shortest_distances(layout, np.arange(9)); seen.append('scipy' in sys.modules); "
-        "qroute.exact.NUMPY_LEVEL_SECONDS = float('inf'); large = qroute.exact.shortest_distances(layout, np.arange(9)); "
+        "from qroute.layouts.layout import load_layout; layout = load_layout(sys.argv[1]); "
+        "small = qroute.mdp.exact.shortest_distances(layout, np.arange(9)); seen.append('scipy' in sys.modules); "
+        "qroute.mdp.exact.NUMPY_LEVEL_SECONDS = float('inf'); large = qroute.mdp.exact.shortest_distances(layout, np.arange(9)); "
         "print(*seen, 'scipy' in sys.modules, np.array_equal(small, large))"
     )
     out = subprocess.run([sys.executable, "-c", code, str(GUITAR)], capture_output=True, text=True, cwd=ROOT, check=True)
@@ -143,17 +143,17 @@ def test_numpy_searches_give_up_for_scipy_past_their_budget(monkeypatch):
     goals = np.arange(layout.size)
     expected = networkx_distances(layout, goals, weighted=False)
     assert expected[np.isfinite(expected)].max() > 3
-    monkeypatch.setattr(qroute.exact, "SCIPY_IMPORT_SECONDS", 3.5 * qroute.exact.NUMPY_LEVEL_SECONDS)
-    monkeypatch.setattr(qroute.exact, "SCIPY_ENTRY_SECONDS", 0.0)
-    monkeypatch.setattr(qroute.exact, "NUMPY_WORD_SECONDS", 0.0)
+    monkeypatch.setattr(qroute.mdp.exact, "SCIPY_IMPORT_SECONDS", 3.5 * qroute.mdp.exact.NUMPY_LEVEL_SECONDS)
+    monkeypatch.setattr(qroute.mdp.exact, "SCIPY_ENTRY_SECONDS", 0.0)
+    monkeypatch.setattr(qroute.mdp.exact, "NUMPY_WORD_SECONDS", 0.0)
     monkeypatch.delitem(sys.modules, "scipy.sparse.csgraph", raising=False)
-    assert qroute.exact._bit_set_hops(layout, goals, 3) is None  # as deep as scipy's cost allows: 3 levels
-    assert qroute.exact._numpy_distances(layout, goals, unweighted=True) is None
-    assert np.array_equal(qroute.exact._bit_set_hops(layout, goals, 1000), expected)
+    assert qroute.mdp.exact._bit_set_hops(layout, goals, 3) is None  # as deep as scipy's cost allows: 3 levels
+    assert qroute.mdp.exact._numpy_distances(layout, goals, unweighted=True) is None
+    assert np.array_equal(qroute.mdp.exact._bit_set_hops(layout, goals, 1000), expected)
     assert np.array_equal(shortest_distances(layout, goals, hops=True), expected)
-    monkeypatch.setattr(qroute.exact, "SMALL_SEARCH", 3 * layout.move_count * layout.size)  # three rounds
-    assert qroute.exact._numpy_distances(layout, goals, unweighted=False) is None
-    assert qroute.exact._numpy_bands(layout) is not None  # one column: many more levels fit
+    monkeypatch.setattr(qroute.mdp.exact, "SMALL_SEARCH", 3 * layout.move_count * layout.size)  # three rounds
+    assert qroute.mdp.exact._numpy_distances(layout, goals, unweighted=False) is None
+    assert qroute.mdp.exact._numpy_bands(layout) is not None  # one column: many more levels fit
 
 
 # ----------------------------------------------------------------------------------------------
@@ -221,14 +221,14 @@ def test_check_of_a_trained_model_finds_every_pair_optimal_and_none_worst(write_
 
 def test_progress_phases_of_planning_training_and_checking(monkeypatch):
     layout = load_layout(LAYOUTS / "small-warehouse.yaml")
-    monkeypatch.setattr(qroute.exact, "SMALL_SEARCH", 0)  # (a small numpy search is too quick to report)
-    monkeypatch.setattr(qroute.exact, "SEARCH_BATCH", 10 * (layout.size + layout.move_count))  # ten goals a batch
+    monkeypatch.setattr(qroute.mdp.exact, "SMALL_SEARCH", 0)  # (a small numpy search is too quick to report)
+    monkeypatch.setattr(qroute.mdp.exact, "SEARCH_BATCH", 10 * (layout.size + layout.move_count))  # ten goals a batch
     reports = []
     plan = plan_training(layout, TrainingOptions(), progress=reports.append)
     planning = [(p.phase, p.done, p.total) for p in reports]
     assert planning == [("planning", d, layout.size) for d in (10, 20, 30, 40, layout.size)]
     reports.clear()
-    monkeypatch.setattr(qroute.learning, "REPORT_SECONDS", 1e9)  # only the chunks' reports
+    monkeypatch.setattr(qroute.learning.training, "REPORT_SECONDS", 1e9)  # only the chunks' reports
     model = train(plan, progress=reports.append)
     assert {p.phase for p in reports} == {"training"}
     assert [p.done for p in reports] == [c["last"] for c in model.training["history"]]
@@ -241,7 +241,7 @@ def test_progress_phases_of_planning_training_and_checking(monkeypatch):
 
 
 def test_training_reports_between_chunks_too(monkeypatch):
-    monkeypatch.setattr(qroute.learning, "REPORT_SECONDS", 0.0)  # every episode
+    monkeypatch.setattr(qroute.learning.training, "REPORT_SECONDS", 0.0)  # every episode
     reports = []
     plan = plan_training(load_layout(GUITAR), TrainingOptions(episodes=30))
     model = train(plan, progress=reports.append)
@@ -252,7 +252,7 @@ def test_training_reports_between_chunks_too(monkeypatch):
 
 
 def test_value_iteration_reports_its_sweeps_with_no_total(monkeypatch, write_layout):
-    monkeypatch.setattr(qroute.exact, "SWEEPS_PER_REPORT", 3)
+    monkeypatch.setattr(qroute.mdp.exact, "SWEEPS_PER_REPORT", 3)
     layout = load_layout(GUITAR)
     reports = []
     model = train(plan_training(layout, TrainingOptions(method="value-iteration", slip=0.2)), progress=reports.append)

@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import pytest
 
-from qroute.environment import Rewards, number, readable_hops
+from qroute.mdp.environment import Rewards, number, readable_hops
 from qroute.errors import LayoutError, OptionError
-from qroute.layout import load_layout, parse_layout_yaml
-from qroute.learning import TrainingOptions, plan_training, train
+from qroute.layouts.layout import load_layout, parse_layout_yaml
+from qroute.learning.training import TrainingOptions, plan_training, train
 
 from conftest import GUITAR, LAYOUTS, assert_clean_error
 

@@ -15,7 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from qroute.errors import LayoutError
-from qroute.layout import build_layout, estimate, load_layout
+from qroute.layouts.layout import build_layout, estimate, load_layout
 
 from conftest import LAYOUTS, ROOT
 
@@ -91,8 +91,8 @@ def test_a_model_load_rebuilds_its_layout_without_yaml():
     spec = load_layout(LAYOUTS / "small-warehouse.yaml").spec
     code = (
         "import json, sys\n"
-        "import qroute.model, qroute.cli\n"
-        "from qroute.layout import build_layout\n"
+        "import qroute.model.trained, qroute.cli\n"
+        "from qroute.layouts.layout import build_layout\n"
         f"layout = build_layout(json.loads({__import__('json').dumps(spec)!r}))\n"
         "assert layout.names[layout.index('r0c11')] == 'Packing'\n"
         "print('yaml' in sys.modules)\n"

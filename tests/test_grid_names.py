@@ -12,8 +12,8 @@ import json
 import pytest
 
 from qroute.errors import UnknownLocationError
-from qroute.grid import GridNames
-from qroute.layout import load_layout
+from qroute.layouts.grid import GridNames
+from qroute.layouts.layout import load_layout
 
 from conftest import LAYOUTS, assert_clean_error
 

@@ -13,11 +13,11 @@ import json
 import numpy as np
 import pytest
 
-from qroute.environment import Environment, Rewards
+from qroute.mdp.environment import Environment, Rewards
 from qroute.errors import LayoutError
-from qroute.exact import expected_move_values
-from qroute.layout import load_layout, parse_layout_yaml
-from qroute.model import load_model
+from qroute.mdp.exact import expected_move_values
+from qroute.layouts.layout import load_layout, parse_layout_yaml
+from qroute.model.trained import load_model
 
 from conftest import LAYOUTS, assert_clean_error
 
@@ -319,7 +319,7 @@ def test_slip_to_option_changes_the_model(run, tmp_path):
     ("slip", "two thirds", "'slip' is not a number"),
 ])
 def test_a_crafted_model_spec_with_bad_grid_world_keys_is_refused(key, value, what):
-    from qroute.layout import build_layout
+    from qroute.layouts.layout import build_layout
 
     spec = dict(load_layout(AIMA).spec)
     spec[key] = value

@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 from rich.console import Console
 
-from qroute import palette, render
-from qroute.layout import load_layout, parse_layout_yaml
-from qroute.learning import TrainingOptions, plan_training, train
-from qroute.picturedata import layout_hazards, location_values, policy_next_hops
-from qroute.terminal import ARROWS, Streams
+from qroute.output import palette, render
+from qroute.layouts.layout import load_layout, parse_layout_yaml
+from qroute.learning.training import TrainingOptions, plan_training, train
+from qroute.output.pictures.data import layout_hazards, location_values, policy_next_hops
+from qroute.output.terminal import ARROWS, Streams
 
 from conftest import LAYOUTS, ROOT
 
@@ -182,9 +182,9 @@ def test_hazards_of_a_layout_are_read_when_it_has_them():
 
 
 HEAT_SCRIPT = """
-from qroute import render
-from qroute.layout import parse_layout_yaml
-from qroute.terminal import Streams
+from qroute.output import render
+from qroute.layouts.layout import parse_layout_yaml
+from qroute.output.terminal import Streams
 layout = parse_layout_yaml("grid: |\\n  ...\\n", "row.yaml")
 streams = Streams.current()
 streams.console().print(render.value_heatmap(layout, [0.0, 1.0, 2.0], goal=0, numbers=True), end="")

@@ -18,10 +18,10 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import qroute.layout
-import qroute.yamlfile
+import qroute.layouts.layout
+import qroute.layouts.yamlfile
 from qroute.errors import LayoutError, QrouteError
-from qroute.layout import build_layout, load_layout, parse_layout_yaml
+from qroute.layouts.layout import build_layout, load_layout, parse_layout_yaml
 
 from conftest import GUITAR, LAYOUTS, ROOT, assert_clean_error
 
@@ -107,7 +107,7 @@ def test_hostile_layout_is_refused_and_the_model_stays(case, run, write_layout, 
                                   "alias-bomb-9", "same-cell-twice-in-priorities"])
 def test_hostile_layout_without_libyaml_gives_the_same_message(case, write_layout, monkeypatch):
     """PyYAML's pure-Python parser (used where libyaml is missing) gives the same refusals."""
-    monkeypatch.setattr(qroute.yamlfile, "_Parser", yaml.SafeLoader)
+    monkeypatch.setattr(qroute.layouts.yamlfile, "_Parser", yaml.SafeLoader)
     text, expected = HOSTILE[case]
     path = write_layout(text, name=f"{case}.yaml")
     with pytest.raises(LayoutError) as err:
@@ -123,7 +123,7 @@ def test_alias_bomb_refused_within_bounded_memory(tmp_path):
         import resource
         resource.setrlimit(resource.RLIMIT_AS, (1 << 30, 1 << 30))
         from qroute.errors import LayoutError
-        from qroute.layout import load_layout
+        from qroute.layouts.layout import load_layout
         try:
             load_layout({str(path)!r})
         except LayoutError as exc:
@@ -246,14 +246,14 @@ def test_layout_above_the_size_cap_is_refused_unread(tmp_path, monkeypatch):
     with pytest.raises(LayoutError) as err:
         load_layout(path)
     assert str(err.value) == f"{path}: the layout file is 65 MiB, more than the 64 MiB qroute reads"
-    assert qroute.layout.MAX_LAYOUT_BYTES == 64 << 20
+    assert qroute.layouts.layout.MAX_LAYOUT_BYTES == 64 << 20
 
 
 def test_a_file_that_grows_past_the_cap_is_cut(tmp_path, monkeypatch):
     """A file whose size grew after it was checked (or that lies about it) is read only up to the cap."""
     path = tmp_path / "growing.yaml"
     path.write_text(GRAPH + "#" * 100 + "\n")
-    monkeypatch.setattr(qroute.layout, "MAX_LAYOUT_BYTES", 64)
+    monkeypatch.setattr(qroute.layouts.layout, "MAX_LAYOUT_BYTES", 64)
     real_fstat = os.fstat
     monkeypatch.setattr(os, "fstat", lambda fd: os.stat_result(real_fstat(fd)[:6] + (10,) + real_fstat(fd)[7:]))
     with pytest.raises(LayoutError) as err:
@@ -279,7 +279,7 @@ def test_a_7000_by_7000_grid_is_refused_before_it_is_built(tmp_path, write_layou
         import resource
         resource.setrlimit(resource.RLIMIT_AS, (3 << 29, 3 << 29))
         from qroute.errors import LayoutError
-        from qroute.layout import load_layout
+        from qroute.layouts.layout import load_layout
         for path in ({str(yaml_path)!r}, {str(map_path)!r}):
             try:
                 load_layout(path)
@@ -303,7 +303,7 @@ def test_check_size_sees_the_size_before_the_build(write_layout, monkeypatch):
         seen.append((size.locations, size.moves, size.size, size.move_count))
         raise LayoutError("too big for this test")
 
-    monkeypatch.setattr(qroute.layout, "build_grid", lambda *a: pytest.fail("built before the size check"))
+    monkeypatch.setattr(qroute.layouts.layout, "build_grid", lambda *a: pytest.fail("built before the size check"))
     with pytest.raises(LayoutError, match="too big for this test"):
         load_layout(LAYOUTS / "large-warehouse.yaml", check_size=refuse)
     monkeypatch.undo()
@@ -313,8 +313,8 @@ def test_check_size_sees_the_size_before_the_build(write_layout, monkeypatch):
 
 @pytest.mark.parametrize("name", ["guitar.yaml", "small-warehouse.yaml", "large-warehouse.yaml", "cross-dock.map"])
 def test_estimate_matches_the_built_layout(name):
-    spec, where = qroute.layout.read_spec(LAYOUTS / name)
-    size = qroute.layout.estimate(spec, where)
+    spec, where = qroute.layouts.layout.read_spec(LAYOUTS / name)
+    size = qroute.layouts.layout.estimate(spec, where)
     layout = build_layout(spec)
     assert size.locations == layout.size
     assert size.moves >= layout.move_count

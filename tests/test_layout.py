@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from qroute.errors import LayoutError, UnknownLocationError
-from qroute.layout import load_layout
+from qroute.layouts.layout import load_layout
 
 from conftest import GUITAR
 

@@ -8,9 +8,9 @@ from __future__ import annotations
 import pytest
 import yaml
 
-import qroute.yamlfile
+import qroute.layouts.yamlfile
 from qroute.errors import LayoutError
-from qroute.layout import load_layout
+from qroute.layouts.layout import load_layout
 
 from conftest import GUITAR, assert_clean_error
 
@@ -65,7 +65,7 @@ SYNTAX = {
 @pytest.mark.parametrize("case", list(SYNTAX))
 def test_yaml_syntax_error_at_its_line_and_column(case, parser, write_layout, monkeypatch):
     if parser == "python":
-        monkeypatch.setattr(qroute.yamlfile, "_Parser", yaml.SafeLoader)
+        monkeypatch.setattr(qroute.layouts.yamlfile, "_Parser", yaml.SafeLoader)
     elif not hasattr(yaml, "CSafeLoader"):
         pytest.skip("PyYAML without libyaml")
     text, expected = SYNTAX[case]
@@ -241,7 +241,7 @@ def test_positions_of_a_graph_layout_are_checked(run, write_layout, model_path, 
 
 
 def test_positions_are_kept_in_the_spec(write_layout):
-    from qroute.layout import load_layout
+    from qroute.layouts.layout import load_layout
 
     layout = load_layout(write_layout("locations: [A, B]\nadjacency: {A: [B]}\npositions: {A: [0, 0.5], B: [1e3, 2]}\n"))
     assert layout.spec["positions"] == {"A": [0.0, 0.5], "B": [1000.0, 2.0]}

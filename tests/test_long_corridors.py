@@ -9,11 +9,11 @@ import networkx as nx
 import numpy as np
 import pytest
 
-import qroute.learning
-from qroute.environment import Q_DTYPE
-from qroute.layout import load_layout
-from qroute.learning import TrainingOptions, _learn_from_floor, plan_training, sweep_orders, train
-from qroute.optimality import check_model
+import qroute.learning.training
+from qroute.mdp.environment import Q_DTYPE
+from qroute.layouts.layout import load_layout
+from qroute.learning.training import TrainingOptions, _learn_from_floor, plan_training, sweep_orders, train
+from qroute.checking.optimality import check_model
 
 from conftest import ROOT
 from test_optimality import oracle_graph
@@ -65,7 +65,7 @@ def test_banded_and_all_at_once_sweeps_learn_the_same_values(maze_128, monkeypat
     layout, goals = maze_128
     goals = goals[:2]
     banded = train(plan_training(layout, TrainingOptions(goals=goals)))
-    monkeypatch.setattr(qroute.learning, "BAND_VALUES", 1 << 60)  # never band by band
+    monkeypatch.setattr(qroute.learning.training, "BAND_VALUES", 1 << 60)  # never band by band
     plan = plan_training(layout, TrainingOptions(goals=goals))
     assert len(sweep_orders(layout, len(goals), plan.longest_route)) == 1
     whole = train(plan)

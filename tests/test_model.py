@@ -14,13 +14,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import qroute.model
+import qroute.model.trained
 from qroute.errors import ModelError, StorageError
-from qroute.layout import load_layout, parse_layout_yaml, spec_hash
-from qroute.learning import TrainingOptions, plan_training, train
-from qroute.model import load_model, open_model, save_model
-from qroute.routes import plan_route
-from qroute.store import check_target
+from qroute.layouts.layout import load_layout, parse_layout_yaml, spec_hash
+from qroute.learning.training import TrainingOptions, plan_training, train
+from qroute.model.trained import load_model, open_model, save_model
+from qroute.routing.routes import plan_route
+from qroute.model.store import check_target
 
 from conftest import GUITAR
 from crafting import encoded, members, rewrite
@@ -354,7 +354,7 @@ def test_write_failure_leaves_existing_model_and_no_temp_file(existing, models_d
     def disk_full(*args, **kwargs):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(qroute.model.os, "fsync", disk_full)
+    monkeypatch.setattr(qroute.model.trained.os, "fsync", disk_full)
     with pytest.raises(StorageError) as err:
         save_model(guitar_model, existing)
     assert str(err.value) == f"{existing}: cannot write the model: No space left on device; the model there was left as it was"
@@ -368,7 +368,7 @@ def test_write_failure_through_the_cli(run, existing, models_dir, monkeypatch):
     def disk_full(*args, **kwargs):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(qroute.model.os, "fsync", disk_full)
+    monkeypatch.setattr(qroute.model.trained.os, "fsync", disk_full)
     result = run(["train", GUITAR, "--model", existing, "--seed", "3"])
     assert result.exit_code == 1  # the work failed; the input was fine
     assert result.stdout == ""
@@ -384,7 +384,7 @@ def interrupt(*args, **kwargs):
 
 def test_interrupted_write_leaves_existing_model_and_no_temp_file(run, existing, models_dir, monkeypatch):
     before = existing.read_bytes()
-    monkeypatch.setattr(qroute.model.os, "fsync", interrupt)
+    monkeypatch.setattr(qroute.model.trained.os, "fsync", interrupt)
     result = run(["train", GUITAR, "--model", existing])
     assert result.exit_code == 130
     assert result.stdout == ""
@@ -394,17 +394,17 @@ def test_interrupted_write_leaves_existing_model_and_no_temp_file(run, existing,
 
 
 def test_interrupted_write_says_so(run, existing, monkeypatch):
-    monkeypatch.setattr(qroute.model.os, "fsync", interrupt)
+    monkeypatch.setattr(qroute.model.trained.os, "fsync", interrupt)
     result = run(["train", GUITAR, "--model", existing])
     assert result.exit_code == 130
     assert "error: interrupted" in result.stderr
 
 
 def test_interrupted_training_leaves_existing_model(run, existing, models_dir, monkeypatch):
-    import qroute.learning
+    import qroute.learning.training
 
     before = existing.read_bytes()
-    monkeypatch.setattr(qroute.learning, "train", interrupt)
+    monkeypatch.setattr(qroute.learning.training, "train", interrupt)
     result = run(["train", GUITAR, "--model", existing])
     assert result.exit_code != 0
     assert result.stdout == ""
@@ -415,9 +415,9 @@ def test_interrupted_training_leaves_existing_model(run, existing, models_dir, m
 
 
 def test_interrupted_training_exits_130(run, existing, monkeypatch):
-    import qroute.learning
+    import qroute.learning.training
 
-    monkeypatch.setattr(qroute.learning, "train", interrupt)
+    monkeypatch.setattr(qroute.learning.training, "train", interrupt)
     result = run(["train", GUITAR, "--model", existing])
     assert result.exit_code == 130
 
@@ -426,7 +426,7 @@ def test_first_write_failure_leaves_no_file_at_all(models_dir, guitar_model, mon
     def disk_full(*args, **kwargs):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(qroute.model.os, "replace", disk_full)
+    monkeypatch.setattr(qroute.model.trained.os, "replace", disk_full)
     with pytest.raises(StorageError) as err:
         save_model(guitar_model, models_dir / "new.npz")
     assert str(err.value) == f"{models_dir / 'new.npz'}: cannot write the model: No space left on device; no model was saved"

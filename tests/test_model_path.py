@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import qroute.learning
-from qroute.model import load_model
+import qroute.learning.training
+from qroute.model.trained import load_model
 
 from conftest import GUITAR, LAYOUTS, ROOT, assert_clean_error
 
@@ -267,7 +267,7 @@ def test_the_next_train_removes_temporary_files_of_dead_writers_only(run, existi
 
 KILLED_IN_SAVE = """
 import os, signal, sys
-import qroute.store.writing as writing
+import qroute.model.store.writing as writing
 real_fsync = os.fsync
 def fsync(fd):
     os.kill(os.getpid(), signal.SIGKILL)  # kill -9 in the middle of the save
@@ -355,7 +355,7 @@ def test_a_signal_while_writing_leaves_the_model_as_it_was(run, existing, write_
 
 
 def test_a_signal_with_no_model_yet_says_none_was_saved(run, tmp_path, monkeypatch):
-    monkeypatch.setattr(qroute.learning, "train", lambda *a, **k: os.kill(os.getpid(), signal.SIGTERM))
+    monkeypatch.setattr(qroute.learning.training, "train", lambda *a, **k: os.kill(os.getpid(), signal.SIGTERM))
     path = tmp_path / "fresh.npz"
     assert_train_stopped(run(["train", GUITAR, "--model", path]), 143, f"interrupted by SIGTERM; no model was saved to {path}")
     assert not path.exists()
@@ -406,14 +406,14 @@ def test_a_full_disk_is_exit_1_and_keeps_the_model(existing):
 
 def test_q_values_that_are_not_finite_never_replace_a_model(run, existing, monkeypatch):
     before = existing.read_bytes()
-    real_train = qroute.learning.train
+    real_train = qroute.learning.training.train
 
     def overflowing(plan, progress=None):
         model = real_train(plan, progress)
         model.q[3, 2] = np.inf  # as 1.0e+39 distances give in float32
         return model
 
-    monkeypatch.setattr(qroute.learning, "train", overflowing)
+    monkeypatch.setattr(qroute.learning.training, "train", overflowing)
     result = run(["train", GUITAR, "--model", existing])
     assert result.exit_code == 2
     assert result.stderr.endswith(
@@ -437,14 +437,14 @@ def test_a_layout_with_distances_beyond_float32_never_costs_the_model(run, exist
 
 
 def test_a_target_that_became_a_non_model_during_training_is_not_replaced(run, existing, monkeypatch):
-    real_train = qroute.learning.train
+    real_train = qroute.learning.training.train
 
     def meanwhile(plan, progress=None):
         existing.unlink()
         existing.write_text("someone's notes\n")
         return real_train(plan, progress)
 
-    monkeypatch.setattr(qroute.learning, "train", meanwhile)
+    monkeypatch.setattr(qroute.learning.training, "train", meanwhile)
     result = run(["train", GUITAR, "--model", existing])
     assert result.exit_code == 2
     assert result.stderr.endswith(f"error: {existing}: exists and is not a qroute model; qroute replaces only its own model files, "

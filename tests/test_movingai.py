@@ -14,7 +14,7 @@ import networkx as nx
 import pytest
 
 from qroute.errors import LayoutError
-from qroute.layout import load_layout
+from qroute.layouts.layout import load_layout
 
 from conftest import GUITAR, LAYOUTS, assert_clean_error, assert_layout_refused, assert_routes_are_shortest
 

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from qroute.errors import LayoutError
-from qroute.layout import load_layout, parse_layout_yaml
-from qroute.octile import smallest_octile_gap
+from qroute.layouts.layout import load_layout, parse_layout_yaml
+from qroute.mdp.octile import smallest_octile_gap
 
 from conftest import GUITAR, assert_clean_error
 from test_movingai import DEN312D, header, map_rows, needs_shared_maps

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from qroute.errors import RouteError
-from qroute.layout import load_layout
-from qroute.learning import TrainingOptions, plan_training, train
-from qroute.optimality import check_model
-from qroute.routes import plan_route, plan_routes
+from qroute.layouts.layout import load_layout
+from qroute.learning.training import TrainingOptions, plan_training, train
+from qroute.checking.optimality import check_model
+from qroute.routing.routes import plan_route, plan_routes
 
 from conftest import LAYOUTS
 
@@ -249,10 +249,10 @@ def test_random_weighted_layout_every_route_is_shortest_by_distance(seed, write_
 @pytest.fixture
 def banded(monkeypatch):
     """Make every training large enough for band-by-band (Gauss-Seidel) sweeps."""
-    import qroute.learning
+    import qroute.learning.training
 
-    monkeypatch.setattr(qroute.learning, "BAND_VALUES", 1)
-    return qroute.learning.sweep_orders
+    monkeypatch.setattr(qroute.learning.training, "BAND_VALUES", 1)
+    return qroute.learning.training.sweep_orders
 
 
 @pytest.mark.parametrize("seed", range(8))

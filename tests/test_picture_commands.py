@@ -76,7 +76,7 @@ def test_show_training_prints_the_history_for_a_pipeline(run, trained_guitar):
     assert result.exit_code == 0
     lines = result.stdout.splitlines()
     assert lines[0] == "first,last,td_error,policy_changed,optimal_share"
-    history = __import__("qroute.model", fromlist=["open_model"]).open_model(trained_guitar).training["history"]
+    history = __import__("qroute.model.trained", fromlist=["open_model"]).open_model(trained_guitar).training["history"]
     assert len(lines) == 1 + len(history)
     first = lines[1].split(",")
     assert first[:2] == [str(history[0]["first"]), str(history[0]["last"])]
@@ -92,7 +92,7 @@ def test_show_values_image_of_the_aima_world(run, model_path, tmp_path):
 
 
 def test_history_records_the_share_of_pairs_already_shortest(run, model_path):
-    from qroute.model import open_model
+    from qroute.model.trained import open_model
 
     assert run(["train", SMALL, "-q"]).exit_code == 0
     history = open_model(model_path).training["history"]

@@ -21,14 +21,15 @@ matplotlib = pytest.importorskip("matplotlib")
 from matplotlib import colormaps  # noqa: E402
 from matplotlib.image import imread  # noqa: E402
 
-from qroute import palette, pictures  # noqa: E402
+from qroute.output import palette  # noqa: E402
+from qroute.output.pictures import draw as pictures  # noqa: E402
 from qroute.errors import LayoutError, OptionError  # noqa: E402
-from qroute.graphdraw import SPRING_LIMIT, graph_positions  # noqa: E402
-from qroute.layout import build_layout, load_layout, parse_layout_yaml  # noqa: E402
-from qroute.learning import TrainingOptions, plan_training, train  # noqa: E402
-from qroute.montecarlo import simulate  # noqa: E402
-from qroute.picturedata import location_values, policy_next_hops  # noqa: E402
-from qroute.routes import plan_route  # noqa: E402
+from qroute.output.pictures.graphlayout import SPRING_LIMIT, graph_positions  # noqa: E402
+from qroute.layouts.layout import build_layout, load_layout, parse_layout_yaml  # noqa: E402
+from qroute.learning.training import TrainingOptions, plan_training, train  # noqa: E402
+from qroute.checking.montecarlo import simulate  # noqa: E402
+from qroute.output.pictures.data import location_values, policy_next_hops  # noqa: E402
+from qroute.routing.routes import plan_route  # noqa: E402
 
 from conftest import GUITAR, LAYOUTS, ROOT  # noqa: E402
 
@@ -150,7 +151,7 @@ def test_the_maze_has_one_shortest_route_which_the_model_learned(maze):
 
 
 def test_importing_qroute_does_not_import_matplotlib():
-    code = ("import sys; import qroute, qroute.cli, qroute.render, qroute.pictures, qroute.gridpicture, qroute.graphpicture, qroute.imagefiles, qroute.graphdraw, qroute.picturedata, qroute.palette; "
+    code = ("import sys; import qroute, qroute.cli, qroute.output.render, qroute.output.pictures.draw, qroute.output.pictures.gridimage, qroute.output.pictures.graphimage, qroute.output.pictures.files, qroute.output.pictures.graphlayout, qroute.output.pictures.data, qroute.output.palette; "
             "print('matplotlib' in sys.modules)")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
     assert result.stdout == "False\n"

@@ -11,7 +11,7 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from qroute.model import load_model
+from qroute.model.trained import load_model
 
 from conftest import assert_clean_error
 from test_movingai import DEN312D, header, map_rows, needs_shared_maps

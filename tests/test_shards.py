@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import qroute.learning
-from qroute.layout import load_layout
-from qroute.learning import TrainingOptions, plan_training, train
+import qroute.learning.training
+from qroute.layouts.layout import load_layout
+from qroute.learning.training import TrainingOptions, plan_training, train
 
 from conftest import GUITAR
 from test_optimality import random_layout_yaml
@@ -53,9 +53,9 @@ def test_band_by_band_sweeps_are_decided_by_the_plan_not_the_shard(monkeypatch):
     layout = load_layout(GUITAR)
     plan = plan_training(layout, TrainingOptions(slip=0.1, episodes=60))
     # enough values for bands with all 9 goals, too few with one
-    monkeypatch.setattr(qroute.learning, "BAND_VALUES", layout.move_count * 9 * (plan.longest_route + 2) // 8)
-    assert len(qroute.learning.sweep_orders(layout, 9, plan.longest_route)) == 2
-    assert len(qroute.learning.sweep_orders(layout, 1, plan.longest_route)) == 1
+    monkeypatch.setattr(qroute.learning.training, "BAND_VALUES", layout.move_count * 9 * (plan.longest_route + 2) // 8)
+    assert len(qroute.learning.training.sweep_orders(layout, 9, plan.longest_route)) == 2
+    assert len(qroute.learning.training.sweep_orders(layout, 1, plan.longest_route)) == 1
     whole = train(plan)
     q, stay = shard_q(plan, [[g] for g in range(9)])
     np.testing.assert_array_equal(q, whole.q)
@@ -84,7 +84,7 @@ import sys  # noqa: E402
 import time  # noqa: E402
 
 from conftest import ROOT, assert_clean_error  # noqa: E402
-from qroute.model import load_model  # noqa: E402
+from qroute.model.trained import load_model  # noqa: E402
 
 distributed = pytest.importorskip("distributed", reason="the Dask tests need qroute[dask]")
 
@@ -155,7 +155,7 @@ def test_shard_size_follows_the_workers_and_the_clients_memory():
     from types import SimpleNamespace
 
     from qroute.errors import OptionError, ResourceError
-    from qroute.shards import shard_size
+    from qroute.learning.cluster import shard_size
 
     site = SimpleNamespace(name="site", size=10_000, move_count=25_000)  # 0.58 MB a goal to train, 0.1 MB of Q-values
     assert shard_size(site, 1_000, 2, None) == 250  # 2 shards per worker

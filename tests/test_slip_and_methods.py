@@ -17,11 +17,11 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from qroute.environment import Environment
-from qroute.exact import STAY, bellman_values, policy_values
-from qroute.layout import load_layout, parse_layout_yaml
-from qroute.learning import TrainingOptions, plan_training, train
-from qroute.model import load_model
+from qroute.mdp.environment import Environment
+from qroute.mdp.exact import STAY, bellman_values, policy_values
+from qroute.layouts.layout import load_layout, parse_layout_yaml
+from qroute.learning.training import TrainingOptions, plan_training, train
+from qroute.model.trained import load_model
 
 from conftest import GUITAR, LAYOUTS
 

@@ -15,12 +15,12 @@ import numpy as np
 import pytest
 
 from qroute.errors import ModelError, RouteError
-from qroute.layout import load_layout
-from qroute.learning import TrainingOptions, plan_training, train
-from qroute.model import open_model, save_model
-from qroute.routes import plan_route, plan_routes
-from qroute.store import ModelFile, content_hash, peek_model
-from qroute.store.reading import ModelFile as _ModelFile
+from qroute.layouts.layout import load_layout
+from qroute.learning.training import TrainingOptions, plan_training, train
+from qroute.model.trained import open_model, save_model
+from qroute.routing.routes import plan_route, plan_routes
+from qroute.model.store import ModelFile, content_hash, peek_model
+from qroute.model.store.reading import ModelFile as _ModelFile
 
 from conftest import LAYOUTS, assert_clean_error
 from crafting import guitar_model, members, metadata_of, rewrite, saved  # noqa: F401 (guitar_model, saved: fixtures)
@@ -227,7 +227,7 @@ def test_a_reader_keeps_reading_the_model_it_opened_when_it_is_replaced(run, tra
 
 
 def stream(path: Path, model, pieces: list[int], layout=None):
-    from qroute.store import ModelWriter, model_metadata
+    from qroute.model.store import ModelWriter, model_metadata
 
     meta = model_metadata(model.layout, model.rewards, model.slip, model.options, model.training)
     rows = np.ascontiguousarray(model.q.T)
@@ -259,7 +259,7 @@ def test_a_writer_that_misses_goals_saves_nothing(tmp_path, saved, guitar_model)
 
 
 def test_a_failure_while_streaming_leaves_the_old_model_and_no_temporary_file(tmp_path, saved, guitar_model):
-    from qroute.store import ModelWriter, model_metadata
+    from qroute.model.store import ModelWriter, model_metadata
 
     before = saved.read_bytes()
     meta = model_metadata(guitar_model.layout, guitar_model.rewards, guitar_model.slip, guitar_model.options, guitar_model.training)
@@ -272,7 +272,7 @@ def test_a_failure_while_streaming_leaves_the_old_model_and_no_temporary_file(tm
 
 
 def test_metadata_that_would_not_load_is_refused_before_any_row_is_written(tmp_path, guitar_model):
-    from qroute.store import ModelWriter, model_metadata
+    from qroute.model.store import ModelWriter, model_metadata
 
     meta = model_metadata(guitar_model.layout, guitar_model.rewards, float("nan"), guitar_model.options, guitar_model.training)
     path = tmp_path / "nan.npz"

@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from qroute.errors import ModelError
-from qroute.model import load_model
+from qroute.model.trained import load_model
 
 from conftest import assert_clean_error
 from crafting import (encoded, guitar_model, members, metadata_of, npy_bytes, resealed, rewrite, saved,  # noqa: F401 (fixtures)
@@ -183,7 +183,7 @@ def test_metadata_fields_of_the_wrong_type_or_range_are_refused(saved, tmp_path,
         section = section[key]
     section[keys[-1]] = value
     if keys == ("layout",):
-        from qroute.layout import spec_hash
+        from qroute.layouts.layout import spec_hash
         meta["layout_hash"] = spec_hash(value)
     arrays = resealed(members(saved), meta)
     if keys == ("content_hash",):
@@ -214,7 +214,7 @@ def test_missing_metadata_fields_are_refused(saved, tmp_path):
 def test_layout_specs_that_do_not_build_or_fit_are_refused(saved, tmp_path, spec):
     # How far a crafted spec gets depends on how strictly build_layout checks specs; it never gets
     # past the check that the layout fits the Q-values.
-    from qroute.layout import spec_hash
+    from qroute.layouts.layout import spec_hash
 
     meta = metadata_of(members(saved))
     meta["layout"], meta["layout_hash"] = spec, spec_hash(spec)

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from qroute.environment import Q_DTYPE, Environment
+from qroute.mdp.environment import Q_DTYPE, Environment
 from qroute.errors import OptionError
-from qroute.layout import load_layout
-from qroute.learning import TrainingOptions, plan_training, train
-from qroute.routes import plan_route
+from qroute.layouts.layout import load_layout
+from qroute.learning.training import TrainingOptions, plan_training, train
+from qroute.routing.routes import plan_route
 
 from conftest import GUITAR
 

@@ -1,0 +1,641 @@
+"""Learning the Q-values: Q-learning (the default), SARSA and value iteration.
+
+**All goals at once.** One training learns a Q-table for every trained goal (one column each), so
+any start -> goal query is answered without retraining. Every sampled transition updates the
+Q-value of its move for every goal, with that goal's reward.
+
+**An episode.** In one episode the robot fleet explores every location at once: at each location,
+for every goal, a robot chooses a move by the exploration rule. Each goal's robots therefore try
+the location's current best move for that goal (exploitation) and each of its other moves with
+probability epsilon (``--explore epsilon``) or with its Boltzmann weight exp((Q - V) / T) for that
+goal (``--explore softmax``). With epsilon = 1 every allowed move is tried in every episode, which
+is the seed's "random location, random move" iteration done for all of them.
+SARSA always tries every move (exploring starts) and uses the rule for its next action a'.
+Each tried move is one sampled transition (s, a, r, s'): under slip, s' is where the robot actually
+ended up, and ``ROBOTS_PER_MOVE`` robots try each move, their targets averaged. An episode's
+transitions are applied as numpy arrays, all at once in small trainings, band by band across the
+floor in large ones or ones with long routes (see ``sweep_orders``), with the TD update
+
+    Q(s,a) <- Q(s,a) + alpha * (r + gamma * max_a' Q(s',a') - Q(s,a))      (Q-learning)
+    Q(s,a) <- Q(s,a) + alpha * (r + gamma * Q(s',a') - Q(s,a)),  a' ~ the exploration rule (SARSA)
+
+All at once, values travel about one move per episode, so a layout whose longest route has D
+moves needs a little more than D episodes; band by band, they travel many moves per episode and
+long winding corridors need a handful. Without slip, Q-learning that tries every move under the
+living penalty starts from "no route known" (the floor value) rather than from a guess, so that
+no value first has to unlearn a wrong one (see ``_learn_from_floor``). When ``episodes`` is not
+given, qroute sizes the budget from the layout and, for deterministic Q-learning, freezes each goal
+once its TD errors are below a quarter of the gap between neighbouring route values, and stops
+when every goal is frozen.
+
+**Shards.** A goal's Q-values depend only on the seed, the layout, the plan and that goal, not on
+which other goals are trained with it (``train(plan, columns=...)``, used by ``qroute.learning.cluster``):
+the draws all goals share (where slipping robots land) come from one generator seeded with the
+seed and are drawn for every move whatever the goals; the per-goal draws (exploration, SARSA's
+a') are counter-based (``qroute.learning.draws``), keyed by the goal; the sweep order and the floor value
+come from the plan's goals; and each goal freezes on its own.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from qroute.learning import draws
+from qroute.mdp.environment import Q_DTYPE, Environment, Rewards, choose_rewards, floor_value, number, route_values
+from qroute.errors import OptionError, ResourceError, shown
+from qroute.mdp.exact import bellman_values, breadth_first_bands, shortest_distances
+from qroute.layouts.layout import REWARD_SCHEMES, Layout
+from qroute.model.trained import Model
+from qroute.layouts.moves import MoveTable
+from qroute.progress import REPORT_SECONDS, Progress
+
+METHODS = ("q-learning", "sarsa", "value-iteration")
+EXPLORATION = ("epsilon", "softmax")
+
+
+@dataclass(frozen=True)
+class TrainingOptions:
+    method: str = "q-learning"
+    alpha: float | None = None       # None: 0.9, or 0.1 under slip
+    gamma: float | None = None       # None: the reward scheme's default
+    episodes: int | None = None      # None: sized from the layout, stopping once converged
+    epsilon: float | None = None     # None: 1.0 for Q-learning (every move tried), 0.1 for SARSA
+    explore: str = "epsilon"
+    temperature: float = 1.0
+    decay: float | None = None       # epsilon or temperature is multiplied by this every episode;
+                                     # None: 1 for Q-learning; for SARSA, down to 1/10,000 over the budget
+    seed: int = 0
+    rewards: str | None = None       # None: the layout's scheme, "auto" unless it says
+    slip: float | None = None        # None: the layout's slip
+    alpha_decay: bool = True         # under slip, lower alpha as episodes go by (see step_size)
+    goals: tuple[str, ...] | None = None
+
+    def check(self) -> None:
+        if self.method not in METHODS:
+            raise OptionError(f"--method must be one of {', '.join(METHODS)}, got '{self.method}'")
+        if self.rewards is not None and self.rewards not in REWARD_SCHEMES:
+            raise OptionError(f"--rewards must be one of {', '.join(REWARD_SCHEMES)}, got '{self.rewards}'")
+        if self.explore not in EXPLORATION:
+            raise OptionError(f"--explore must be one of {', '.join(EXPLORATION)}, got '{self.explore}'")
+        if self.alpha is not None and not 0.0 < self.alpha <= 1.0:
+            raise OptionError(f"--alpha must be in (0, 1], got {self.alpha:g}")
+        if self.gamma is not None and not 0.0 <= self.gamma <= 1.0:
+            raise OptionError(f"--gamma must be in [0, 1], got {self.gamma:g}")
+        if self.episodes is not None and self.episodes < 1:
+            raise OptionError(f"--episodes must be at least 1, got {self.episodes}")
+        if self.epsilon is not None and not 0.0 <= self.epsilon <= 1.0:
+            raise OptionError(f"--epsilon must be in [0, 1], got {self.epsilon:g}")
+        if not self.temperature > 0.0:
+            raise OptionError(f"--temperature must be positive, got {self.temperature:g}")
+        if self.decay is not None and not 0.0 < self.decay <= 1.0:
+            raise OptionError(f"--decay must be in (0, 1], got {self.decay:g}")
+        if self.slip is not None and not 0.0 <= self.slip < 1.0:
+            raise OptionError(f"--slip must be in [0, 1), got {self.slip:g}")
+        if self.seed < 0:
+            raise OptionError(f"--seed must be 0 or more, got {self.seed}")
+        self._check_float32()
+
+    def _check_float32(self) -> None:
+        """Values in range that training, in float32, could not use as given."""
+        if self.alpha is not None and self.alpha < SMALLEST_ALPHA:
+            raise OptionError(f"--alpha must be at least {SMALLEST_ALPHA:.3g} (float32's precision: a smaller step cannot move a Q-value), got {number(self.alpha)}")
+        if self.gamma is not None and self.gamma < 1.0 and Q_DTYPE(self.gamma) == 1.0:
+            raise OptionError(f"--gamma {number(self.gamma)} is 1 in float32, the Q-values' precision; use 1, or at most {np.format_float_positional(np.nextafter(Q_DTYPE(1), Q_DTYPE(0)))}")
+        if not self.temperature <= LARGEST_TEMPERATURE:
+            raise OptionError(f"--temperature must be at most {LARGEST_TEMPERATURE:g}, got {number(self.temperature)}")
+        if self.temperature < SMALLEST_TEMPERATURE:
+            raise OptionError(f"--temperature must be at least {SMALLEST_TEMPERATURE:g} (the lowest temperature training uses), got {number(self.temperature)}")
+        for option, value in (("gamma", self.gamma), ("epsilon", self.epsilon), ("decay", self.decay), ("slip", self.slip)):
+            if value is not None and 0.0 < value < SMALLEST_NORMAL:
+                zero = "" if option == "decay" else "0 or "
+                raise OptionError(f"--{option} must be {zero}at least {SMALLEST_NORMAL:.3g} (float32's smallest normal number), got {number(value)}")
+
+
+SMALLEST_ALPHA = float(np.finfo(Q_DTYPE).eps)       # 2**-23: alpha * delta must be able to move a Q-value
+SMALLEST_NORMAL = float(np.finfo(Q_DTYPE).tiny)     # below it float32 keeps no precision (denormal) or 0
+SMALLEST_TEMPERATURE = 1e-6                         # training never cools below this
+LARGEST_TEMPERATURE = 1e30                          # (any finite value larger than every Q gap tries every move alike)
+
+
+@dataclass
+class Chunk:
+    """What a run of episodes did, for the convergence summary."""
+
+    first: int
+    last: int
+    td_error: float          # the largest |TD error| measured (every 4th episode and the chunk's last)
+    policy_changed: float    # share of (location, goal) greedy moves that changed in the chunk
+    optimal_share: float | None = None  # share of trained pairs already on a shortest route (small
+                                        # deterministic trainings only, see OPTIMAL_SHARE_PAIRS)
+
+
+@dataclass
+class Plan:
+    """What a training will do, decided before any learning: shown to the user, checked for memory."""
+
+    layout: Layout
+    goals: np.ndarray
+    rewards: Rewards
+    slip: float
+    alpha: float
+    epsilon: float
+    decay: float
+    budget: int
+    auto_stop: bool
+    longest_route: int
+    bytes_needed: int
+    options: TrainingOptions
+    # (N, G) shortest route in moves from every location to every goal, inf if none; None when the
+    # routes were searched elsewhere (a cluster's shards keep theirs)
+    hops: np.ndarray | None
+
+
+@dataclass(frozen=True)
+class RouteExtent:
+    """The longest of the shortest routes to some goals (from every location that reaches them):
+    in moves, and in distance on a weighted layout (else None). It sizes the training."""
+
+    moves: int
+    distance: float | None
+
+    @staticmethod
+    def longest(extents: list["RouteExtent"]) -> "RouteExtent":
+        """The extent of the goals of all ``extents`` together."""
+        distances = [e.distance for e in extents if e.distance is not None]
+        return RouteExtent(max((e.moves for e in extents), default=0), max(distances) if distances else None)
+
+
+def search_routes(layout: Layout, goals: np.ndarray, progress: Callable[[Progress], None] | None = None,
+                  phase: str = "planning") -> tuple[np.ndarray, RouteExtent]:
+    """The exact shortest routes in moves to ``goals`` (N, G) and their extent."""
+    hops = shortest_distances(layout, goals, hops=True, progress=progress, phase=phase)
+    reachable = np.isfinite(hops)
+    longest = int(np.max(hops, where=reachable, initial=0))
+    longest_distance = None
+    if layout.weighted:  # float32 must hold the longest route's value too
+        distances = shortest_distances(layout, goals, progress=progress, phase=phase)
+        longest_distance = float(np.max(distances, where=reachable, initial=0.0))
+        del distances
+    return hops, RouteExtent(longest, longest_distance)
+
+
+def plan_training(layout: Layout, options: TrainingOptions, memory_limit: int | None = None,
+                  progress: Callable[[Progress], None] | None = None,
+                  search: Callable[[np.ndarray], RouteExtent] | None = None) -> Plan:
+    """Check the options against the layout and decide the training (``Plan``), before any learning.
+
+    Searches the exact shortest routes to every goal (phase "planning" of ``progress``), unless
+    ``search(goals)`` finds their extent elsewhere (a cluster's shards); the plan then holds no
+    routes."""
+    options.check()
+    goals = goal_ids(layout, options.goals)
+    slip = layout.slip if options.slip is None else options.slip
+    bytes_needed = check_memory(layout, len(goals), memory_limit, layout.name)
+    if search is None:
+        hops, extent = search_routes(layout, goals, progress)
+    else:
+        hops, extent = None, search(goals)
+    longest, longest_distance = extent.moves, extent.distance
+    goal_reward = max((abs(layout.goal_reward(g)) for g in goals), default=layout.rewards["goal"])
+    rewards = choose_rewards(layout, options.rewards, options.gamma, longest, goal_reward, len(goals), longest_distance)
+    alpha = options.alpha if options.alpha is not None else (0.1 if slip > 0 else 0.9)
+    epsilon = options.epsilon if options.epsilon is not None else (0.1 if options.method == "sarsa" else 1.0)
+    auto_stop = options.episodes is None
+    budget = options.episodes or default_episodes(longest, alpha, epsilon, slip, options.method)
+    if options.decay is not None:
+        decay = options.decay
+    else:  # SARSA learns the policy it follows: let exploration fade so that it ends near greedy
+        decay = 1e-4 ** (1.0 / budget) if options.method == "sarsa" else 1.0
+    return Plan(layout, goals, rewards, slip, alpha, epsilon, decay, budget, auto_stop, longest, bytes_needed, options, hops)
+
+
+def check_memory(layout, goals: int, memory_limit: int | None, name: str) -> int:
+    """The bytes a training of ``goals`` goals needs, or a ResourceError that says how many fit.
+
+    ``layout`` is a Layout or a ``LayoutSize`` (so the check can run before the layout is built)."""
+    bytes_needed = estimate_bytes(layout, goals)
+    if memory_limit is None or bytes_needed <= memory_limit:
+        return bytes_needed
+    fixed = estimate_bytes(layout, 0)
+    per_goal = max(1, estimate_bytes(layout, 1) - fixed)
+    fits = (memory_limit - fixed) // per_goal
+    needs = (f"training {goals:,} goals on '{name}' ({layout.size:,} locations, {layout.move_count:,} moves) "
+             f"needs about {_gb(bytes_needed)} of memory, more than the {_gb(memory_limit)} available")
+    if fits < 1:
+        raise ResourceError(f"{needs}; even one goal needs about {_gb(fixed + per_goal)}, so this layout is too large for this machine")
+    raise ResourceError(f"{needs}; train at most about {fits:,} goals at a time with --goal")
+
+
+def default_episodes(longest: int, alpha: float, epsilon: float, slip: float, method: str = "q-learning") -> int:
+    """Enough episodes for values to cross the longest route and settle, with room to spare.
+
+    Under slip ten times more, and twice that again for SARSA, whose targets also carry the noise
+    of its sampled next actions while its exploration fades."""
+    episodes = 2 * longest + math.ceil(30.0 / alpha) + 10
+    if epsilon < 1.0:
+        episodes += math.ceil(5.0 / max(epsilon, 0.02))
+    if slip > 0:
+        episodes *= 20 if method == "sarsa" else 10
+    return episodes
+
+
+def estimate_bytes(layout: Layout, goals: int) -> int:
+    """Peak memory of a training: the Q table, TD targets and values, as float32, plus bookkeeping."""
+    per_goal = 4 * (3 * layout.move_count + 3 * layout.size) + 8 * 2 * layout.size
+    return goals * per_goal + 64 * layout.move_count + (64 << 20)
+
+
+def _gb(n: int) -> str:
+    return f"{n / 1e9:.1f} GB" if n >= 1e8 else f"{n / 1e6:.0f} MB"
+
+
+def goal_ids(layout: Layout, names: tuple[str, ...] | None) -> np.ndarray:
+    """The locations of the goals ``names`` (in order, each once), or every location but the hazards."""
+    if not names:  # every location but the hazards, which are never destinations
+        keep = np.ones(layout.size, dtype=bool)
+        keep[list(layout.hazards)] = False
+        return np.flatnonzero(keep).astype(np.int64)
+    ids = dict.fromkeys(layout.index(name) for name in names)  # in order, each once
+    for location in ids:
+        if location in layout.hazards:
+            raise OptionError(f"goal {shown(layout.names[location])} is a hazard: a trip that arrives there ends, so it is never a destination")
+    return np.array(list(ids), dtype=np.int64)
+
+
+def train(plan: Plan, progress: Callable[[Progress], None] | None = None, columns: np.ndarray | None = None) -> Model:
+    """Run the planned training and return the model (nothing is written to disk here).
+
+    ``columns``: train only these of the plan's goals (positions in ``plan.goals``), a shard; every
+    goal learns the same Q-values whichever goals are trained with it (Q-learning and SARSA
+    bit for bit; value iteration to within its tolerance)."""
+    started = time.perf_counter()
+    goals = plan.goals if columns is None else plan.goals[np.asarray(columns, dtype=np.int64)]
+    env = goal_environment(plan, goals)
+    rng = np.random.default_rng(plan.options.seed)
+    if plan.options.method == "value-iteration":
+        q, q_stay, sweeps = bellman_values(env, progress=progress)
+        result = _Result(q.astype(Q_DTYPE), q_stay.astype(Q_DTYPE), sweeps, True, [])
+    else:
+        result = _temporal_difference(env, plan, rng, progress)
+    options = model_options(plan)
+    training = {
+        "episodes": result.episodes,
+        "budget": plan.budget if plan.options.method != "value-iteration" else None,
+        "converged": result.converged,
+        "seconds": round(time.perf_counter() - started, 4),
+        "longest_route": plan.longest_route,
+        "history": [asdict(c) for c in result.history],
+    }
+    model = Model(plan.layout, goals, result.q, result.q_stay, plan.rewards, plan.slip, options, training)
+    model.__dict__["environment"] = env  # a shard's check uses the floor value of the whole training
+    return model
+
+
+def model_options(plan: Plan) -> dict:
+    """The options a model records: what was asked, with the defaults the plan chose filled in."""
+    options = asdict(plan.options)
+    options.update(alpha=plan.alpha, epsilon=plan.epsilon, decay=plan.decay, gamma=plan.rewards.gamma, rewards=plan.rewards.scheme, slip=plan.slip,
+                   goals=[plan.layout.names[g] for g in plan.goals] if plan.options.goals else None)
+    return options
+
+
+def goal_environment(plan: Plan, goals: np.ndarray, floor: float | None = None) -> Environment:
+    """The environment of some of the plan's goals, with the floor value of all of them (the
+    floor depends on the goal rewards' sum), so that a shard learns what the whole training does."""
+    env = Environment(plan.layout, goals, plan.rewards, plan.slip)
+    if floor is None and len(goals) != len(plan.goals):
+        bonus = np.array([plan.layout.goal_reward(g) for g in plan.goals], dtype=Q_DTYPE).astype(np.float64)
+        floor = floor_value(plan.rewards.terminal, float(np.abs(env.move_reward.astype(np.float64)).sum()), float(np.abs(bonus).sum()))
+    if floor is not None:
+        env.stuck_value = Q_DTYPE(floor)
+    return env
+
+
+OPTIMAL_SHARE_LOCATIONS = 2_000   # a learning curve's "pairs already optimal" is measured at every chunk's
+OPTIMAL_SHARE_PAIRS = 250_000     # end up to this many locations and (location, goal) pairs, without slip
+
+
+def _optimal_share(plan: Plan, goals: np.ndarray, q_out: np.ndarray, stay_out: np.ndarray, active: np.ndarray,
+                   q: np.ndarray, q_stay: np.ndarray) -> float | None:
+    """The share of this run's pairs whose greedy route is already shortest, where that is cheap.
+
+    ``q_out``/``stay_out`` hold every goal of the run (frozen goals' final values); ``q``/``q_stay``
+    the goals still learning, which are ``active`` columns of ``q_out``."""
+    layout = plan.layout
+    if plan.slip > 0 or layout.size > OPTIMAL_SHARE_LOCATIONS or layout.size * len(goals) > OPTIMAL_SHARE_PAIRS:
+        return None
+    from qroute.checking.optimality import check_model
+
+    if q is not q_out:
+        q_now, stay_now = q_out.copy(), stay_out.copy()
+        q_now[:, active], stay_now[active] = q, q_stay
+    else:
+        q_now, stay_now = q, q_stay
+    hops = plan.hops if plan.hops is not None and len(goals) == len(plan.goals) else None  # a shard searches its own
+    now = Model(layout, goals, q_now, stay_now, plan.rewards, plan.slip, {}, {})
+    return check_model(now, worst=0, hops=hops).optimal_fraction
+
+
+@dataclass
+class _Result:
+    q: np.ndarray
+    q_stay: np.ndarray
+    episodes: int
+    converged: bool
+    history: list[Chunk] = field(default_factory=list)
+
+
+@dataclass
+class _Block:
+    """Locations whose moves are updated together; None: all of them (the in-place fast path)."""
+
+    locations: np.ndarray | None
+    moves: np.ndarray | None
+    table: MoveTable | None
+
+
+# Under slip, this many robots try each move in an episode and their TD targets are averaged into
+# one update (a mini-batch): the sampled slips' noise shrinks eightfold, so the greedy policy settles
+# on the optimal one in the default budget instead of flickering between near-equal moves.
+ROBOTS_PER_MOVE = 8
+# Band-by-band updates cost a fixed overhead per band (a few dozen small numpy calls) and save
+# about one episode per move of the longest route: they pay when the Q-values times the longest
+# route reach this many per band.
+BAND_VALUES = 1 << 15
+
+
+def sweep_orders(layout: Layout, goals: int, longest_route: int = 0) -> list[list[_Block]]:
+    """The orders in which an episode's transitions are applied.
+
+    Small trainings with short routes apply all of an episode's transitions at once, and values
+    travel one move per episode. Otherwise (at least ``BAND_VALUES`` per band of Q-values times
+    the longest route) they are applied band by band across the floor, each band seeing the values
+    that the band before it just learned, so that values travel many moves in one episode
+    (asynchronous, Gauss-Seidel style updates; the TD update itself is unchanged). The bands are
+    the locations at equal breadth-first distance (moves taken both ways) from a far location of
+    their island, farthest band first, then nearest first; episodes alternate between the two.
+    Every move goes to the same, the next or the previous band, so values travel the whole of a
+    route that first heads toward that location and then away from it (as every route of a
+    tree-like maze does) in two episodes, and of a route whose bands turn back k times in at most
+    k + 2.
+    """
+    values = layout.move_count * goals * (longest_route + 2)
+    if values < BAND_VALUES * 2:  # too small for bands whatever their number
+        return [[_Block(None, None, None)]]
+    bands = breadth_first_bands(layout).astype(np.int64)
+    count = len(np.unique(bands))
+    if count < 2 or values < BAND_VALUES * count:
+        return [[_Block(None, None, None)]]
+    blocks = _blocks(layout, bands)
+    return [blocks[::-1], blocks]
+
+
+def _blocks(layout: Layout, key: np.ndarray) -> list[_Block]:
+    """One block per value of ``key``, in increasing order: its locations and their moves."""
+    order = np.argsort(key, kind="stable")
+    bounds = np.flatnonzero(np.diff(key[order])) + 1
+    degrees = np.diff(layout.indptr)
+    blocks = []
+    for locations in np.split(order, bounds):
+        locations = np.sort(locations)
+        counts = degrees[locations]
+        total = int(counts.sum())
+        offsets = np.repeat(layout.indptr[locations] - (np.cumsum(counts) - counts), counts)
+        moves = offsets + np.arange(total)
+        blocks.append(_Block(locations, moves.astype(np.int64), MoveTable(layout.indptr, locations, degrees)))
+    return blocks
+
+
+def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator, progress) -> _Result:
+    """Q-learning or SARSA for the environment's goals (all of the plan's, or a shard of them).
+
+    Each goal's values depend only on the seed, the layout, the plan and that goal: the transitions
+    all goals share (where a slipping robot lands) come from ``rng``, seeded alone and drawn for
+    every move whatever the goals; per-goal draws come from ``qroute.learning.draws``, keyed by the goal;
+    and a goal whose TD errors fall below the tolerance stops learning (it is frozen) on its own."""
+    opts = plan.options
+    layout = env.layout
+    table = env.moves
+    sarsa = opts.method == "sarsa"
+    seed = opts.seed
+    epsilon, temperature = plan.epsilon, opts.temperature
+    # SARSA tries every move in every episode (exploring starts); its exploration rule is the policy
+    # whose next action a' it learns from. Q-learning's rule decides which moves each goal's robots try.
+    explore_all_moves = sarsa or (opts.explore == "epsilon" and epsilon >= 1.0 and plan.decay == 1.0)
+    # When robots choose what to try, unknown moves must look promising or they are never tried:
+    # start from the best value any route could have (optimism), and let experience lower it.
+    # When every move is tried without slip under the living penalty, start instead from the floor
+    # value, "no route known yet" (see _learn_from_floor): no value then has to unlearn a guess.
+    unknown_start = env.rewards.terminal and plan.slip == 0 and explore_all_moves and not sarsa
+    if unknown_start:
+        q = np.full((layout.move_count, env.goal_count), env.stuck_value, dtype=Q_DTYPE)
+        q_stay = np.zeros(env.goal_count, Q_DTYPE)
+    else:
+        q, q_stay = env.new_q(optimistic=not explore_all_moves)
+    q_out, stay_out = q, q_stay          # frozen goals' values are kept here
+    run_goals = env.goals
+    active = np.arange(env.goal_count)   # the columns of q_out still learning, in q's order
+    alpha = Q_DTYPE(plan.alpha)
+    tolerance = _tolerance(env, plan)
+    # With every move tried and no slip, an episode's own TD errors are the full check.
+    check_convergence = plan.auto_stop and plan.slip == 0 and not sarsa
+    full_check_needed = not explore_all_moves
+    chunk_size = max(1, plan.budget // 12)
+    orders = sweep_orders(layout, len(plan.goals), plan.longest_route)  # the plan's goals, not the shard's
+    measure_every = 2 if len(orders) > 1 else 4
+    all_moves = np.arange(layout.move_count)
+    history: list[Chunk] = []
+    previous_best = table.best_moves(q)
+    chunk_first, chunk_td, converged, episode = 1, 0.0, False, 0
+    last_report = time.perf_counter()
+    for episode in range(1, plan.budget + 1):
+        chunk_ends = episode % chunk_size == 0 or episode == plan.budget
+        alpha = Q_DTYPE(step_size(plan, episode))
+        v = env.values(q, q_stay)
+        tried = None  # (M, G): which moves each goal's robots try; None: every move
+        if not explore_all_moves:
+            tried = _tried(env, q, v, opts.explore, epsilon, temperature, streams.key(seed, streams.EXPLORE, episode))
+        # TD errors cost two passes over Q: measure them every 4th episode (2nd when band by band,
+        # which converges in fewer) and at a chunk's end.
+        measure = chunk_ends or episode % measure_every == 0
+        episode_td = np.zeros(env.goal_count)
+        for block in orders[(episode - 1) % len(orders)]:
+            whole = block.moves is None
+            chosen = all_moves if whole else block.moves
+            if len(chosen):
+                delta = None
+                informed = None
+                for robot in range(ROBOTS_PER_MOVE if plan.slip > 0 else 1):
+                    made = env.executed(chosen, rng)
+                    arrived = layout.targets[made]
+                    if sarsa:
+                        next_values = _next_action_values(env, q, v, arrived, chosen, opts.explore, epsilon, temperature,
+                                                          streams.key(seed, episode, robot))
+                    else:
+                        next_values = v[arrived]
+                    if unknown_start:
+                        informed = next_values > env.stuck_value
+                    target = env.td_targets(made, next_values)  # a fresh array, updated in place
+                    delta = target if delta is None else np.add(delta, target, out=delta)
+                if plan.slip > 0 and ROBOTS_PER_MOVE > 1:
+                    delta /= ROBOTS_PER_MOVE
+                current = q if whole else q[chosen]
+                if unknown_start:
+                    np.maximum(episode_td, _learn_from_floor(current, delta, informed, alpha, env.stuck_value, measure), out=episode_td)
+                else:
+                    delta -= current
+                    if tried is not None:
+                        np.copyto(delta, 0.0, where=~(tried if whole else tried[chosen]))
+                    if measure and len(delta):
+                        np.maximum(episode_td, np.maximum(delta.max(axis=0), -delta.min(axis=0)), out=episode_td)
+                    if alpha != 1.0:
+                        delta *= alpha
+                    current += delta
+                if not whole:
+                    q[chosen] = current
+            if block.locations is not None:  # later blocks see what this one learned
+                v[block.locations] = block.table.reduce(q, np.maximum, env.stuck_value)
+                env.settle_goals(v, q_stay)
+        if not env.rewards.terminal:
+            q_stay += alpha * (env.stay_targets(v) - q_stay)
+        chunk_td = max(chunk_td, float(episode_td.max(initial=0.0)))
+        if opts.explore == "epsilon":
+            epsilon *= plan.decay
+        else:
+            temperature = max(temperature * plan.decay, SMALLEST_TEMPERATURE)
+        done = None  # which active goals converged this episode
+        if check_convergence and not full_check_needed and measure:
+            done = episode_td <= tolerance
+        elif check_convergence and full_check_needed and chunk_ends:
+            done = _full_td_errors(env, q, q_stay) <= tolerance
+        if done is not None and done.any() or done is not None and not len(done):
+            q_out[:, active[done]] = q[:, done]
+            stay_out[active[done]] = q_stay[done]
+            converged = bool(done.all())
+            if not converged:  # the others go on without the frozen goals
+                keep = ~done
+                active, q, q_stay, v = active[keep], q[:, keep], q_stay[keep], None
+                previous_best = previous_best[:, keep]
+                env = goal_environment(plan, env.goals[keep], env.stuck_value)
+        if chunk_ends or converged:
+            best = table.best_moves(q)
+            changed = float(np.mean(best != previous_best)) if best.size else 0.0
+            previous_best = best
+            chunk = Chunk(chunk_first, episode, chunk_td, changed, _optimal_share(plan, run_goals, q_out, stay_out, active, q, q_stay))
+            history.append(chunk)
+            chunk_first, chunk_td = episode + 1, 0.0
+            if progress:
+                progress(Progress(episode, plan.budget, chunk, phase="training"))
+                last_report = time.perf_counter()
+            if converged:
+                break
+        elif progress and time.perf_counter() - last_report >= REPORT_SECONDS:
+            progress(Progress(episode, plan.budget, None, phase="training"))
+            last_report = time.perf_counter()
+    if not converged and q is not q_out:
+        q_out[:, active] = q
+        stay_out[active] = q_stay
+    return _Result(q_out, stay_out, episode, converged, history)
+
+
+def _learn_from_floor(current: np.ndarray, target: np.ndarray, informed: np.ndarray, alpha, floor, measure: bool) -> np.ndarray:
+    """The TD update, in place on ``current``, of Q-values that started at ``floor``: "no route known".
+
+    A target is *informed* when the location it arrives at knows a route (its value is above the
+    floor, or it is the destination); an uninformed target says nothing, and leaves its Q-value as
+    it is. A Q-value's first informed target replaces it (step size 1: the floor it held was no
+    estimate to average with, as a sample mean's first sample replaces its zero); after that, the
+    TD update with step size alpha. The same fixed point, reached without first unlearning a guess.
+    Returns each goal's largest |TD error| of the informed targets, (G,) (zeros unless ``measure``).
+    """
+    first = informed & (current <= floor)
+    learned = target[first]  # set as they are: current + (target - current) would round at the floor's scale
+    delta = np.subtract(target, current, out=target)
+    delta[~informed] = 0.0
+    worst = np.zeros(delta.shape[1])
+    if measure and len(delta):
+        worst = np.maximum(delta.max(axis=0), -delta.min(axis=0)).astype(np.float64)
+    if alpha != 1.0:
+        delta *= alpha
+    current += delta
+    current[first] = learned
+    return worst
+
+
+def step_size(plan: Plan, episode: int) -> float:
+    """The learning rate of an episode: alpha, or under slip alpha * tau / (tau + episode) with tau
+    four times the longest route, so that values first cross the layout at full speed and then
+    the random slips are averaged out (the sum of the rates diverges, the sum of squares does not)."""
+    if plan.slip <= 0 or not plan.options.alpha_decay:
+        return plan.alpha
+    tau = 4 * max(10, plan.longest_route)
+    return plan.alpha * tau / (tau + episode - 1)
+
+
+def _tolerance(env: Environment, plan: Plan) -> float:
+    """A TD error below which no greedy choice can still flip: a quarter of the smallest value gap."""
+    if env.rewards.terminal and env.rewards.gamma == 1.0:
+        return 0.25 * env.rewards.living_penalty * float(env.layout.distances.min(initial=1.0))
+    first = 1 if env.rewards.terminal else 0  # a terminal destination has no route value of its own
+    values = route_values(env.rewards, np.arange(first, plan.longest_route + 2))
+    gaps = -np.diff(values)
+    return 0.25 * float(gaps.min(initial=1.0))
+
+
+def _full_td_errors(env: Environment, q: np.ndarray, q_stay: np.ndarray) -> np.ndarray:
+    """Each goal's largest |TD error| over every move (and its stay), (G,)."""
+    v = env.values(q, q_stay)
+    all_moves = np.arange(env.layout.move_count)
+    delta = env.td_targets(all_moves, v[env.layout.targets])
+    delta -= q
+    worst = np.abs(delta).max(axis=0, initial=0.0).astype(np.float64)
+    if not env.rewards.terminal:
+        worst = np.maximum(worst, np.abs(env.stay_targets(v) - q_stay))
+    return worst
+
+
+def _tried(env: Environment, q, v, explore: str, epsilon: float, temperature: float, key: int) -> np.ndarray:
+    """Which moves each goal's robots try this episode, (M, G) bool: the greedy ones, and the others
+    with probability epsilon or (softmax) exp((Q - V) / T), drawn per goal from the key."""
+    gap = q - v[env.sources]
+    draws = streams.uniforms(key, np.arange(env.layout.move_count), env.goals)
+    if explore == "epsilon":
+        explored = draws < epsilon
+    else:
+        explored = draws < np.exp(np.minimum(gap, 0.0) / temperature)
+    return (gap >= 0) | explored
+
+
+def _next_action_values(env: Environment, q, v, arrived, chosen, explore, epsilon, temperature, key: int) -> np.ndarray:
+    """SARSA: Q(s', a') with a' drawn by the exploration rule, for every arrival and goal; the draws
+    keyed by the chosen move and the goal."""
+    layout = env.layout
+    g = env.goal_count
+    values = v[arrived]
+    degree = env.moves.degrees[arrived]
+    first = layout.indptr[arrived]
+    columns = np.arange(g)
+    if explore == "epsilon":
+        explores = (streams.uniforms(streams.key(key, streams.NEXT_EXPLORES), chosen, env.goals) < epsilon) & (degree > 0)[:, None]
+        pick = (streams.uniforms(streams.key(key, streams.NEXT_PICK), chosen, env.goals) * np.maximum(degree, 1)[:, None]).astype(np.int64)
+        random_q = q[first[:, None] + pick, columns]
+        values = np.where(explores, random_q, values)
+    else:
+        # Gumbel-max draws a' with probability proportional to exp(Q(s', a') / T).
+        best_score = np.full((len(arrived), g), -np.inf)
+        for j in range(int(degree.max(initial=0))):
+            rows = np.flatnonzero(degree > j)
+            candidate = q[first[rows] + j]
+            draws = streams.uniforms(streams.key(key, streams.NEXT_GUMBEL, j), chosen[rows], env.goals)
+            score = candidate / temperature - np.log(-np.log(draws))
+            better = score > best_score[rows]
+            best_score[rows] = np.where(better, score, best_score[rows])
+            values[rows] = np.where(better, candidate, values[rows])
+    # Arriving at the destination: its value is fixed (terminal 0, or the stay value).
+    at_goal = arrived[:, None] == env.goals[None, :]
+    return np.where(at_goal, v[arrived], values).astype(Q_DTYPE)

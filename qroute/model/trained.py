@@ -1,0 +1,207 @@
+"""The trained model, and its file.
+
+A model holds the Q-values (one per allowed move per trained goal), the layout (rebuilt from the
+spec the file stores, so ``route`` needs no layout file), the reward scheme, the slip, the options
+and seed, what the training did, and the qroute version that wrote it.
+
+The Q-values are in memory after a training (``q``, moves x goals), or read from a model file one
+goal at a time as they are asked for (``open_model``): ``q_column``, ``best_moves_for`` and
+``next_hops_for`` read and check only that goal's row, so a route on a model of thousands of goals
+reads one of them. ``q``, ``best_moves`` and ``next_hops`` give every goal at once, reading them
+all. The file format is ``qroute.model.store``'s.
+"""
+
+from __future__ import annotations
+
+import os
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+from qroute import __version__
+from qroute.mdp.environment import Environment, Rewards
+from qroute.errors import RouteError
+from qroute.layouts.layout import Layout
+from qroute.model.location import MODEL_ENV, default_model_path  # noqa: F401 (part of this module's API)
+from qroute.model.store import ModelFile, ModelTarget, ModelWriter, model_metadata
+from qroute.model.store.meta import ROW_DTYPE
+
+_CACHED_ROWS = 8          # rows of a file-backed model kept after reading (a route with stops reads a few)
+_WRITE_CHUNK = 16 << 20   # bytes of rows handed to the writer at a time
+
+
+class Model:
+    def __init__(self, layout: Layout, goals: np.ndarray, q: np.ndarray | None, q_stay: np.ndarray, rewards: Rewards,
+                 slip: float, options: dict, training: dict | None = None, version: str = __version__, source: ModelFile | None = None):
+        """``q``: (M, G) float32 Q(s, move) for each goal, or None with ``source``, the open file
+        whose rows are read as asked. ``q_stay``: (G,) Q(goal, stay), 0 under living-penalty rewards."""
+        if q is None and source is None:
+            raise ValueError("a model needs its Q-values or the file to read them from")
+        self.layout = layout
+        self.goals = np.asarray(goals, dtype=np.int64)
+        self.q_stay = q_stay
+        self.rewards = rewards
+        self.slip = slip
+        self.options = options        # what the user asked for: method, alpha, episodes, epsilon, seed, ...
+        self.training = training if training is not None else {}  # what happened: episodes run, seconds, history
+        self.version = version
+        self.source = source
+        self._q = q
+        self._rows: dict[int, np.ndarray] = {}
+        self._best: dict[int, np.ndarray] = {}
+
+    @cached_property
+    def environment(self) -> Environment:
+        return Environment(self.layout, self.goals, self.rewards, self.slip)
+
+    @cached_property
+    def _columns(self) -> dict[int, int]:
+        return {int(g): i for i, g in enumerate(self.goals)}
+
+    def column(self, goal: int) -> int:
+        """The Q column of ``goal``, or an error that says how to train for it and keep the rest."""
+        if goal not in self._columns:
+            raise RouteError(untrained_goal_message(self, goal))
+        return self._columns[goal]
+
+    # One goal at a time
+
+    def q_column(self, column: int) -> np.ndarray:
+        """Q(s, move) of every move for the goal in ``column``, (M,) float32."""
+        if self._q is not None:
+            return self._q[:, column]
+        row = self._rows.get(column)
+        if row is None:
+            row = self.source.read_rows([column])[0]
+            if len(self._rows) >= _CACHED_ROWS:
+                self._rows.pop(next(iter(self._rows)))
+            self._rows[column] = row
+        return row
+
+    def q_columns(self, columns) -> np.ndarray:
+        """The Q-values of these goal columns, (M, k), as ``q[:, columns]`` (reading only those)."""
+        columns = np.asarray(columns, dtype=np.int64).reshape(-1)
+        if self._q is not None:
+            return self._q[:, columns]
+        return self.source.read_rows(columns).T
+
+    def best_moves_for(self, column: int) -> np.ndarray:
+        """The greedy move from every location toward the goal in ``column``, (N,); -1 at the goal
+        (where the route ends) and where there is no move."""
+        if "best_moves" in self.__dict__:
+            return self.best_moves[:, column]
+        best = self._best.get(column)
+        if best is None:
+            best = self.layout.move_table.best_moves(self.q_column(column))
+            best[self.goals[column]] = -1
+            if len(self._best) >= _CACHED_ROWS:
+                self._best.pop(next(iter(self._best)))
+            self._best[column] = best
+        return best
+
+    def next_hops_for(self, column: int) -> np.ndarray:
+        """Where the greedy policy goes next from every location, (N,); the goal maps to itself, -1 where stuck."""
+        targets = np.append(self.layout.targets, -1)  # best == -1 (no move) reads the -1 at the end
+        nxt = targets[self.best_moves_for(column)]
+        nxt[self.goals[column]] = self.goals[column]
+        return nxt
+
+    # Every goal at once
+
+    @property
+    def q(self) -> np.ndarray:
+        """Q(s, move) for every goal, (M, G) float32 (a file-backed model reads and checks every row)."""
+        if self._q is None:
+            self._q = self.source.read_all().T
+            self._rows.clear()
+        return self._q
+
+    @cached_property
+    def best_moves(self) -> np.ndarray:
+        """The greedy move from every location for every goal, (N, G); -1 where none."""
+        best = self.layout.move_table.best_moves(self.q)
+        best[self.goals, np.arange(len(self.goals))] = -1  # at the destination the route ends
+        return best
+
+    @cached_property
+    def next_hops(self) -> np.ndarray:
+        """Where the greedy policy goes next, (N, G); the goal maps to itself, -1 where stuck."""
+        best = self.best_moves
+        targets = np.append(self.layout.targets, -1)
+        nxt = targets[best]
+        nxt[self.goals, np.arange(len(self.goals))] = self.goals
+        return nxt
+
+    def verify(self) -> None:
+        """Check every goal's row now, keeping none (a file-backed model), so that a command that
+        goes through all goals fails before it prints anything rather than halfway."""
+        if self._q is None:
+            self.source.verify()
+
+    def close(self) -> None:
+        """Close the file a file-backed model reads from (what was read stays usable)."""
+        if self.source is not None:
+            self.source.close()
+
+    def __enter__(self) -> "Model":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+# ----------------------------------------------------------------------------------------------
+
+
+_ADVISED_GOALS = 8  # up to this many trained goals, the advice spells out every --goal
+
+
+def untrained_goal_message(model: Model, goal: int) -> str:
+    """What a user asking for an untrained goal needs: which goals there are, and the command that
+    trains this one without dropping them (station names, the layout file the model came from)."""
+    import shlex
+
+    names = model.layout.names
+    trained = [names[g] for g in model.goals.tolist()]
+    listed = ", ".join(trained[:_ADVISED_GOALS]) + (f" and {len(trained) - _ADVISED_GOALS:,} more" if len(trained) > _ADVISED_GOALS else "")
+    source = shlex.quote(model.layout.source or "LAYOUT")
+    if len(trained) <= _ADVISED_GOALS:
+        goals = " ".join(f"--goal {shlex.quote(n)}" for n in [*trained, names[goal]])
+        advice = f"qroute train {source} {goals}"
+    else:
+        advice = (f"qroute train {source} with a --goal for each of the {len(trained):,} trained goals "
+                  f"('qroute info' lists them) and --goal {shlex.quote(names[goal])}")
+    return f"the model was not trained for goal '{names[goal]}' (trained: {listed}); to keep those and add it: {advice}"
+
+
+def open_model(path: str | os.PathLike) -> Model:
+    """The model at ``path``, checked, its Q-values read one goal at a time as they are asked for.
+    A missing, corrupt, truncated, altered or foreign file is refused with one line (ModelError)."""
+    source = ModelFile(path)
+    return Model(source.layout, source.goals, None, source.q_stay, source.rewards, source.slip, source.options,
+                 source.training, source.version, source=source)
+
+
+def load_model(path: str | os.PathLike) -> Model:
+    """The model at ``path`` with every goal read and checked now (for ``check``, which needs them all)."""
+    model = open_model(path)
+    model.q  # noqa: B018 (reads every row)
+    model.close()
+    return model
+
+
+def save_model(model: Model, path: str | os.PathLike | ModelTarget) -> Path:
+    """Write ``model`` to ``path`` atomically, a few goals at a time (``qroute.model.store.ModelWriter``).
+
+    ``path`` may be a ``ModelTarget`` from ``qroute.model.store.model_target``, which says whether the
+    model was saved if the write is interrupted, and whether folders may be created."""
+    meta = model_metadata(model.layout, model.rewards, model.slip, model.options, model.training)
+    goals = len(model.goals)
+    step = max(1, _WRITE_CHUNK // max(1, model.layout.move_count * ROW_DTYPE.itemsize))
+    with ModelWriter(path, meta, model.goals, model.layout.move_count, layout=model.layout) as writer:
+        for first in range(0, goals, step):
+            stop = min(first + step, goals)
+            rows = model.q[:, first:stop].T if model.source is None else model.q_columns(np.arange(first, stop)).T
+            writer.write(rows, model.q_stay[first:stop])
+    return writer.target.path

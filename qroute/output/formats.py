@@ -1,0 +1,167 @@
+"""Output for machines: CSV, TSV, JSON and JSON lines, streamed row by row.
+
+Listings (Q-values, rewards, batch routes, policies) are one row or one JSON object per line;
+single results (a route, a check) are one JSON object. Floats are written with 9 significant
+digits, enough to read a float32 Q-value back exactly; route distances keep full float64 precision.
+
+CSV and TSV follow the csv module's quoting: a field holding the delimiter, a quote, ``\\r`` or
+``\\n`` is quoted (quotes doubled), so any location name survives a round trip. JSON never holds
+NaN or Infinity (invalid JSON): a value that is not finite is written as null.
+
+In the ``route`` and ``via`` fields of csv/tsv route rows the stops are joined by ``>``; a name that
+itself holds ``>`` or ``\\`` has them escaped as ``\\>`` and ``\\\\`` (``split_stops`` reads them back).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import IO, TYPE_CHECKING, Any, Iterable, Sequence
+
+if TYPE_CHECKING:
+    from qroute.routing.routes import Route
+
+ROUTE_COLUMNS = ("start", "goal", "via", "hops", "distance", "route", "error")
+ROUTE_JOIN = ">"  # stops in a csv/tsv route field: L9>L8>L5>L2>L1
+
+
+def number(value: float) -> float | int | None:
+    """A float as JSON should carry it: whole numbers as ints, others to float32 precision;
+    None (JSON null) for NaN and infinities."""
+    value = float(value)
+    if not math.isfinite(value):
+        return None
+    if value.is_integer() and abs(value) < 2**53:
+        return int(value)
+    return float(f"{value:.9g}")
+
+
+def exact_number(value: float) -> float | int | None:
+    """A float64 as JSON should carry it at full precision (route distances)."""
+    value = float(value)
+    if not math.isfinite(value):
+        return None
+    if value.is_integer() and abs(value) < 2**53:
+        return int(value)
+    return value
+
+
+def text_number(value: float) -> str:
+    return f"{float(value):.9g}"
+
+
+def join_stops(names: Sequence[str]) -> str:
+    return ROUTE_JOIN.join(name.replace("\\", "\\\\").replace(ROUTE_JOIN, "\\" + ROUTE_JOIN) for name in names)
+
+
+def split_stops(field: str) -> list[str]:
+    """The names of a ``>``-joined field, escapes undone (the inverse of ``join_stops``)."""
+    if not field:
+        return []
+    names, current, escaped = [], [], False
+    for ch in field:
+        if escaped:
+            current.append(ch)
+            escaped = False
+        elif ch == "\\":
+            escaped = True
+        elif ch == ROUTE_JOIN:
+            names.append("".join(current))
+            current = []
+        else:
+            current.append(ch)
+    if escaped:
+        current.append("\\")
+    names.append("".join(current))
+    return names
+
+
+def route_record(names: Sequence[str], route: "Route") -> dict[str, Any]:
+    """A route as machines read it; ``names`` are the layout's location names (a tuple is fastest)."""
+    return {
+        "start": names[route.start],
+        "goal": names[route.goal],
+        "via": [names[v] for v in route.via],
+        "route": [names[s] for s in route.stops],
+        "hops": route.hops,
+        "distance": exact_number(route.distance),
+    }
+
+
+def failed_route_record(start: str, goal: str, via: Sequence[str], error: str) -> dict[str, Any]:
+    return {"start": start, "goal": goal, "via": list(via), "route": None, "hops": None, "distance": None, "error": error}
+
+
+def route_row(record: dict[str, Any]) -> list[str]:
+    route = record.get("route")
+    distance = record.get("distance")
+    return [
+        record["start"],
+        record["goal"],
+        join_stops(record["via"]),
+        "" if record.get("hops") is None else str(record["hops"]),
+        "" if distance is None else (str(distance) if isinstance(distance, int) else repr(float(distance))),
+        join_stops(route) if route else "",
+        record.get("error", ""),
+    ]
+
+
+def quote_field(text: str, delimiter: str) -> str:
+    if delimiter in text or '"' in text or "\n" in text or "\r" in text:
+        return '"' + text.replace('"', '""') + '"'
+    return text
+
+
+class TableWriter:
+    """Rows to csv or tsv (with a header), or to JSON lines (one object per row)."""
+
+    def __init__(self, out: IO[str], fmt: str, columns: Sequence[str]):
+        self.out, self.fmt, self.columns = out, fmt, tuple(columns)
+        self.delimiter = "," if fmt == "csv" else "\t"
+        if fmt in ("csv", "tsv"):
+            self._write_fields(self.columns)
+
+    def _write_fields(self, values: Sequence[Any]) -> None:
+        self.out.write(self.delimiter.join(quote_field(_text(v), self.delimiter) for v in values) + "\n")
+
+    def row(self, values: Sequence[Any], record: dict[str, Any] | None = None) -> None:
+        """One row; floats are formatted here. ``record`` replaces the JSON object if given."""
+        if self.fmt == "json":
+            obj = record if record is not None else {c: number(v) if isinstance(v, float) else v for c, v in zip(self.columns, values)}
+            self.out.write(json_line(obj))
+        else:
+            self._write_fields(values)
+
+    def rows(self, rows: Iterable[Sequence[Any]]) -> None:
+        for values in rows:
+            self.row(values)
+
+
+def _text(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return text_number(value) if math.isfinite(value) else ""
+    return str(value)
+
+
+def _finite(obj: Any) -> Any:
+    """``obj`` with every float that is not finite replaced by None."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj
+
+
+def json_line(obj: Any) -> str:
+    try:
+        return json.dumps(obj, ensure_ascii=False, allow_nan=False) + "\n"
+    except ValueError:  # a NaN or an infinity somewhere: null is what JSON can carry
+        return json.dumps(_finite(obj), ensure_ascii=False, allow_nan=False) + "\n"
+
+
+def write_json(out: IO[str], obj: Any) -> None:
+    out.write(json_line(obj))

@@ -1,0 +1,94 @@
+"""What a model is, for ``qroute info``: its file, layout, goals, options and training result.
+
+``describe`` gathers the facts as a JSON-ready dict (the ``--format json`` output); ``info_lines``
+words them for people, one ``key value`` line each. Nothing here reads Q-values.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+from qroute.model.trained import Model
+from qroute.model.store import FORMAT_VERSION
+
+_LISTED_GOALS = 12  # goals named in the text form; JSON lists them all
+
+
+def describe(model: Model, path: Path) -> dict[str, Any]:
+    layout = model.layout
+    names = layout.names
+    stations = set(layout.stations)
+    goal_names = [names[g] for g in model.goals.tolist()]
+    goal_names.sort(key=lambda n: n not in stations)  # stations first, each group in trained order
+    training = model.training
+    check = training.get("check")
+    options = {k: v for k, v in model.options.items() if k != "goals"}
+    meta = model.source.meta if model.source is not None else {}
+    return {
+        "path": str(path),
+        "file_bytes": os.stat(path).st_size,
+        "format_version": meta.get("format_version", FORMAT_VERSION),
+        "qroute_version": model.version,
+        "written_at": meta.get("written_at"),
+        "layout": layout.name,
+        "layout_source": layout.source,
+        "layout_hash": layout.content_hash,
+        "locations": layout.size,
+        "moves": layout.move_count,
+        "stations": sorted(stations),
+        "goal_count": len(goal_names),
+        "goals": goal_names,
+        "all_locations_are_goals": len(goal_names) == layout.size,
+        "rewards": model.rewards.as_dict(),
+        "slip": model.slip,
+        "options": options,
+        "episodes": training.get("episodes"),
+        "converged": training.get("converged"),
+        "training_seconds": training.get("seconds"),
+        "check": check,
+    }
+
+
+def info_lines(d: dict[str, Any]) -> list[str]:
+    size = d["file_bytes"]
+    shown_size = f"{size / 1e6:.1f} MB" if size >= 1e6 else f"{size / 1e3:.1f} kB"
+    goals = d["goals"]
+    listed = ", ".join(goals[:_LISTED_GOALS]) + (f" and {len(goals) - _LISTED_GOALS:,} more" if len(goals) > _LISTED_GOALS else "")
+    what = "every location" if d["all_locations_are_goals"] else listed
+    r = d["rewards"]
+    o = d["options"]
+    method = o.get("method", "?")
+    if method == "value-iteration":
+        ran = f"value iteration, {d['episodes']:,} sweeps"
+    else:
+        ran = f"{method}, {d['episodes']:,} episodes ({'converged' if d['converged'] else 'budget used'})"
+    lines = [
+        f"model      {d['path']} ({shown_size}, format {d['format_version']}, written by qroute {d['qroute_version']})",
+        f"layout     {d['layout']} from {d['layout_source']}, sha256 {d['layout_hash'][:16]}",
+        f"locations  {d['locations']:,} ({d['moves']:,} moves" + (f", stations {', '.join(d['stations'])})" if d["stations"] else ")"),
+        f"goals      {d['goal_count']:,}: {what}",
+        f"trained    {d['written_at'] or '?'}: {ran} in {d['training_seconds'] or 0:.2f} s",
+        f"rewards    {r['scheme']}, gamma {r['gamma']:.10g}"
+        + (f", goal {r['goal']:g}, move {r['move']:g}" if r["scheme"] == "destination-bonus" else f", goal {r['goal']:g}, living penalty {r['living_penalty']:g}"),
+        f"slip       {d['slip']:g}",
+        "options    " + ", ".join(f"{k} {_value(v)}" for k, v in o.items() if k not in ("method", "rewards", "slip", "gamma")),
+    ]
+    check = d.get("check")
+    if check:
+        share = math.floor(1000 * check["optimal"] / check["pairs"]) / 10 if check["pairs"] else 100.0
+        kind = "optimal (exact Bellman values under slip)" if check["measure"] == "value" else f"shortest ({check['measure']})"
+        lines.append(f"routes     {share:.1f}% {kind}: {check['optimal']:,} of {check['pairs']:,} trained pairs, when trained")
+    return lines
+
+
+def _value(v: Any) -> str:
+    if v is None:
+        return "default"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return f"{v:.10g}"
+    return str(v)

@@ -1,0 +1,188 @@
+"""Pictures to keep and share: grid maps with values, routes, policies and visits; graph layouts;
+learning curves. PNG or SVG, by the file's extension.
+
+matplotlib is an optional extra (``pip install 'qroute[plot]'``) and is imported only inside the
+functions here, never when qroute is imported; pictures are drawn on a bare ``Figure`` and saved
+with the Agg (PNG) or SVG canvas, so no window ever opens. Without matplotlib every function
+raises ``OptionError`` with one line naming the extra.
+
+**One call per command** (what the CLI calls; each returns a ``Picture``):
+
+- ``check_image_path(path, option)``: refuse, before any work, a file that is not ``.png``/``.svg``
+  or a missing matplotlib (``option`` names the CLI option in the message).
+- ``draw_route(path, model, route, positions=None)``: ``route --map --image`` (a ``routes.Route``).
+- ``draw_policy(path, model, goal, positions=None)``: ``show-policy --image``: on a grid the value
+  heat map with the greedy move of every cell as an arrow; on a graph the greedy moves highlighted.
+- ``draw_values(path, model, goal, positions=None)``: ``show-values --image``: the heat map.
+- ``draw_trips(path, model, trips, start, goal, positions=None)``: ``simulate --image``: how often
+  the robots were in each cell over all trips (``montecarlo.Trips``), log scale.
+- ``draw_curve(path, model)``: ``train --curve``: the model's training history.
+
+``positions`` maps location names to (x, y) for graph layouts (see ``qroute.output.pictures.graphlayout``); grids
+ignore it. When not given, the layout spec's ``positions`` is used if it has one.
+
+**The drawing functions** take plain arrays: ``grid_image`` (``qroute.output.pictures.gridimage``: one block
+of pixels per cell, placed exactly where ``Picture.map_box`` says; policy arrows up to
+``ARROW_LIMIT`` x ``ARROW_LIMIT`` cells, left out above with a note), ``graph_image``
+(``qroute.output.pictures.graphimage``: one arrow per allowed move, SVG groups ``move-S-T`` and ``label-S``),
+``learning_curve`` (here). The colours are fixed: ``qroute.output.palette``. Writing files, the PNG/SVG
+choice and the missing-matplotlib error: ``qroute.output.pictures.files``.
+
+Every function returns a ``Picture``: the path, the size in pixels, for grids the block size and
+the map's box, and ``notes`` (one line each) on what was left out, for the CLI to show.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any, Mapping, Sequence
+
+import numpy as np
+
+from qroute.errors import OptionError
+from qroute.output.pictures.graphimage import GRAPH_ARROW_LIMIT, LABEL_LIMIT, graph_image
+from qroute.output.pictures.gridimage import ARROW_LIMIT, MAP_PIXELS, MAX_BLOCK, RING_BLOCK, block_size, grid_image
+from qroute.output.pictures.files import IMAGE_FORMATS, PAD, Picture, check_image_path, new_figure, prepare, save
+
+if TYPE_CHECKING:
+    from qroute.layouts.layout import Layout
+    from qroute.model.trained import Model
+    from qroute.checking.montecarlo import Trips
+    from qroute.routing.routes import Route
+
+__all__ = [
+    "ARROW_LIMIT", "GRAPH_ARROW_LIMIT", "IMAGE_FORMATS", "LABEL_LIMIT", "MAP_PIXELS", "MAX_BLOCK", "RING_BLOCK", "Picture",
+    "block_size", "check_image_path", "draw_curve", "draw_policy", "draw_route", "draw_trips", "draw_values",
+    "graph_image", "grid_image", "learning_curve",
+]
+
+
+# ----------------------------------------------------------------------------------------------
+# One call per command
+
+
+def draw_route(path, model: "Model", route: "Route", positions: Mapping[str, Sequence[float]] | None = None) -> Picture:
+    layout = model.layout
+    title = f"{layout.name}: route {_name(layout, route.start)} to {_name(layout, route.goal)}, {route.hops} moves"
+    if layout.grid is not None:
+        return grid_image(path, layout, route=route.stops, via=route.via, goal=route.goal, title=title)
+    return graph_image(path, layout, positions=_positions(layout, positions), route=route.stops, via=route.via, goal=route.goal, title=title)
+
+
+def draw_policy(path, model: "Model", goal: int, positions: Mapping[str, Sequence[float]] | None = None) -> Picture:
+    from qroute.output.pictures.data import layout_hazards, location_values, policy_next_hops
+
+    layout = model.layout
+    next_hops = policy_next_hops(model, goal)
+    title = f"{layout.name}: best move toward {_name(layout, goal)}"
+    if layout.grid is not None:
+        return grid_image(path, layout, values=location_values(model, goal), next_hops=next_hops, goal=goal,
+                          hazards=layout_hazards(layout), title=title, value_label=f"value V(s) for goal {_name(layout, goal)}")
+    return graph_image(path, layout, positions=_positions(layout, positions), next_hops=next_hops, goal=goal, title=title)
+
+
+def draw_values(path, model: "Model", goal: int, positions: Mapping[str, Sequence[float]] | None = None) -> Picture:
+    from qroute.output.pictures.data import layout_hazards, location_values
+
+    layout = model.layout
+    values = location_values(model, goal)
+    title = f"{layout.name}: values for goal {_name(layout, goal)}"
+    label = f"value V(s) for goal {_name(layout, goal)}"
+    if layout.grid is not None:
+        return grid_image(path, layout, values=values, goal=goal, hazards=layout_hazards(layout), title=title, value_label=label)
+    return graph_image(path, layout, positions=_positions(layout, positions), values=values, goal=goal, title=title, value_label=label)
+
+
+def draw_trips(path, model: "Model", trips: "Trips", start: int, goal: int, positions: Mapping[str, Sequence[float]] | None = None) -> Picture:
+    from qroute.output.pictures.data import layout_hazards, visit_counts
+
+    layout = model.layout
+    counts = visit_counts(layout, trips, goal)
+    title = f"{layout.name}: {trips.stats.trips:,} trips {_name(layout, start)} to {_name(layout, goal)}, slip {model.slip:g}"
+    if layout.grid is not None:
+        return grid_image(path, layout, density=counts, start=start, goal=goal, hazards=layout_hazards(layout), title=title)
+    return graph_image(path, layout, positions=_positions(layout, positions), density=counts, route=None, start=start, goal=goal, title=title)
+
+
+def draw_curve(path, model: "Model") -> Picture:
+    history = model.training.get("history") or []
+    method = model.options.get("method", "")
+    return learning_curve(path, history, title=f"{model.layout.name}: learning curve ({method}, {model.training.get('episodes', '?')} episodes)")
+
+
+def _positions(layout: "Layout", positions):
+    if positions:
+        return positions
+    given = layout.spec.get("positions") if isinstance(layout.spec, dict) else None
+    return given if isinstance(given, dict) and given else None
+
+
+def _name(layout: "Layout", location: int) -> str:
+    """A location's station name if it has one (``Packing`` rather than ``r0c11``), else its name."""
+    stations = [station for station, at in layout.stations.items() if at == location]
+    name = stations[0] if stations else layout.names[location]
+    return name if len(name) <= 30 else name[:29] + "…"
+
+
+# ----------------------------------------------------------------------------------------------
+# Learning curves
+
+
+def learning_curve(path, history: Sequence[Mapping[str, Any] | Any], *, title: str | None = None) -> Picture:
+    """Per chunk of episodes (``first``, ``last``, ``td_error``, ``policy_changed``, optional
+    ``optimal_share``): the largest TD error on a log scale (a chunk with none at all marked at
+    the bottom), and the share of greedy moves that changed and of pairs already optimal, in %."""
+    path = prepare(path)
+    chunks = [_chunk(c) for c in history]
+    if not chunks:
+        raise OptionError("this model's training has no history to draw (value iteration solves a layout without learning it); train with --method q-learning or sarsa")
+    episodes = np.array([c["last"] for c in chunks], dtype=np.float64)
+    td = np.array([c["td_error"] for c in chunks], dtype=np.float64)
+    changed = 100.0 * np.array([c["policy_changed"] for c in chunks], dtype=np.float64)
+    optimal = [c.get("optimal_share") for c in chunks]
+    has_optimal = any(v is not None for v in optimal)
+    fig_w, fig_h = 800, 600
+    fig = new_figure(fig_w, fig_h)
+    top = fig.add_axes((0.1, 0.54, 0.86, 0.36))
+    bottom = fig.add_axes((0.1, 0.1, 0.86, 0.36), sharex=top)
+    if title:
+        fig.text(0.5, 1 - (PAD + 14) / fig_h, title, ha="center", va="center", fontsize=11, gid="title")
+    positive = td > 0
+    top.set_yscale("log")
+    if positive.any():
+        top.plot(episodes[positive], td[positive], marker="o", markersize=3.5, color="#1f4e9c", lw=1.4,
+                 label="largest TD error in the chunk", gid="td-error")
+        floor = float(td[positive].min()) / 10.0
+    else:
+        floor = 1e-6
+        top.set_ylim(floor / 3, 1.0)
+    if (~positive).any():
+        top.plot(episodes[~positive], np.full(int((~positive).sum()), floor), ls="", marker="v", color="#1f4e9c",
+                 markersize=6, label="TD error exactly 0", gid="td-error-zero")
+    top.set_ylabel("largest |TD error|")
+    top.grid(True, which="major", color="#e0e0e0", lw=0.6)
+    top.legend(loc="upper right", fontsize=9, frameon=False)
+    top.tick_params(labelbottom=False)
+    bottom.plot(episodes, changed, marker="o", markersize=3.5, color="#c0392b", lw=1.4, label="greedy moves that changed in the chunk", gid="policy-changed")
+    if has_optimal:
+        shares = np.array([np.nan if v is None else 100.0 * float(v) for v in optimal])
+        bottom.plot(episodes, shares, marker="s", markersize=3.5, color="#2e7d32", lw=1.4, label="pairs already on an optimal route", gid="optimal-share")
+    bottom.set_ylim(-3, 103)
+    bottom.set_ylabel("share (%)")
+    bottom.set_xlabel("episodes")
+    bottom.grid(True, color="#e0e0e0", lw=0.6)
+    bottom.legend(loc="center right", fontsize=9, frameon=False)
+    bottom.set_xlim(0, max(float(episodes.max()), 1.0) * 1.02)
+    save(fig, path)
+    return Picture(path, fig_w, fig_h)
+
+
+def _chunk(chunk: Mapping[str, Any] | Any) -> dict:
+    if not isinstance(chunk, Mapping):
+        chunk = vars(chunk)
+    try:
+        result = {key: float(chunk[key]) for key in ("first", "last", "td_error", "policy_changed")}
+    except (KeyError, TypeError, ValueError):
+        raise OptionError("the model's training history is damaged (a chunk lacks first, last, td_error or policy_changed); train it again") from None
+    share = chunk.get("optimal_share")
+    result["optimal_share"] = None if share is None else float(share)
+    return result
