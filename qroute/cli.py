@@ -24,7 +24,7 @@ from typer.core import TyperGroup
 from qroute import __version__
 from qroute.errors import ExitCode, InputError, OptionError, QrouteError, RouteError, shown
 from qroute.model.location import MODEL_ENV, default_model_path
-from qroute.output.terminal import Progress, Streams, make_output_safe
+from qroute.output.terminal import ProgressBar, Streams, make_output_safe
 
 if TYPE_CHECKING:
     from qroute.layouts.layout import Layout
@@ -303,7 +303,7 @@ def train(
         raise OptionError("--shard-goals needs --workers N or --scheduler ADDRESS")
     target = model_target(model)  # refuses devices, folders, non-models, read-only files, missing folders
     path = target.path
-    with Progress(streams) as progress:
+    with ProgressBar(streams) as progress:
         progress.update("reading the layout")
         memory = _available_memory()
         # Before anything proportional to the layout is built: would its training fit in memory?
@@ -373,7 +373,7 @@ def _warn_replaced(streams: Streams, replaced: dict | None, trained: "Model", pa
                      f"({shown(replaced.get('layout_source') or '?')}); its routes are gone")
 
 
-def _announce(progress: Progress, layout: "Layout", plan) -> None:
+def _announce(progress: ProgressBar, layout: "Layout", plan) -> None:
     progress.note(
         f"training '{layout.name}': {_plural(layout.size, 'location')}, {_plural(len(plan.goals), 'goal')}, {plan.options.method}, "
         f"{plan.rewards.scheme} rewards, alpha {plan.alpha:g}, gamma {plan.rewards.gamma:.10g}"
@@ -870,16 +870,16 @@ def check(
     if worst < 0:
         raise OptionError(f"--worst must be 0 or more, got {worst}")
     trained = load_model(_model_path(model))
-    with Progress(streams) as progress:
+    with ProgressBar(streams) as progress:
         report = check_model(trained, worst=worst, tolerance=tolerance, progress=progress.core)
     names = trained.layout.names
     used = default_tolerance(trained) if tolerance is None else tolerance
-    worst_pairs = [{"start": names[s], "goal": names[g], "gap": None if gap is None else formats.number(gap)} for s, g, gap in report.worst_pairs]
+    worst_pairs = [{"start": names[s], "goal": names[g], "gap": None if gap is None else formats.json_number(gap)} for s, g, gap in report.worst_pairs]
     if fmt is ReportFormat.json:
         formats.write_json(streams.out, {
             "optimal_fraction": report.optimal_fraction, "pairs": report.pairs, "optimal": report.optimal,
-            "worst_gap": None if report.worst_gap is None else formats.number(report.worst_gap),
-            "worst_pairs": worst_pairs, "measure": report.measure, "tolerance": formats.number(used),
+            "worst_gap": None if report.worst_gap is None else formats.json_number(report.worst_gap),
+            "worst_pairs": worst_pairs, "measure": report.measure, "tolerance": formats.json_number(used),
         })
     else:
         against = "the exact Bellman values under slip" if report.measure == "value" else f"shortest routes ({report.measure})"
@@ -897,7 +897,8 @@ def check(
 
 def _check_scenarios(streams: Streams, trained: "Model", path: Path, worst: int, fmt: ReportFormat) -> None:
     from qroute.output import formats
-    from qroute.layouts.scenarios import check_scenario, read_scenario, scenario_report
+    from qroute.checking.scenarios import check_scenario, scenario_report
+    from qroute.layouts.scenarios import read_scenario
 
     if worst < 0:
         raise OptionError(f"--worst must be 0 or more, got {worst}")
@@ -989,7 +990,7 @@ def simulate(
     from qroute.output import formats
     from qroute.mdp.exact import shortest_distances
     from qroute.model.trained import open_model
-    from qroute.checking.montecarlo import LOG_COLUMNS, simulate as run_trips
+    from qroute.checking.montecarlo import LOG_COLUMNS, run_trips
 
     streams = Streams.current()
     if seed < 0:
@@ -1028,7 +1029,7 @@ def simulate(
     if fmt is ReportFormat.json:
         formats.write_json(report_stream, {
             "trips": stats.trips, "success_rate": stats.success_rate, **({"hazard_rate": stats.hazard_rate} if hazards else {}),
-            "mean_steps": stats.mean_steps, "p95_steps": stats.p95_steps, "mean_return": formats.number(stats.mean_return),
+            "mean_steps": stats.mean_steps, "p95_steps": stats.p95_steps, "mean_return": formats.json_number(stats.mean_return),
         })
     else:
         print(f"trips {stats.trips}\nsuccess_rate {stats.success_rate:.6g}\n" + (f"hazard_rate {stats.hazard_rate:.6g}\n" if hazards else "")

@@ -92,3 +92,10 @@ def shown(value: object, limit: int = _SHOWN_LIMIT) -> str:
     if cut:
         result += f" (cut; {len(str(value)):,} characters)"
     return result
+
+
+def shown_number(x: float) -> str:
+    """A number as a message shows it: as short as it can be while reading back the same
+    (0.9999999, not the 1 that ``:g`` prints)."""
+    text = repr(float(x))
+    return text[:-2] if text.endswith(".0") else text

@@ -1,7 +1,7 @@
 """Progress reports from long phases of work, for a caller that wants to show them.
 
 The core modules never draw anything: a phase that may take long calls a ``progress`` callback
-with a ``Progress`` from time to time, and the CLI decides how to show it.
+with a ``ProgressReport`` from time to time, and the CLI decides how to show it.
 
 Protocol:
 - ``phase`` names the work: ``"planning"`` (the exact shortest-route search before training),
@@ -26,10 +26,6 @@ Protocol:
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:
-    from qroute.learning.training import Chunk
 
 PHASES = ("planning", "training", "value-iteration", "checking")
 SWEEPS_PER_REPORT = 1000
@@ -37,7 +33,19 @@ REPORT_SECONDS = 0.25  # training reports at least this often, between chunks
 
 
 @dataclass
-class Progress:
+class Chunk:
+    """What a run of episodes did, for the convergence summary."""
+
+    first: int
+    last: int
+    td_error: float          # the largest |TD error| measured (every 4th episode and the chunk's last)
+    policy_changed: float    # share of (location, goal) greedy moves that changed in the chunk
+    optimal_share: float | None = None  # share of trained pairs already on a shortest route (small
+                                        # deterministic trainings only, see OPTIMAL_SHARE_PAIRS)
+
+
+@dataclass
+class ProgressReport:
     done: int
     total: int | None
     chunk: Chunk | None = None

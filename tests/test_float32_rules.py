@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import pytest
 
-from qroute.mdp.environment import Rewards, number, readable_hops
+from qroute.errors import shown_number as number
+from qroute.mdp.environment import Rewards, readable_hops
 from qroute.errors import LayoutError, OptionError
 from qroute.layouts.layout import load_layout, parse_layout_yaml
 from qroute.learning.training import TrainingOptions, plan_training, train

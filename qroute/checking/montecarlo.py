@@ -50,7 +50,7 @@ MAX_TRIPS = 1_000_000_000
 LogRows = Callable[[np.ndarray, np.ndarray, np.ndarray], None]
 
 
-def simulate(model: Model, start: int, goal: int, trips: int, rng: np.random.Generator, max_steps: int,
+def run_trips(model: Model, start: int, goal: int, trips: int, rng: np.random.Generator, max_steps: int,
              log: LogRows | None = None) -> Trips:
     """Run ``trips`` trips, a batch of them at a time as numpy arrays, each step one move of every
     trip still going. ``log(trip, location, reward)`` receives each batch's moves, trip by trip

@@ -16,7 +16,7 @@ import numpy as np
 
 from qroute.mdp.exact import STAY, bellman_values, policy_values, shortest_distances
 from qroute.model.trained import Model
-from qroute.progress import Progress
+from qroute.progress import ProgressReport
 
 RELATIVE_TOLERANCE = 1e-6
 
@@ -45,7 +45,7 @@ def default_tolerance(model: Model) -> float:
 
 
 def check_model(model: Model, worst: int = 5, tolerance: float | None = None, hops: np.ndarray | None = None,
-                progress: Callable[[Progress], None] | None = None) -> CheckReport:
+                progress: Callable[[ProgressReport], None] | None = None) -> CheckReport:
     """Compare the greedy policy with the exact optimum for every trained pair (module docstring).
 
     A pair is optimal when its gap is at most ``tolerance`` (default: ``default_tolerance``), plus
@@ -80,7 +80,7 @@ def check_model(model: Model, worst: int = 5, tolerance: float | None = None, ho
         gap = np.where(learned <= env.stuck_value, np.inf, best - learned)
         picked = columns
     if progress:
-        progress(Progress(g, g, phase="checking"))
+        progress(ProgressReport(g, g, phase="checking"))
     pair_count = int(np.count_nonzero(reachable)) - g  # every goal reaches itself: not a pair
     at_goal = np.zeros(gap.shape, dtype=bool)
     at_goal[goals[picked], np.arange(len(picked))] = True

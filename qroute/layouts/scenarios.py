@@ -7,7 +7,7 @@ The format (movingai.com/benchmarks/formats.html): an optional first line ``vers
 
 x is the column and y the row, 0-based from the top-left, as in qroute's ``r<y>c<x>`` names. The
 optimal lengths assume 8-connected octile moves (straight 1, diagonal sqrt(2), no corner cutting).
-``check_scenarios`` routes every line with a model and compares the route's length with the line's.
+``qroute.checking.scenarios`` routes every line with a model and compares the route's length with the line's.
 """
 
 from __future__ import annotations
@@ -16,12 +16,11 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from qroute.errors import InputError, RouteError, shown
+from qroute.errors import InputError, shown
 from qroute.files.reading import MIB, read_text_file
 from qroute.layouts.layout import Layout
 
 MAX_SCENARIO_BYTES = 64 * MIB
-RELATIVE_TOLERANCE = 1e-6  # the files give 8 decimals
 FIELDS = "bucket map width height start_x start_y goal_x goal_y optimal_length"
 
 
@@ -117,52 +116,3 @@ def _location(layout: Layout, x: int, y: int, what: str, path: str, number: int)
     if reason is not None:
         raise InputError(f"{path}:{number}: the {what} (x {x}, y {y}: cell r{y}c{x}) {reason}")
     return int(layout.grid.cell_location[y, x])
-
-
-@dataclass(frozen=True)
-class LineResult:
-    problem: Problem
-    length: float | None   # None: not routed
-    error: str | None      # why it was not routed
-
-    @property
-    def gap(self) -> float | None:
-        return None if self.length is None else self.length - self.problem.optimal
-
-    @property
-    def matched(self) -> bool:
-        gap = self.gap
-        return gap is not None and abs(gap) <= RELATIVE_TOLERANCE * max(1.0, self.problem.optimal)
-
-
-def check_scenario(model, scenario: Scenario) -> list[LineResult]:
-    """Route every problem with ``model`` (its greedy policy, all problems at once) and measure it."""
-    from qroute.routing.routes import plan_routes
-
-    routes = plan_routes(model, [(p.start, p.goal) for p in scenario.problems])
-    weighted = model.layout.weighted
-    results = []
-    for problem, route in zip(scenario.problems, routes):
-        if isinstance(route, RouteError):
-            results.append(LineResult(problem, None, str(route)))
-        else:
-            results.append(LineResult(problem, route.distance if weighted else float(route.hops), None))
-    return results
-
-
-def scenario_report(layout: Layout, results: list[LineResult], worst: int = 5) -> dict:
-    """The JSON-ready summary of a scenario check: ``lines``, ``matched``, ``worst_gap`` (the largest
-    gap between a routed line's length and its optimal length, None when nothing was routed),
-    ``worst_lines`` (the worst unmatched routed lines, worst first) and ``unroutable``."""
-    names = layout.names
-    routed = [r for r in results if r.length is not None]
-    unmatched = sorted((r for r in routed if not r.matched), key=lambda r: -abs(r.gap))
-    return {
-        "lines": len(results),
-        "matched": sum(r.matched for r in results),
-        "worst_gap": max((abs(r.gap) for r in routed), default=None),
-        "worst_lines": [{"line": r.problem.line, "start": names[r.problem.start], "goal": names[r.problem.goal],
-                         "length": r.length, "optimal": r.problem.optimal} for r in unmatched[:worst]],
-        "unroutable": [{"line": r.problem.line, "start": names[r.problem.start], "goal": names[r.problem.goal], "error": r.error}
-                       for r in results if r.length is None],
-    }

@@ -86,7 +86,7 @@ def _positions(doc: Document, locations: list[str]) -> dict[str, list[float]]:
             raise LayoutError(f"{doc.where(at)}: 'positions' names unknown location {shown(name)}{_did_you_mean(name, locations)}")
         if not (isinstance(point, list) and len(point) == 2):
             raise LayoutError(f"{doc.where(at)}: the position of {shown(name)} must be [x, y], two numbers")
-        points[name] = [number(doc, at + (0,), f"the x of {shown(name)}"), number(doc, at + (1,), f"the y of {shown(name)}")]
+        points[name] = [read_number(doc, at + (0,), f"the x of {shown(name)}"), read_number(doc, at + (1,), f"the y of {shown(name)}")]
     return points
 
 
@@ -113,7 +113,7 @@ def _check_keys(doc: Document, is_grid: bool) -> None:
         raise LayoutError(f"{doc.where((key,))}: {shown(key)} {why}")
 
 
-def number(doc: Document, at: tuple, what: str) -> float:
+def read_number(doc: Document, at: tuple, what: str) -> float:
     """The number at ``at`` as a float: finite, within a float's range."""
     value = _lookup(doc.value, at)
     text = doc.text(at, value)
@@ -184,7 +184,7 @@ def _moves(doc: Document, key: str) -> dict[str, dict[str, float | None]]:
         elif isinstance(neighbours, dict):
             for target in neighbours:
                 what = f"the distance from {shown(origin)} to {shown(target)}"
-                distance = number(doc, at + (target,), what)
+                distance = read_number(doc, at + (target,), what)
                 if distance <= 0:
                     raise LayoutError(f"{doc.where(at + (target,))}: {what} must be positive, got {doc.text(at + (target,), distance)}")
                 listed[target] = distance
@@ -203,7 +203,7 @@ def _priorities(doc: Document) -> dict[str, float]:
         return {}
     if not isinstance(section, dict):
         raise LayoutError(f"{doc.where(('priorities',))}: 'priorities' must map locations to numbers")
-    return {name: number(doc, ("priorities", name), f"the priority of {shown(name)}") for name in section}
+    return {name: read_number(doc, ("priorities", name), f"the priority of {shown(name)}") for name in section}
 
 
 def _slip(doc: Document) -> float | str:
@@ -213,7 +213,7 @@ def _slip(doc: Document) -> float | str:
         return value.replace(" ", "")
     if isinstance(value, str):
         raise LayoutError(f"{doc.where(('slip',))}: slip must be a number or a fraction such as 2/3, got {shown(value)}")
-    return number(doc, ("slip",), "slip")
+    return read_number(doc, ("slip",), "slip")
 
 
 def _hazards(doc: Document) -> dict[str, float]:
@@ -221,7 +221,7 @@ def _hazards(doc: Document) -> dict[str, float]:
     if not isinstance(section, dict) or not section:
         raise LayoutError(f"{doc.where(('hazards',))}: 'hazards' must map cells or stations to the reward of arriving there, "
                           "e.g. {r1c3: -1}")
-    return {str(key): number(doc, ("hazards", key), "a hazard's reward") for key in section}
+    return {str(key): read_number(doc, ("hazards", key), "a hazard's reward") for key in section}
 
 
 def _rewards(doc: Document) -> dict[str, Any]:
@@ -240,7 +240,7 @@ def _rewards(doc: Document) -> dict[str, Any]:
                 raise LayoutError(f"{doc.where(at)}: reward scheme must be one of {', '.join(REWARD_SCHEMES)}, got {_kind(value, doc.text(at, value))}{hint}")
             rewards[key] = value
         elif key in DEFAULT_REWARDS:
-            rewards[key] = number(doc, at, f"the {shown(key)} reward")
+            rewards[key] = read_number(doc, at, f"the {shown(key)} reward")
         else:
             close = close_names(key, DEFAULT_REWARDS, count=1)
             hint = f"; did you mean {shown(close[0])}?" if close else f" (known: {', '.join(DEFAULT_REWARDS)})"

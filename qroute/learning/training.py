@@ -46,13 +46,13 @@ from typing import Callable
 import numpy as np
 
 from qroute.learning import draws
-from qroute.mdp.environment import Q_DTYPE, Environment, Rewards, choose_rewards, floor_value, number, route_values
-from qroute.errors import OptionError, ResourceError, shown
+from qroute.mdp.environment import Q_DTYPE, Environment, Rewards, choose_rewards, floor_value, route_values
+from qroute.errors import OptionError, ResourceError, shown, shown_number
 from qroute.mdp.exact import bellman_values, breadth_first_bands, shortest_distances
 from qroute.layouts.layout import REWARD_SCHEMES, Layout
 from qroute.model.trained import Model
 from qroute.layouts.moves import MoveTable
-from qroute.progress import REPORT_SECONDS, Progress
+from qroute.progress import REPORT_SECONDS, Chunk, ProgressReport
 
 METHODS = ("q-learning", "sarsa", "value-iteration")
 EXPLORATION = ("epsilon", "softmax")
@@ -103,35 +103,23 @@ class TrainingOptions:
     def _check_float32(self) -> None:
         """Values in range that training, in float32, could not use as given."""
         if self.alpha is not None and self.alpha < SMALLEST_ALPHA:
-            raise OptionError(f"--alpha must be at least {SMALLEST_ALPHA:.3g} (float32's precision: a smaller step cannot move a Q-value), got {number(self.alpha)}")
+            raise OptionError(f"--alpha must be at least {SMALLEST_ALPHA:.3g} (float32's precision: a smaller step cannot move a Q-value), got {shown_number(self.alpha)}")
         if self.gamma is not None and self.gamma < 1.0 and Q_DTYPE(self.gamma) == 1.0:
-            raise OptionError(f"--gamma {number(self.gamma)} is 1 in float32, the Q-values' precision; use 1, or at most {np.format_float_positional(np.nextafter(Q_DTYPE(1), Q_DTYPE(0)))}")
+            raise OptionError(f"--gamma {shown_number(self.gamma)} is 1 in float32, the Q-values' precision; use 1, or at most {np.format_float_positional(np.nextafter(Q_DTYPE(1), Q_DTYPE(0)))}")
         if not self.temperature <= LARGEST_TEMPERATURE:
-            raise OptionError(f"--temperature must be at most {LARGEST_TEMPERATURE:g}, got {number(self.temperature)}")
+            raise OptionError(f"--temperature must be at most {LARGEST_TEMPERATURE:g}, got {shown_number(self.temperature)}")
         if self.temperature < SMALLEST_TEMPERATURE:
-            raise OptionError(f"--temperature must be at least {SMALLEST_TEMPERATURE:g} (the lowest temperature training uses), got {number(self.temperature)}")
+            raise OptionError(f"--temperature must be at least {SMALLEST_TEMPERATURE:g} (the lowest temperature training uses), got {shown_number(self.temperature)}")
         for option, value in (("gamma", self.gamma), ("epsilon", self.epsilon), ("decay", self.decay), ("slip", self.slip)):
             if value is not None and 0.0 < value < SMALLEST_NORMAL:
                 zero = "" if option == "decay" else "0 or "
-                raise OptionError(f"--{option} must be {zero}at least {SMALLEST_NORMAL:.3g} (float32's smallest normal number), got {number(value)}")
+                raise OptionError(f"--{option} must be {zero}at least {SMALLEST_NORMAL:.3g} (float32's smallest normal number), got {shown_number(value)}")
 
 
 SMALLEST_ALPHA = float(np.finfo(Q_DTYPE).eps)       # 2**-23: alpha * delta must be able to move a Q-value
 SMALLEST_NORMAL = float(np.finfo(Q_DTYPE).tiny)     # below it float32 keeps no precision (denormal) or 0
 SMALLEST_TEMPERATURE = 1e-6                         # training never cools below this
 LARGEST_TEMPERATURE = 1e30                          # (any finite value larger than every Q gap tries every move alike)
-
-
-@dataclass
-class Chunk:
-    """What a run of episodes did, for the convergence summary."""
-
-    first: int
-    last: int
-    td_error: float          # the largest |TD error| measured (every 4th episode and the chunk's last)
-    policy_changed: float    # share of (location, goal) greedy moves that changed in the chunk
-    optimal_share: float | None = None  # share of trained pairs already on a shortest route (small
-                                        # deterministic trainings only, see OPTIMAL_SHARE_PAIRS)
 
 
 @dataclass
@@ -170,7 +158,7 @@ class RouteExtent:
         return RouteExtent(max((e.moves for e in extents), default=0), max(distances) if distances else None)
 
 
-def search_routes(layout: Layout, goals: np.ndarray, progress: Callable[[Progress], None] | None = None,
+def search_routes(layout: Layout, goals: np.ndarray, progress: Callable[[ProgressReport], None] | None = None,
                   phase: str = "planning") -> tuple[np.ndarray, RouteExtent]:
     """The exact shortest routes in moves to ``goals`` (N, G) and their extent."""
     hops = shortest_distances(layout, goals, hops=True, progress=progress, phase=phase)
@@ -185,7 +173,7 @@ def search_routes(layout: Layout, goals: np.ndarray, progress: Callable[[Progres
 
 
 def plan_training(layout: Layout, options: TrainingOptions, memory_limit: int | None = None,
-                  progress: Callable[[Progress], None] | None = None,
+                  progress: Callable[[ProgressReport], None] | None = None,
                   search: Callable[[np.ndarray], RouteExtent] | None = None) -> Plan:
     """Check the options against the layout and decide the training (``Plan``), before any learning.
 
@@ -267,7 +255,7 @@ def goal_ids(layout: Layout, names: tuple[str, ...] | None) -> np.ndarray:
     return np.array(list(ids), dtype=np.int64)
 
 
-def train(plan: Plan, progress: Callable[[Progress], None] | None = None, columns: np.ndarray | None = None) -> Model:
+def train(plan: Plan, progress: Callable[[ProgressReport], None] | None = None, columns: np.ndarray | None = None) -> Model:
     """Run the planned training and return the model (nothing is written to disk here).
 
     ``columns``: train only these of the plan's goals (positions in ``plan.goals``), a shard; every
@@ -459,7 +447,7 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
         v = env.values(q, q_stay)
         tried = None  # (M, G): which moves each goal's robots try; None: every move
         if not explore_all_moves:
-            tried = _tried(env, q, v, opts.explore, epsilon, temperature, streams.key(seed, streams.EXPLORE, episode))
+            tried = _tried(env, q, v, opts.explore, epsilon, temperature, draws.key(seed, draws.EXPLORE, episode))
         # TD errors cost two passes over Q: measure them every 4th episode (2nd when band by band,
         # which converges in fewer) and at a chunk's end.
         measure = chunk_ends or episode % measure_every == 0
@@ -475,7 +463,7 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
                     arrived = layout.targets[made]
                     if sarsa:
                         next_values = _next_action_values(env, q, v, arrived, chosen, opts.explore, epsilon, temperature,
-                                                          streams.key(seed, episode, robot))
+                                                          draws.key(seed, episode, robot))
                     else:
                         next_values = v[arrived]
                     if unknown_start:
@@ -530,12 +518,12 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
             history.append(chunk)
             chunk_first, chunk_td = episode + 1, 0.0
             if progress:
-                progress(Progress(episode, plan.budget, chunk, phase="training"))
+                progress(ProgressReport(episode, plan.budget, chunk, phase="training"))
                 last_report = time.perf_counter()
             if converged:
                 break
         elif progress and time.perf_counter() - last_report >= REPORT_SECONDS:
-            progress(Progress(episode, plan.budget, None, phase="training"))
+            progress(ProgressReport(episode, plan.budget, None, phase="training"))
             last_report = time.perf_counter()
     if not converged and q is not q_out:
         q_out[:, active] = q
@@ -603,11 +591,11 @@ def _tried(env: Environment, q, v, explore: str, epsilon: float, temperature: fl
     """Which moves each goal's robots try this episode, (M, G) bool: the greedy ones, and the others
     with probability epsilon or (softmax) exp((Q - V) / T), drawn per goal from the key."""
     gap = q - v[env.sources]
-    draws = streams.uniforms(key, np.arange(env.layout.move_count), env.goals)
+    uniform = draws.uniforms(key, np.arange(env.layout.move_count), env.goals)
     if explore == "epsilon":
-        explored = draws < epsilon
+        explored = uniform < epsilon
     else:
-        explored = draws < np.exp(np.minimum(gap, 0.0) / temperature)
+        explored = uniform < np.exp(np.minimum(gap, 0.0) / temperature)
     return (gap >= 0) | explored
 
 
@@ -621,8 +609,8 @@ def _next_action_values(env: Environment, q, v, arrived, chosen, explore, epsilo
     first = layout.indptr[arrived]
     columns = np.arange(g)
     if explore == "epsilon":
-        explores = (streams.uniforms(streams.key(key, streams.NEXT_EXPLORES), chosen, env.goals) < epsilon) & (degree > 0)[:, None]
-        pick = (streams.uniforms(streams.key(key, streams.NEXT_PICK), chosen, env.goals) * np.maximum(degree, 1)[:, None]).astype(np.int64)
+        explores = (draws.uniforms(draws.key(key, draws.NEXT_EXPLORES), chosen, env.goals) < epsilon) & (degree > 0)[:, None]
+        pick = (draws.uniforms(draws.key(key, draws.NEXT_PICK), chosen, env.goals) * np.maximum(degree, 1)[:, None]).astype(np.int64)
         random_q = q[first[:, None] + pick, columns]
         values = np.where(explores, random_q, values)
     else:
@@ -631,8 +619,8 @@ def _next_action_values(env: Environment, q, v, arrived, chosen, explore, epsilo
         for j in range(int(degree.max(initial=0))):
             rows = np.flatnonzero(degree > j)
             candidate = q[first[rows] + j]
-            draws = streams.uniforms(streams.key(key, streams.NEXT_GUMBEL, j), chosen[rows], env.goals)
-            score = candidate / temperature - np.log(-np.log(draws))
+            uniform = draws.uniforms(draws.key(key, draws.NEXT_GUMBEL, j), chosen[rows], env.goals)
+            score = candidate / temperature - np.log(-np.log(uniform))
             better = score > best_score[rows]
             best_score[rows] = np.where(better, score, best_score[rows])
             values[rows] = np.where(better, candidate, values[rows])

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from qroute.errors import LayoutError, OptionError, shown
+from qroute.errors import LayoutError, OptionError, shown, shown_number
 from qroute.layouts.layout import Layout
 from qroute.mdp.octile import smallest_octile_gap
 
@@ -96,13 +96,6 @@ def floor_value(terminal: bool, move_costs: float, goal_rewards: float) -> float
     return 0.0 if not terminal else -FLOOR_FACTOR * (move_costs + goal_rewards + 1.0)
 
 
-def number(x: float) -> str:
-    """A number as a message shows it: as short as it can be while reading back the same
-    (0.9999999, not the 1 that ``:g`` prints)."""
-    text = repr(float(x))
-    return text[:-2] if text.endswith(".0") else text
-
-
 def choose_rewards(layout: Layout, scheme: str | None, gamma: float | None, longest_route: int, goal: float,
                    goal_count: int = 1, longest_distance: float | None = None) -> Rewards:
     """The reward scheme and discount to train with, refusing any that cannot tell routes apart.
@@ -146,7 +139,7 @@ def choose_rewards(layout: Layout, scheme: str | None, gamma: float | None, long
     readable = readable_hops(rewards, longest_route + 1)
     cannot = f"routes apart beyond {readable:,} hops" if readable >= 1 else "even the shortest routes apart"
     raise OptionError(
-        f"gamma {number(g)} with {name} rewards cannot tell {cannot} in float32, and this layout's longest route is "
+        f"gamma {shown_number(g)} with {name} rewards cannot tell {cannot} in float32, and this layout's longest route is "
         f"{longest_route:,} hops; use {_what_works(layout, rewards, longest_route, goal_count, longest_distance)}"
     )
 
@@ -163,8 +156,8 @@ def float32_problem(layout: Layout, rewards: Rewards, goal_count: int, longest_d
     if not rewards.terminal:
         largest = (abs(rewards.move) + goal) / (1.0 - rewards.gamma) if rewards.gamma < 1 else math.inf
         if not largest <= F32_MAX:
-            return (f"{where}: rewards of {number(abs(rewards.move))} per move and {number(goal)} at the goal reach Q-values of "
-                    f"{largest:.3g} with gamma {number(rewards.gamma)}, beyond float32's range ({F32_MAX:.3g}); use smaller rewards "
+            return (f"{where}: rewards of {shown_number(abs(rewards.move))} per move and {shown_number(goal)} at the goal reach Q-values of "
+                    f"{largest:.3g} with gamma {shown_number(rewards.gamma)}, beyond float32's range ({F32_MAX:.3g}); use smaller rewards "
                     f"or --rewards living-penalty")
         return None
     penalty = rewards.living_penalty
@@ -175,7 +168,7 @@ def float32_problem(layout: Layout, rewards: Rewards, goal_count: int, longest_d
     limit = F32_MAX / FLOOR_FACTOR - 1.0
     if not total <= limit:
         return (f"{where}: the moves' costs (their distances, {float(distances.sum()):.6g} in all, times the living penalty "
-                f"{number(penalty)}) and the goal rewards ({goal_count * goal:.6g}) add up to {total:.6g}, more than float32 "
+                f"{shown_number(penalty)}) and the goal rewards ({goal_count * goal:.6g}) add up to {total:.6g}, more than float32 "
                 f"Q-values can hold: at most {limit:.6g}")
     if len(distances) == 0:
         return None
@@ -194,7 +187,7 @@ def float32_problem(layout: Layout, rewards: Rewards, goal_count: int, longest_d
         if step < penalty * close.gap:
             return None
         return (f"{where}: two routes on this 8-connected grid may differ in length by only {close.gap:.3g} ({close.straight:,} straight "
-                f"moves against {close.diagonal:,} diagonal ones), and at the living penalty {number(penalty)} that is too little for "
+                f"moves against {close.diagonal:,} diagonal ones), and at the living penalty {shown_number(penalty)} that is too little for "
                 f"float32 to tell apart at route values of {largest:.6g} (it needs {step / penalty:.3g}); use a smaller goal reward "
                 f"(rewards.goal), a larger living penalty, or --moves 4")
     if _MARGIN_ULPS * float(np.spacing(Q_DTYPE(largest))) < cheapest:
@@ -205,19 +198,19 @@ def float32_problem(layout: Layout, rewards: Rewards, goal_count: int, longest_d
         if layout.weighted:
             source = int(np.searchsorted(layout.indptr, shortest, side="right") - 1)
             move = f"the move {shown(layout.names[source])} -> {shown(layout.names[int(layout.targets[shortest])])}"
-            what = f"{move} is {number(distances[shortest])} long, so at the living penalty {number(penalty)} it costs {number(cheapest)}"
+            what = f"{move} is {shown_number(distances[shortest])} long, so at the living penalty {shown_number(penalty)} it costs {shown_number(cheapest)}"
         else:
-            what = f"every move costs the living penalty, {number(penalty)}"
+            what = f"every move costs the living penalty, {shown_number(penalty)}"
         need = _MARGIN_ULPS * float(np.spacing(Q_DTYPE(goal)))
-        return (f"{where}: {what}: too little for float32 to tell routes apart next to the goal reward {number(goal)}; "
-                f"a move must cost more than {need:.3g} (64 float32 steps at {number(goal)})")
+        return (f"{where}: {what}: too little for float32 to tell routes apart next to the goal reward {shown_number(goal)}; "
+                f"a move must cost more than {need:.3g} (64 float32 steps at {shown_number(goal)})")
     longest_readable = (readable + goal) / penalty  # route values goal - penalty * length stay below readable
     if not layout.weighted:
         return (f"{where}: this layout's longest route is {int(longest_distance):,} hops, too long for float32 Q-values to tell it "
                 f"from a route one hop longer: routes may be at most about {max(0, math.ceil(longest_readable) - 2):,} hops")
-    return (f"{where}: route values reach {largest:.6g} (the longest route is {number(longest_distance)} long, the longest move "
-            f"{number(distances.max())}), too large for float32 Q-values to tell routes apart by the shortest move "
-            f"({number(distances[shortest])} long): the longest route plus the longest move may be at most about {longest_readable:.6g}")
+    return (f"{where}: route values reach {largest:.6g} (the longest route is {shown_number(longest_distance)} long, the longest move "
+            f"{shown_number(distances.max())}), too large for float32 Q-values to tell routes apart by the shortest move "
+            f"({shown_number(distances[shortest])} long): the longest route plus the longest move may be at most about {longest_readable:.6g}")
 
 
 def _what_works(layout: Layout, rewards: Rewards, longest_route: int, goal_count: int, longest_distance: float) -> str:

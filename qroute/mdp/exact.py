@@ -13,11 +13,11 @@ import numpy as np
 
 from qroute.mdp.environment import Environment
 from qroute.layouts.layout import Layout
-from qroute.progress import SWEEPS_PER_REPORT, Progress
+from qroute.progress import SWEEPS_PER_REPORT, ProgressReport
 
 
 def shortest_distances(layout: Layout, goals: np.ndarray, hops: bool = False,
-                       progress: Callable[[Progress], None] | None = None, phase: str = "planning") -> np.ndarray:
+                       progress: Callable[[ProgressReport], None] | None = None, phase: str = "planning") -> np.ndarray:
     """Length of the shortest route from every location to every goal, (N, G); inf if none.
     float32 when counting hops (exact for routes of up to 2**24 moves), else float64.
 
@@ -46,7 +46,7 @@ def shortest_distances(layout: Layout, goals: np.ndarray, hops: bool = False,
         chunk = goals[first:first + batch]
         dist[:, first:first + len(chunk)] = dijkstra(reverse, directed=True, unweighted=unweighted, indices=chunk).reshape(len(chunk), n).T
         if progress:
-            progress(Progress(first + len(chunk), g, phase=phase))
+            progress(ProgressReport(first + len(chunk), g, phase=phase))
     return dist
 
 
@@ -234,7 +234,7 @@ def _reachable(env: Environment) -> np.ndarray:
 
 
 def bellman_values(env: Environment, tolerance: float = 1e-9, max_sweeps: int = 1_000_000,
-                   progress: Callable[[Progress], None] | None = None) -> tuple[np.ndarray, np.ndarray, int]:
+                   progress: Callable[[ProgressReport], None] | None = None) -> tuple[np.ndarray, np.ndarray, int]:
     """Solve the Bellman optimality equation under the environment's slip model.
 
     Q(s,a) = sum_s' P(s'|s,a) [R(s,a,s') + gamma V(s')], V(s) = max_a Q(s,a), by value iteration
@@ -262,7 +262,7 @@ def bellman_values(env: Environment, tolerance: float = 1e-9, max_sweeps: int = 
         if change <= tolerance * scale:
             break
         if progress and sweep % SWEEPS_PER_REPORT == 0:
-            progress(Progress(sweep, None, phase="value-iteration"))
+            progress(ProgressReport(sweep, None, phase="value-iteration"))
     return q, q_stay, sweep
 
 
@@ -270,7 +270,7 @@ STAY = -1  # in a policy: stay put (at the destination under destination-bonus r
 
 
 def policy_values(env: Environment, policy: np.ndarray, tolerance: float = 1e-10, max_sweeps: int = 1_000_000,
-                  progress: Callable[[Progress], None] | None = None) -> np.ndarray:
+                  progress: Callable[[ProgressReport], None] | None = None) -> np.ndarray:
     """The exact value of following ``policy`` ((N, G) move ids, or STAY) from every location, (N, G).
 
     Iterative policy evaluation in float64 under the slip model. Under the living penalty, a
@@ -303,7 +303,7 @@ def policy_values(env: Environment, policy: np.ndarray, tolerance: float = 1e-10
         if change <= tolerance * max(1.0, np.abs(v).max(initial=0.0)):
             break
         if progress and sweep % SWEEPS_PER_REPORT == 0:
-            progress(Progress(sweep, None, phase="value-iteration"))
+            progress(ProgressReport(sweep, None, phase="value-iteration"))
     return v
 
 

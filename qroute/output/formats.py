@@ -25,7 +25,7 @@ ROUTE_COLUMNS = ("start", "goal", "via", "hops", "distance", "route", "error")
 ROUTE_JOIN = ">"  # stops in a csv/tsv route field: L9>L8>L5>L2>L1
 
 
-def number(value: float) -> float | int | None:
+def json_number(value: float) -> float | int | None:
     """A float as JSON should carry it: whole numbers as ints, others to float32 precision;
     None (JSON null) for NaN and infinities."""
     value = float(value)
@@ -127,7 +127,7 @@ class TableWriter:
     def row(self, values: Sequence[Any], record: dict[str, Any] | None = None) -> None:
         """One row; floats are formatted here. ``record`` replaces the JSON object if given."""
         if self.fmt == "json":
-            obj = record if record is not None else {c: number(v) if isinstance(v, float) else v for c, v in zip(self.columns, values)}
+            obj = record if record is not None else {c: json_number(v) if isinstance(v, float) else v for c, v in zip(self.columns, values)}
             self.out.write(json_line(obj))
         else:
             self._write_fields(values)

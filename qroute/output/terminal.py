@@ -9,9 +9,8 @@ from __future__ import annotations
 
 import os
 import sys
-import time
 from dataclasses import dataclass
-from typing import IO, TYPE_CHECKING, Callable
+from typing import IO, TYPE_CHECKING
 
 if TYPE_CHECKING:
     from rich.console import Console
@@ -83,7 +82,7 @@ def make_output_safe() -> None:
             pass
 
 
-class Progress:
+class ProgressBar:
     """Progress of a long command on stderr: a bar (or a spinner when the total is unknown) per
     phase, only when stderr is a terminal and NO_COLOR is not set. Otherwise it does nothing.
 
@@ -98,13 +97,13 @@ class Progress:
         self._task = None
         self._phase = None
 
-    def __enter__(self) -> "Progress":
+    def __enter__(self) -> "ProgressBar":
         return self
 
     UNITS = {"planning": "goals", "training": "episodes", "value-iteration": "sweeps", "checking": "goals"}
 
     def core(self, report) -> None:
-        """A progress callback for the core modules (``qroute.progress.Progress``)."""
+        """A progress callback for the core modules (``qroute.progress.ProgressReport``)."""
         self.update(report.phase, report.done, report.total)
 
     def update(self, phase: str, done: int = 0, total: int | None = None, unit: str | None = None) -> None:
@@ -136,17 +135,3 @@ class Progress:
         if self._progress is not None:
             self._progress.stop()
             self._progress = None
-
-
-class Stopwatch:
-    """Seconds spent per phase, for summaries."""
-
-    def __init__(self) -> None:
-        self.seconds: dict[str, float] = {}
-
-    def time(self, phase: str, work: Callable):
-        started = time.perf_counter()
-        try:
-            return work()
-        finally:
-            self.seconds[phase] = self.seconds.get(phase, 0.0) + time.perf_counter() - started
