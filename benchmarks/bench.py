@@ -75,7 +75,8 @@ def _policy_share(layout, next_of, dist):
 
 
 def work_qroute(path: str, goals: int | None) -> dict:
-    from qroute.learning.training import TrainingOptions, plan_training, train
+    from qroute.learning.plan import TrainingOptions, plan_training
+    from qroute.learning.training import train
     from qroute.checking.optimality import check_model
 
     layout = _load(path)

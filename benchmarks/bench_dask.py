@@ -30,7 +30,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from warehouses import write_layout  # noqa: E402
 
 from qroute.layouts.layout import load_layout  # noqa: E402
-from qroute.learning.training import default_episodes, estimate_bytes  # noqa: E402
+from qroute.learning.plan import default_episodes, estimate_bytes  # noqa: E402
 from qroute.model.trained import open_model  # noqa: E402
 from qroute.learning.cluster import SHARD_MEMORY_SHARE  # noqa: E402
 

@@ -44,7 +44,8 @@ BASELINE = "f52cfb9"  # main before the scipy yardsticks and long-corridor learn
 
 def work_phases(path: str, goals: list[str]) -> dict:
     from qroute.layouts.layout import load_layout
-    from qroute.learning.training import TrainingOptions, plan_training, train
+    from qroute.learning.plan import TrainingOptions, plan_training
+    from qroute.learning.training import train
     from qroute.checking.optimality import check_model
 
     layout = load_layout(path)
@@ -61,7 +62,7 @@ def work_phases(path: str, goals: list[str]) -> dict:
 
 def work_plan(path: str, goals: list[str]) -> dict:
     from qroute.layouts.layout import load_layout
-    from qroute.learning.training import TrainingOptions, plan_training
+    from qroute.learning.plan import TrainingOptions, plan_training
 
     started = time.perf_counter()
     layout = load_layout(path)

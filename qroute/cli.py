@@ -279,7 +279,8 @@ def train(
 ) -> None:
     """Learn every route of a layout with Q-learning and save the model."""
     from qroute.layouts.layout import load_layout
-    from qroute.learning.training import TrainingOptions, check_memory, plan_training, train as run_training
+    from qroute.learning.plan import TrainingOptions, check_memory, plan_training
+    from qroute.learning.training import train as run_training
     from qroute.model.trained import save_model
     from qroute.checking.optimality import check_model
     from qroute.model.store import interruption_error, interrupts_raised, model_target, peek_model
@@ -385,7 +386,7 @@ def _announce(progress: ProgressBar, layout: "Layout", plan) -> None:
 def _train_on_cluster(progress, layout, options, target, workers, scheduler, shard_goals, memory, quiet):
     """Plan and train in goal shards on a Dask cluster, which saves the model: the model's record,
     its check, the replaced model's metadata, the cluster's run and the training's seconds."""
-    from qroute.learning.training import goal_ids, plan_training
+    from qroute.learning.plan import goal_ids, plan_training
     from qroute.model.trained import open_model
     from qroute.learning.cluster import open_cluster
     from qroute.model.store import peek_model
@@ -714,7 +715,7 @@ def show_rewards(
     if layout_file is not None:
         from qroute.mdp.environment import Environment
         from qroute.layouts.layout import load_layout
-        from qroute.learning.training import TrainingOptions, plan_training
+        from qroute.learning.plan import TrainingOptions, plan_training
 
         layout = load_layout(layout_file)
         goals = [layout.index(goal)] if goal is not None else list(range(layout.size))

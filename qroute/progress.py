@@ -50,6 +50,7 @@ class ProgressReport:
     total: int | None
     chunk: Chunk | None = None
     phase: str = "training"
+    unit: str | None = None  # what ``done`` counts, when the phase's name does not say it (e.g. "shards")
 
     @property
     def episode(self) -> int:

@@ -19,7 +19,8 @@ import numpy as np
 import pytest
 
 from qroute.layouts.layout import load_layout
-from qroute.learning.training import TrainingOptions, plan_training, train
+from qroute.learning.plan import TrainingOptions, plan_training
+from qroute.learning.training import train
 from qroute.model.trained import save_model
 from qroute.model.store import content_hash
 

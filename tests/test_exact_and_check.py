@@ -15,7 +15,8 @@ import qroute.learning.training
 import qroute.progress
 from qroute.mdp.exact import bellman_values, breadth_first_bands, shortest_distances
 from qroute.layouts.layout import load_layout
-from qroute.learning.training import TrainingOptions, plan_training, train
+from qroute.learning.plan import TrainingOptions, plan_training
+from qroute.learning.training import train
 from qroute.model.trained import Model
 from qroute.checking.optimality import check_model
 

@@ -9,7 +9,8 @@ from qroute.errors import shown_number as number
 from qroute.mdp.environment import Rewards, readable_hops
 from qroute.errors import LayoutError, OptionError
 from qroute.layouts.layout import load_layout, parse_layout_yaml
-from qroute.learning.training import TrainingOptions, plan_training, train
+from qroute.learning.plan import TrainingOptions, plan_training
+from qroute.learning.training import train
 
 from conftest import GUITAR, LAYOUTS, assert_clean_error
 

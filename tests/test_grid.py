@@ -19,7 +19,7 @@ import yaml
 
 from qroute.errors import LayoutError, ResourceError, UnknownLocationError
 from qroute.layouts.layout import load_layout
-from qroute.learning.training import TrainingOptions, plan_training
+from qroute.learning.plan import TrainingOptions, plan_training
 
 from conftest import GUITAR, LAYOUTS, ROOT, assert_clean_error, assert_layout_refused, assert_routes_are_shortest
 

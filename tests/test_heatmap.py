@@ -16,7 +16,8 @@ from rich.console import Console
 
 from qroute.output import palette, render
 from qroute.layouts.layout import load_layout, parse_layout_yaml
-from qroute.learning.training import TrainingOptions, plan_training, train
+from qroute.learning.plan import TrainingOptions, plan_training
+from qroute.learning.training import train
 from qroute.output.pictures.data import layout_hazards, location_values, policy_next_hops
 from qroute.output.terminal import ARROWS, Streams
 

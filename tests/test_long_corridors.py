@@ -12,7 +12,8 @@ import pytest
 import qroute.learning.training
 from qroute.mdp.environment import Q_DTYPE
 from qroute.layouts.layout import load_layout
-from qroute.learning.training import TrainingOptions, _learn_from_floor, plan_training, sweep_orders, train
+from qroute.learning.plan import TrainingOptions, plan_training
+from qroute.learning.training import _learn_from_floor, sweep_orders, train
 from qroute.checking.optimality import check_model
 
 from conftest import ROOT

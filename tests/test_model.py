@@ -17,7 +17,8 @@ import pytest
 import qroute.model.trained
 from qroute.errors import ModelError, StorageError
 from qroute.layouts.layout import load_layout, parse_layout_yaml, spec_hash
-from qroute.learning.training import TrainingOptions, plan_training, train
+from qroute.learning.plan import TrainingOptions, plan_training
+from qroute.learning.training import train
 from qroute.model.trained import load_model, open_model, save_model
 from qroute.routing.routes import plan_route
 from qroute.model.store import check_target

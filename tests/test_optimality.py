@@ -13,7 +13,8 @@ import pytest
 
 from qroute.errors import RouteError
 from qroute.layouts.layout import load_layout
-from qroute.learning.training import TrainingOptions, plan_training, train
+from qroute.learning.plan import TrainingOptions, plan_training
+from qroute.learning.training import train
 from qroute.checking.optimality import check_model
 from qroute.routing.routes import plan_route, plan_routes
 

@@ -26,7 +26,8 @@ from qroute.output.pictures import draw as pictures  # noqa: E402
 from qroute.errors import LayoutError, OptionError  # noqa: E402
 from qroute.output.pictures.graphlayout import SPRING_LIMIT, graph_positions  # noqa: E402
 from qroute.layouts.layout import build_layout, load_layout, parse_layout_yaml  # noqa: E402
-from qroute.learning.training import TrainingOptions, plan_training, train  # noqa: E402
+from qroute.learning.plan import TrainingOptions, plan_training  # noqa: E402
+from qroute.learning.training import train  # noqa: E402
 from qroute.checking.montecarlo import run_trips as simulate  # noqa: E402
 from qroute.output.pictures.data import location_values, policy_next_hops  # noqa: E402
 from qroute.routing.routes import plan_route  # noqa: E402

@@ -8,7 +8,8 @@ import pytest
 
 import qroute.learning.training
 from qroute.layouts.layout import load_layout
-from qroute.learning.training import TrainingOptions, plan_training, train
+from qroute.learning.plan import TrainingOptions, plan_training
+from qroute.learning.training import train
 
 from conftest import GUITAR
 from test_optimality import random_layout_yaml

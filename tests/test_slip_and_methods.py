@@ -20,7 +20,8 @@ import pytest
 from qroute.mdp.environment import Environment
 from qroute.mdp.exact import STAY, bellman_values, policy_values
 from qroute.layouts.layout import load_layout, parse_layout_yaml
-from qroute.learning.training import TrainingOptions, plan_training, train
+from qroute.learning.plan import TrainingOptions, plan_training
+from qroute.learning.training import train
 from qroute.model.trained import load_model
 
 from conftest import GUITAR, LAYOUTS

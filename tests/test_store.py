@@ -16,7 +16,8 @@ import pytest
 
 from qroute.errors import ModelError, RouteError
 from qroute.layouts.layout import load_layout
-from qroute.learning.training import TrainingOptions, plan_training, train
+from qroute.learning.plan import TrainingOptions, plan_training
+from qroute.learning.training import train
 from qroute.model.trained import open_model, save_model
 from qroute.routing.routes import plan_route, plan_routes
 from qroute.model.store import ModelFile, content_hash, peek_model

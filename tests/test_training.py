@@ -8,7 +8,8 @@ import pytest
 from qroute.mdp.environment import Q_DTYPE, Environment
 from qroute.errors import OptionError
 from qroute.layouts.layout import load_layout
-from qroute.learning.training import TrainingOptions, plan_training, train
+from qroute.learning.plan import TrainingOptions, plan_training
+from qroute.learning.training import train
 from qroute.routing.routes import plan_route
 
 from conftest import GUITAR

@@ -34,6 +34,10 @@ class CheckReport:
     def optimal_fraction(self) -> float:
         return self.optimal / self.pairs if self.pairs else 1.0
 
+    def record(self) -> dict[str, int | str]:
+        """What the model's training record keeps of this check (``training["check"]``)."""
+        return {"pairs": self.pairs, "optimal": self.optimal, "unreachable": self.unreachable, "measure": self.measure}
+
 
 def default_tolerance(model: Model) -> float:
     """How far from the optimum still counts as optimal: exact without slip; under slip, half the

@@ -38,7 +38,8 @@ import numpy as np
 from qroute.errors import OptionError, QrouteError, ResourceError, shown
 from qroute.mdp.exact import shortest_distances
 from qroute.layouts.layout import Layout
-from qroute.learning.training import Plan, RouteExtent, estimate_bytes, model_options, search_routes, train
+from qroute.learning.plan import Plan, RouteExtent, estimate_bytes, search_routes
+from qroute.learning.training import model_options, train
 from qroute.checking.optimality import CheckReport, check_model
 from qroute.model.store import ModelTarget, ModelWriter, model_metadata, signals_held
 
@@ -352,7 +353,7 @@ class Cluster:
                     count_finished()
                 training = merged_training(plan, results, time.perf_counter() - started)
                 check = merged_check(checks)
-                training["check"] = {"pairs": check.pairs, "optimal": check.optimal, "unreachable": check.unreachable, "measure": check.measure}
+                training["check"] = check.record()
                 writer.metadata["training"] = training
                 if saving:
                     saving()

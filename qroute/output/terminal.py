@@ -104,7 +104,7 @@ class ProgressBar:
 
     def core(self, report) -> None:
         """A progress callback for the core modules (``qroute.progress.ProgressReport``)."""
-        self.update(report.phase, report.done, report.total)
+        self.update(report.phase, report.done, report.total, report.unit)
 
     def update(self, phase: str, done: int = 0, total: int | None = None, unit: str | None = None) -> None:
         if not self.enabled:
