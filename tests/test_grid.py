@@ -682,7 +682,7 @@ def test_memory_refusal_advice_can_be_followed():
 def test_train_refused_for_memory_exits_1_and_keeps_the_model(run, write_layout, model_path, monkeypatch):
     train_ok(run, write_layout(LOOP))
     before = model_path.read_bytes()
-    monkeypatch.setattr("qroute.cli._available_memory", lambda: 200_000_000)
+    monkeypatch.setattr("qroute.learning.memory.available_memory", lambda: 200_000_000)
     result = run(["train", LAYOUTS / "large-warehouse.yaml"])
     assert result.exit_code == 1, result.stderr
     assert result.stdout == ""
@@ -697,7 +697,7 @@ def test_train_refused_for_memory_exits_1_and_keeps_the_model(run, write_layout,
 
 def test_train_refused_for_memory_takes_goal_to_fit(run, model_path, monkeypatch):
     """The suggested way out: with --goal, the same memory is enough."""
-    monkeypatch.setattr("qroute.cli._available_memory", lambda: 200_000_000)
+    monkeypatch.setattr("qroute.learning.memory.available_memory", lambda: 200_000_000)
     assert run(["train", LAYOUTS / "large-warehouse.yaml"]).exit_code == 1
     result = run(["train", LAYOUTS / "large-warehouse.yaml", "--goal", "Dock1", "--goal", "Packing"])
     assert result.exit_code == 0, result.stderr

@@ -80,3 +80,31 @@ def _size(count: int) -> str:
     if count < MIB:
         return f"{count:,} bytes"
     return f"{count / MIB:.1f}".removesuffix(".0") + " MiB"
+
+
+def read_input(source: str) -> str:
+    """The whole text of a file, or of stdin for ``-``, line ends as they are (a quoted CSV field may
+    hold a ``\\r`` that universal-newline reading would turn into ``\\n``): pair files, trip logs."""
+    import sys
+
+    from qroute.errors import InputError
+
+    if source == "-":
+        try:
+            stdin = getattr(sys.stdin, "buffer", None)
+            return stdin.read().decode("utf-8") if stdin is not None else sys.stdin.read()
+        except UnicodeDecodeError:
+            raise InputError("stdin: the input is not UTF-8 text") from None
+    path = Path(source)
+    try:
+        if path.exists() and not (path.is_file() or path.is_fifo()):
+            raise InputError(f"{source}: not a regular file")
+        return path.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise InputError(f"{source}: no such file") from None
+    except IsADirectoryError:
+        raise InputError(f"{source}: is a directory") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{source}: not UTF-8 text") from None
+    except OSError as exc:
+        raise InputError(f"{source}: cannot read: {exc.strerror}") from None

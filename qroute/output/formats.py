@@ -16,13 +16,17 @@ from __future__ import annotations
 
 import json
 import math
-from typing import IO, TYPE_CHECKING, Any, Iterable, Sequence
+from typing import IO, TYPE_CHECKING, Any, Iterable, Iterator, Sequence
+
+from qroute.routing.pairs import ROUTE_JOIN, join_stops, split_stops  # noqa: F401 (the stops field, both ways)
 
 if TYPE_CHECKING:
+    from qroute.layouts.layout import Layout
     from qroute.routing.routes import Route
 
+HEADINGS = {4: ("N", "E", "S", "W"), 8: ("N", "NE", "E", "SE", "S", "SW", "W", "NW")}
+
 ROUTE_COLUMNS = ("start", "goal", "via", "hops", "distance", "route", "error")
-ROUTE_JOIN = ">"  # stops in a csv/tsv route field: L9>L8>L5>L2>L1
 
 
 def json_number(value: float) -> float | int | None:
@@ -48,32 +52,6 @@ def exact_number(value: float) -> float | int | None:
 
 def text_number(value: float) -> str:
     return f"{float(value):.9g}"
-
-
-def join_stops(names: Sequence[str]) -> str:
-    return ROUTE_JOIN.join(name.replace("\\", "\\\\").replace(ROUTE_JOIN, "\\" + ROUTE_JOIN) for name in names)
-
-
-def split_stops(field: str) -> list[str]:
-    """The names of a ``>``-joined field, escapes undone (the inverse of ``join_stops``)."""
-    if not field:
-        return []
-    names, current, escaped = [], [], False
-    for ch in field:
-        if escaped:
-            current.append(ch)
-            escaped = False
-        elif ch == "\\":
-            escaped = True
-        elif ch == ROUTE_JOIN:
-            names.append("".join(current))
-            current = []
-        else:
-            current.append(ch)
-    if escaped:
-        current.append("\\")
-    names.append("".join(current))
-    return names
 
 
 def route_record(names: Sequence[str], route: "Route") -> dict[str, Any]:
@@ -165,3 +143,33 @@ def json_line(obj: Any) -> str:
 
 def write_json(out: IO[str], obj: Any) -> None:
     out.write(json_line(obj))
+
+
+def heading_names(layout: Layout) -> tuple[str, ...]:
+    """The compass headings of a compass grid's moves, in CSR order within a location; () otherwise."""
+    return HEADINGS.get(layout.headings, ())
+
+
+def long_columns(layout: Layout, value: str) -> tuple[str, ...]:
+    """The columns of a long per-move table; compass grids name each move's heading too."""
+    return ("goal", "from", "heading", "to", value) if layout.headings else ("goal", "from", "to", value)
+
+
+def long_rows(layout: Layout, goal: int, per_move: Any, stay: float | None) -> Iterator[tuple[Any, ...]]:
+    """One row per move of a per-move table (Q-values, rewards) for ``goal``; the goal's stay last
+    in its location's rows where there is one."""
+    names = layout.names
+    g = names[goal]
+    values = per_move.tolist()
+    targets = layout.targets.tolist()
+    indptr = layout.indptr.tolist()
+    headings = heading_names(layout)
+    for s in range(layout.size):
+        here = names[s]
+        for m in range(indptr[s], indptr[s + 1]):
+            if headings:
+                yield g, here, headings[m - indptr[s]], names[targets[m]], float(values[m])
+            else:
+                yield g, here, names[targets[m]], float(values[m])
+        if stay is not None and s == goal:
+            yield g, here, here, stay

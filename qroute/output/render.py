@@ -17,6 +17,7 @@ from rich.text import Text
 from qroute.output import palette
 from qroute.layouts.layout import Layout
 from qroute.model.trained import Model
+from qroute.output.formats import HEADINGS, heading_names  # noqa: F401 (used by callers of render)
 from qroute.output.terminal import ARROWS, ASCII_ARROWS  # noqa: F401 (drawn with either)
 
 MATRIX_LIMIT = 16  # above this many locations, a Q-table is a list of moves, not a matrix
@@ -30,15 +31,9 @@ def _value(v: float) -> str:
     return f"{v:.6g}"
 
 
-HEADINGS = {4: ("N", "E", "S", "W"), 8: ("N", "NE", "E", "SE", "S", "SW", "W", "NW")}
 DIAGONALS = {(-1, 1): "↗", (1, 1): "↘", (1, -1): "↙", (-1, -1): "↖"}
 ASCII_DIAGONALS = {(-1, 1): "/", (1, 1): "\\", (1, -1): "/", (-1, -1): "\\"}
 BUMP, HAZARD = "o", "X"  # a greedy heading into a wall (the robot stays); a hazard cell
-
-
-def heading_names(layout: Layout) -> tuple[str, ...]:
-    """The compass headings of a compass grid's moves, in CSR order within a location; () otherwise."""
-    return HEADINGS.get(layout.headings, ())
 
 
 def _heading_table(layout: Layout, per_move: np.ndarray, goal: int, title: str, best: np.ndarray | None) -> Table:
@@ -289,3 +284,24 @@ def _decimals(values: np.ndarray, digits: int) -> int:
 def _fixed(value: float, decimals: int) -> str:
     text = f"{value:.{decimals}f}"
     return f"{0.0:.{decimals}f}" if text.lstrip("-").strip("0.") == "" else text
+
+
+def history_table(columns: tuple[str, ...], rows: list[tuple]) -> Table:
+    """``qroute show-training`` on a terminal: one row per chunk of episodes."""
+    table = Table(title="training history (per chunk of episodes)")
+    for c in columns:
+        table.add_column(c, justify="right")
+    for row in rows:
+        table.add_row(*("" if v is None else f"{v:.6g}" if isinstance(v, float) else str(v) for v in row))
+    return table
+
+
+def monte_carlo_table(values: list, first_visit: bool, gamma: float) -> Table:
+    """``qroute values`` on a terminal: each location's value and visits (``montecarlo.LocationValue``)."""
+    table = Table(title=f"Monte Carlo values ({'first' if first_visit else 'every'}-visit, gamma {gamma:g})")
+    table.add_column("location", style="bold")
+    table.add_column("value", justify="right")
+    table.add_column("visits", justify="right")
+    for v in values:
+        table.add_row(v.location, f"{v.value:.6g}", str(v.visits))
+    return table

@@ -19,12 +19,38 @@ from __future__ import annotations
 import csv
 import json
 from dataclasses import dataclass
-from typing import Iterator
+from typing import Iterator, Sequence
 
 from qroute.errors import InputError, shown
-from qroute.output.formats import split_stops
 
+ROUTE_JOIN = ">"  # stops in a csv/tsv route field: L9>L8>L5>L2>L1
 PAIRS_FORMATS = ("auto", "lines", "csv", "tsv", "json")
+
+
+def join_stops(names: Sequence[str]) -> str:
+    return ROUTE_JOIN.join(name.replace("\\", "\\\\").replace(ROUTE_JOIN, "\\" + ROUTE_JOIN) for name in names)
+
+
+def split_stops(field: str) -> list[str]:
+    """The names of a ``>``-joined field, escapes undone (the inverse of ``join_stops``)."""
+    if not field:
+        return []
+    names, current, escaped = [], [], False
+    for ch in field:
+        if escaped:
+            current.append(ch)
+            escaped = False
+        elif ch == "\\":
+            escaped = True
+        elif ch == ROUTE_JOIN:
+            names.append("".join(current))
+            current = []
+        else:
+            current.append(ch)
+    if escaped:
+        current.append("\\")
+    names.append("".join(current))
+    return names
 
 
 @dataclass(frozen=True)

@@ -177,3 +177,11 @@ def _checked_single(model: Model, start: int, goal: int) -> Route | RouteError:
         return plan_route(model, start, goal)
     except RouteError as exc:
         return exc
+
+
+def arriving_next_hops(model: Model, goal: int) -> np.ndarray:
+    """The learned next location from every location toward ``goal``, -1 where the layout gives no
+    route to it at all (no next step worth showing). Reads this goal only."""
+    next_hops = model.next_hops_for(model.column(goal))
+    arrives = np.isfinite(shortest_distances(model.layout, np.array([goal]), hops=True)[:, 0])
+    return np.where(arrives, next_hops, -1)

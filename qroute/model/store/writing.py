@@ -12,7 +12,6 @@ import datetime
 import hashlib
 import json
 import os
-from pathlib import Path
 
 import numpy as np
 

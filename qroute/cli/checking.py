@@ -1,0 +1,79 @@
+"""``qroute check``: how close the learned routes are to the exact optimum."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING, Optional
+
+import typer
+
+from qroute.cli.app import app, examples, streams
+from qroute.cli.options import ModelOption, ReportFormat, model_path, report_format_option
+from qroute.errors import ExitCode, OptionError
+
+if TYPE_CHECKING:
+    from qroute.model.trained import Model
+    from qroute.output.terminal import Streams
+
+
+@app.command(epilog=examples("qroute check", "qroute check --min-optimal 0.99 --format json", "qroute check --scenarios den312d.map.scen",
+                             "qroute train site.yaml && qroute check || echo 'routes not optimal'"))
+def check(
+    model: Optional[Path] = ModelOption,
+    min_optimal: float = typer.Option(1.0, "--min-optimal", help="Exit 1 when the optimal fraction is below this, in [0, 1]."),
+    tolerance: Optional[float] = typer.Option(
+        None, help="A gap up to this still counts as optimal. [default: 0 without slip; half a move's reward under slip]", show_default=False),
+    worst: int = typer.Option(5, help="How many of the worst pairs to list."),
+    fmt: ReportFormat = report_format_option(),
+    scenarios: Optional[Path] = typer.Option(
+        None, "--scenarios", help="Instead: route every line of this MovingAI .scen file and compare with its optimal length.",
+        show_default=False),
+) -> None:
+    """Compare the learned routes of every trained pair with the exact optimum."""
+    from qroute.checking.optimality import check_model, default_tolerance
+    from qroute.model.trained import load_model
+    from qroute.output import formats, reports
+    from qroute.output.terminal import ProgressBar
+
+    out = streams()
+    if scenarios is not None:
+        _check_scenarios(out, load_model(model_path(model)), scenarios, worst, fmt)
+        return
+    if not 0.0 <= min_optimal <= 1.0:
+        raise OptionError(f"--min-optimal must be in [0, 1], got {min_optimal:g}")
+    if tolerance is not None and not (tolerance >= 0.0 and math.isfinite(tolerance)):
+        raise OptionError(f"--tolerance must be a finite number, 0 or more, got {tolerance:g}")
+    if worst < 0:
+        raise OptionError(f"--worst must be 0 or more, got {worst}")
+    trained = load_model(model_path(model))
+    with ProgressBar(out) as progress:
+        report = check_model(trained, worst=worst, tolerance=tolerance, progress=progress.core)
+    used = default_tolerance(trained) if tolerance is None else tolerance
+    record = reports.check_record(report, trained.layout.names, used)
+    if fmt is ReportFormat.json:
+        formats.write_json(out.out, record)
+    else:
+        out.out.writelines(line + "\n" for line in reports.check_lines(record, out.arrow()))
+    if report.optimal_fraction < min_optimal:
+        out.note(f"error: optimal fraction {report.optimal_fraction:.6g} is below --min-optimal {min_optimal:g}")
+        raise typer.Exit(ExitCode.FAILED)
+
+
+def _check_scenarios(out: Streams, trained: Model, path: Path, worst: int, fmt: ReportFormat) -> None:
+    from qroute.checking.scenarios import check_scenario, scenario_report
+    from qroute.layouts.scenarios import read_scenario
+    from qroute.output import formats, reports
+
+    if worst < 0:
+        raise OptionError(f"--worst must be 0 or more, got {worst}")
+    scenario = read_scenario(path, trained.layout)
+    for warning in scenario.warnings:
+        out.warn(warning)
+    report = scenario_report(trained.layout, check_scenario(trained, scenario), worst)
+    if fmt is ReportFormat.json:
+        formats.write_json(out.out, report)
+    else:
+        out.out.writelines(line + "\n" for line in reports.scenario_lines(report, out.arrow()))
+    if report["matched"] < report["lines"]:
+        raise typer.Exit(ExitCode.FAILED)
