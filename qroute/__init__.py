@@ -1,3 +1,63 @@
-"""qroute: a route planner for warehouse robots that learns its routes with tabular Q-learning."""
+"""qroute: a route planner for warehouse robots that learns its routes with tabular Q-learning.
 
-__version__ = "0.2.0"
+The supported Python API is what ``__all__`` names (``qroute.api``); it is imported on first use,
+so ``import qroute`` stays cheap::
+
+    import qroute
+
+    layout = qroute.load_layout("layouts/guitar.yaml")
+    model = qroute.train(layout, alpha=0.9, gamma=0.75)
+    print(qroute.route(model, "L9", "L1"))          # L9 -> L8 -> L5 -> L2 -> L1
+    table = model.q_table("L1")                      # numpy arrays with location names
+    model.save("guitar.npz")
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from qroute.version import __version__
+
+__all__ = [
+    "CheckReport", "Layout", "LocationValues", "Model", "QTable", "Route", "TripStats", "__version__",
+    "check", "load_layout", "open_model", "route", "simulate", "train",
+    "QrouteError", "LayoutError", "OptionError", "UnknownLocationError", "ModelError", "InputError", "RouteError",
+    "StorageError", "ResourceError", "Interrupted",
+]
+
+_HOMES = {
+    "check": "qroute.api", "load_layout": "qroute.api", "open_model": "qroute.api", "route": "qroute.api",
+    "simulate": "qroute.api", "train": "qroute.api", "Route": "qroute.api",
+    "CheckReport": "qroute.checking.optimality", "TripStats": "qroute.checking.montecarlo",
+    "Layout": "qroute.layouts.layout", "Model": "qroute.model.trained",
+    "LocationValues": "qroute.model.values", "QTable": "qroute.model.values",
+    "QrouteError": "qroute.errors", "LayoutError": "qroute.errors", "OptionError": "qroute.errors",
+    "UnknownLocationError": "qroute.errors", "ModelError": "qroute.errors", "InputError": "qroute.errors",
+    "RouteError": "qroute.errors", "StorageError": "qroute.errors", "ResourceError": "qroute.errors",
+    "Interrupted": "qroute.errors",
+}
+
+if TYPE_CHECKING:
+    from qroute.api import Route, check, load_layout, open_model, route, simulate, train
+    from qroute.checking.montecarlo import TripStats
+    from qroute.checking.optimality import CheckReport
+    from qroute.errors import (InputError, Interrupted, LayoutError, ModelError, OptionError, QrouteError, ResourceError, RouteError,
+                               StorageError, UnknownLocationError)
+    from qroute.layouts.layout import Layout
+    from qroute.model.trained import Model
+    from qroute.model.values import LocationValues, QTable
+
+
+def __getattr__(name: str) -> Any:
+    home = _HOMES.get(name)
+    if home is None:
+        raise AttributeError(f"module 'qroute' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(home), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -16,7 +16,7 @@ import typer
 from typer._click.globals import get_current_context
 from typer.core import TyperGroup
 
-from qroute import __version__
+from qroute.version import __version__
 from qroute.errors import ExitCode, QrouteError
 from qroute.output.terminal import Streams, make_output_safe
 

@@ -155,15 +155,15 @@ def show_values(
     """Print V(s) = max_a Q(s, a) of every location for a goal (empty where the goal cannot be reached)."""
     from qroute.model.trained import open_model
     from qroute.output import formats
-    from qroute.output.pictures.data import layout_hazards, location_values
+    from qroute.model.trained import goal_values
+    from qroute.output.pictures.data import layout_hazards
 
     out = streams()
     image = image_path(image)
     trained = open_model(model_path(model))
     layout = trained.layout
     target = shown_goal(trained, goal)
-    values = location_values(trained, target)  # reads this goal only
-    values[list(layout.hazards)] = 0.0  # terminal, like the goal: worth nothing after arriving
+    values = goal_values(trained, target)  # reads this goal only
     fmt = table_format(out, fmt)
     if fmt is TableFormat.table:
         from qroute.output import render

@@ -19,13 +19,16 @@ from pathlib import Path
 
 import numpy as np
 
-from qroute import __version__
+from qroute.version import __version__
 from qroute.mdp.environment import Environment, Rewards
 from qroute.errors import RouteError
+from qroute.mdp.exact import shortest_distances
 from qroute.layouts.layout import Layout
 from qroute.model.location import MODEL_ENV, default_model_path  # noqa: F401 (part of this module's API)
 from qroute.model.store import ModelFile, ModelTarget, ModelWriter, model_metadata
 from qroute.model.store.meta import ROW_DTYPE
+from qroute.model.values import LocationValues, QTable
+
 
 _CACHED_ROWS = 8          # rows of a file-backed model kept after reading (a route with stops reads a few)
 _WRITE_CHUNK = 16 << 20   # bytes of rows handed to the writer at a time
@@ -150,6 +153,27 @@ class Model:
     def __exit__(self, *exc) -> None:
         self.close()
 
+    # The Python API (``qroute.open_model``, ``qroute.train``): names in, arrays with names out.
+
+    @property
+    def goal_names(self) -> list[str]:
+        """The trained goals, by name."""
+        return [self.layout.names[g] for g in self.goals.tolist()]
+
+    def q_table(self, goal: str) -> QTable:
+        """The learned Q-values of ``goal`` (a location name), move by move; ``.matrix()`` gives the
+        from x to table. An untrained goal raises ``UnknownLocationError`` with the advice ``route`` gives."""
+        return q_table(self, self.layout.index(goal))
+
+    def values(self, goal: str) -> LocationValues:
+        """V(s) = max_a Q(s, a) of every location for ``goal``, as ``qroute show-values`` prints it."""
+        target = self.layout.index(goal)
+        return LocationValues(goal, tuple(self.layout.names), goal_values(self, target))
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Save to ``path`` (checked first as ``--model`` is: only a qroute model or nothing is replaced)."""
+        return save_model(self, path)
+
 
 # ----------------------------------------------------------------------------------------------
 
@@ -205,3 +229,38 @@ def save_model(model: Model, path: str | os.PathLike | ModelTarget) -> Path:
             rows = model.q[:, first:stop].T if model.source is None else model.q_columns(np.arange(first, stop)).T
             writer.write(rows, model.q_stay[first:stop])
     return writer.target.path
+
+
+# ----------------------------------------------------------------------------------------------
+# What a model says a location is worth
+
+
+def q_table(model: Model, goal: int) -> QTable:
+    """The learned Q-values of one goal (reads that goal only)."""
+    column = model.column(goal)
+    layout = model.layout
+    stay = None if model.rewards.terminal else float(model.q_stay[column])
+    return QTable(layout.names[goal], tuple(layout.names), layout.sources.copy(), layout.targets.copy(),
+                  model.q_column(column).astype(np.float64), stay)
+
+
+def reaches(layout: "Layout", goal: int) -> np.ndarray:
+    """(N,) bool: which locations have a route to ``goal``."""
+    return np.isfinite(shortest_distances(layout, np.array([goal]), hops=True)[:, 0])
+
+
+def location_values(model: "Model", goal: int) -> np.ndarray:
+    """(N,) float64: V(s) for ``goal`` at every location, NaN where the goal cannot be reached."""
+    column = model.column(goal)
+    env = Environment(model.layout, model.goals[[column]], model.rewards, model.slip)
+    values = env.values(model.q_column(column)[:, None], model.q_stay[[column]])[:, 0].astype(np.float64)  # this goal only
+    values[~reaches(model.layout, goal)] = np.nan
+    return values
+
+
+def goal_values(model: Model, goal: int) -> np.ndarray:
+    """(N,) float64: what ``qroute show-values`` prints: ``location_values`` with hazards worth 0
+    (terminal, like the goal: nothing more is earned after arriving)."""
+    values = location_values(model, goal)
+    values[list(model.layout.hazards)] = 0.0
+    return values

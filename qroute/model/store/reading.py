@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from qroute import __version__
+from qroute.version import __version__
 from qroute.mdp.environment import Rewards
 from qroute.errors import LayoutError, ModelError, shown
 from qroute.layouts.layout import build_layout, spec_hash

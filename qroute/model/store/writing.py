@@ -15,7 +15,7 @@ import os
 
 import numpy as np
 
-from qroute import __version__
+from qroute.version import __version__
 from qroute.errors import LayoutError, ModelError, StorageError, shown
 from qroute.layouts.layout import Layout, build_layout
 from qroute.model.location import kept_mode

@@ -17,27 +17,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from qroute.mdp.environment import Environment
-from qroute.mdp.exact import shortest_distances
+from qroute.model.trained import location_values, reaches  # noqa: F401 (shown in pictures and heat maps)
 
 if TYPE_CHECKING:
     from qroute.layouts.layout import Layout
     from qroute.model.trained import Model
     from qroute.checking.montecarlo import Trips
-
-
-def reaches(layout: "Layout", goal: int) -> np.ndarray:
-    """(N,) bool: which locations have a route to ``goal``."""
-    return np.isfinite(shortest_distances(layout, np.array([goal]), hops=True)[:, 0])
-
-
-def location_values(model: "Model", goal: int) -> np.ndarray:
-    """(N,) float64: V(s) for ``goal`` at every location, NaN where the goal cannot be reached."""
-    column = model.column(goal)
-    env = Environment(model.layout, model.goals[[column]], model.rewards, model.slip)
-    values = env.values(model.q_column(column)[:, None], model.q_stay[[column]])[:, 0].astype(np.float64)  # this goal only
-    values[~reaches(model.layout, goal)] = np.nan
-    return values
 
 
 def policy_next_hops(model: "Model", goal: int) -> np.ndarray:
