@@ -7,23 +7,14 @@ model in the user's home.
 
 from __future__ import annotations
 
-import csv
-import io
 import textwrap
-import traceback
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-import networkx as nx
 import pytest
-from typer.testing import CliRunner
 
-from qroute.cli import app
-
-ROOT = Path(__file__).resolve().parent.parent
-LAYOUTS = ROOT / "layouts"
-GUITAR = LAYOUTS / "guitar.yaml"
+# re-exported for test modules that still import them from here
+from helpers import GUITAR, LAYOUTS, ROOT, RunResult, assert_clean_error, assert_layout_refused, assert_routes_are_shortest, invoke  # noqa: F401
 
 # Environment variables that would change how output looks; unset for every test.
 _STYLE_VARS = ("NO_COLOR", "FORCE_COLOR", "CLICOLOR_FORCE", "TTY_COMPATIBLE", "TTY_INTERACTIVE", "COLUMNS", "LINES")
@@ -51,36 +42,6 @@ def model_path(isolated_env: Path) -> Path:
     return isolated_env
 
 
-@dataclass
-class RunResult:
-    exit_code: int
-    stdout: str
-    stderr: str
-    exception: BaseException | None
-
-    @property
-    def output(self) -> str:
-        return self.stdout + self.stderr
-
-
-def invoke(args: list[str] | str, input: str | None = None) -> RunResult:
-    """Run ``qroute ARGS`` in-process with typer's CliRunner (stdout and stderr kept apart).
-
-    An exception that escapes the CLI (anything but SystemExit) is what a user would see as a
-    Python traceback on stderr with exit code 1: it is appended to ``stderr`` that way, so the
-    tests' "no traceback" checks catch crashes.
-    """
-    if isinstance(args, str):
-        args = args.split()
-    runner = CliRunner()
-    result = runner.invoke(app, [str(a) for a in args], input=input)
-    stderr = result.stderr
-    exc = result.exception
-    if exc is not None and not isinstance(exc, SystemExit):
-        stderr += "".join(traceback.format_exception(exc))  # starts with "Traceback (most recent call last):"
-    return RunResult(result.exit_code, result.stdout, stderr, exc)
-
-
 @pytest.fixture
 def run() -> Callable[..., RunResult]:
     """``run(["route", "L9", "L1"], input=...)`` -> result with exit_code, stdout, stderr."""
@@ -106,63 +67,3 @@ def trained_guitar(run, model_path: Path) -> Path:
     assert result.exit_code == 0, result.stderr
     assert model_path.is_file()
     return model_path
-
-
-# Assertions shared by the CLI tests
-
-
-def assert_clean_error(result, exit_code: int, message: str | None = None, startswith: str | None = None):
-    """An error as the CLI promises it: exit code, nothing on stdout, one 'error:' line on stderr."""
-    assert result.exit_code == exit_code, (result.exit_code, result.stderr)
-    assert result.stdout == ""
-    assert "Traceback" not in result.stderr
-    assert "\x1b" not in result.stderr
-    if message is not None:
-        assert result.stderr == f"error: {message}\n"
-    if startswith is not None:
-        assert result.stderr.startswith(f"error: {startswith}")
-        assert result.stderr.endswith("\n") and result.stderr.count("\n") == 1
-
-
-def assert_routes_are_shortest(run, model, graph: nx.DiGraph, goals: list[str]) -> int:
-    """Ask `qroute route --pairs` for every (start, goal) pair networkx can connect; every route must
-    be a walk along the graph's moves with the breadth-first hop count. Returns the pair count."""
-    reverse = graph.reverse(copy=True)
-    pairs, expected = [], []
-    for goal in goals:
-        for start, hops in sorted(nx.single_source_shortest_path_length(reverse, goal).items()):
-            if start != goal:
-                pairs.append((start, goal))
-                expected.append(hops)
-    text = "".join(f"{start}\t{goal}\n" for start, goal in pairs)
-    result = run(["route", "--pairs", "-", "--format", "csv", "--model", model], input=text)
-    assert result.exit_code == 0, result.stderr[-2000:]
-    rows = list(csv.DictReader(io.StringIO(result.stdout)))
-    assert len(rows) == len(pairs)
-    wrong = []
-    for (start, goal), hops, row in zip(pairs, expected, rows):
-        stops = row["route"].split(">")
-        ok = (
-            (row["start"], row["goal"]) == (start, goal)
-            and stops[0] == start
-            and stops[-1] == goal
-            and all(graph.has_edge(a, b) for a, b in zip(stops, stops[1:]))
-            and len(stops) - 1 == hops
-            and row["hops"] == str(hops)
-        )
-        if not ok:
-            wrong.append((start, goal, hops, row["route"]))
-    assert not wrong, f"{len(wrong)} of {len(pairs)} routes are not shortest walks, e.g. {wrong[:3]}"
-    return len(pairs)
-
-
-def assert_layout_refused(run, path, expected: str, model_path: Path) -> None:
-    """A broken layout: the loader's exact message, the same one-line CLI error, no model written."""
-    from qroute.errors import LayoutError
-    from qroute.layouts.layout import load_layout
-
-    with pytest.raises(LayoutError) as err:
-        load_layout(path)
-    assert str(err.value) == expected
-    assert_clean_error(run(["train", path]), 2, expected)
-    assert not model_path.exists()

@@ -24,7 +24,7 @@ from qroute.learning.training import train
 from qroute.model.trained import save_model
 from qroute.model.store import content_hash
 
-from conftest import GUITAR
+from helpers import GUITAR
 
 
 @pytest.fixture(scope="module")

@@ -21,7 +21,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from conftest import GUITAR, LAYOUTS, ROOT, invoke
+from helpers import GUITAR, LAYOUTS, ROOT, invoke
 
 SMALL = LAYOUTS / "small-warehouse.yaml"
 PROFILE = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])

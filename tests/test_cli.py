@@ -15,7 +15,7 @@ import pytest
 from qroute.layouts.layout import load_layout
 from qroute.model.trained import load_model
 
-from conftest import GUITAR, ROOT, assert_clean_error
+from helpers import GUITAR, ROOT, assert_clean_error
 
 ISLANDS = """
     name: islands

@@ -11,7 +11,7 @@ import sys
 
 import pytest
 
-from conftest import GUITAR, ROOT, assert_clean_error
+from helpers import GUITAR, ROOT, assert_clean_error
 
 NAMES = ["A>1", "B,2", 'C"3', "D\t4", "E\r5", "F\n6", "G\\7", "H\u20288", "I\f9"]
 

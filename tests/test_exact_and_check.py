@@ -20,7 +20,7 @@ from qroute.learning.training import train
 from qroute.model.trained import Model
 from qroute.checking.optimality import check_model
 
-from conftest import GUITAR, LAYOUTS, ROOT
+from helpers import GUITAR, LAYOUTS, ROOT
 from test_optimality import oracle_graph, random_layout_yaml
 
 

@@ -12,7 +12,7 @@ from qroute.layouts.layout import load_layout, parse_layout_yaml
 from qroute.learning.plan import TrainingOptions, plan_training
 from qroute.learning.training import train
 
-from conftest import GUITAR, LAYOUTS, assert_clean_error
+from helpers import GUITAR, LAYOUTS, assert_clean_error
 
 LARGE = LAYOUTS / "large-warehouse.yaml"
 

@@ -21,7 +21,7 @@ from qroute.errors import LayoutError, ResourceError, UnknownLocationError
 from qroute.layouts.layout import load_layout
 from qroute.learning.plan import TrainingOptions, plan_training
 
-from conftest import GUITAR, LAYOUTS, ROOT, assert_clean_error, assert_layout_refused, assert_routes_are_shortest
+from helpers import GUITAR, LAYOUTS, ROOT, assert_clean_error, assert_layout_refused, assert_routes_are_shortest
 
 ARROW_STEP = {"^": (-1, 0), ">": (0, 1), "v": (1, 0), "<": (0, -1)}
 FOUR_STEPS = ((-1, 0), (0, 1), (1, 0), (0, -1))

@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 from qroute.errors import LayoutError
 from qroute.layouts.layout import build_layout, estimate, load_layout
 
-from conftest import LAYOUTS, ROOT
+from helpers import LAYOUTS, ROOT
 
 STEPS = {"N": (-1, 0), "E": (0, 1), "S": (1, 0), "W": (0, -1)}
 ARROWS = {"^": "N", ">": "E", "v": "S", "<": "W"}

@@ -15,7 +15,7 @@ from qroute.errors import UnknownLocationError
 from qroute.layouts.grid import GridNames
 from qroute.layouts.layout import load_layout
 
-from conftest import LAYOUTS, assert_clean_error
+from helpers import LAYOUTS, assert_clean_error
 
 CORRIDOR = """
     name: corridor

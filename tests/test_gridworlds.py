@@ -19,7 +19,7 @@ from qroute.mdp.exact import expected_move_values
 from qroute.layouts.layout import load_layout, parse_layout_yaml
 from qroute.model.trained import load_model
 
-from conftest import LAYOUTS, assert_clean_error
+from helpers import LAYOUTS, assert_clean_error
 
 AIMA = LAYOUTS / "aima-4x3.yaml"
 FROZEN = LAYOUTS / "frozen-lake-4x4.yaml"

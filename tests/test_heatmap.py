@@ -21,7 +21,7 @@ from qroute.learning.training import train
 from qroute.output.pictures.data import layout_hazards, location_values, policy_next_hops
 from qroute.output.terminal import ARROWS, Streams
 
-from conftest import LAYOUTS, ROOT
+from helpers import LAYOUTS, ROOT
 
 ANSI = re.compile(r"\x1b\[[0-9;]*m")
 # Russell & Norvig's 4 x 3 world: the wall at row 1, column 1 (0-based from the top-left), +1 at

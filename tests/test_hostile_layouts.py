@@ -23,7 +23,7 @@ import qroute.layouts.yamlfile
 from qroute.errors import LayoutError, QrouteError
 from qroute.layouts.layout import build_layout, load_layout, parse_layout_yaml
 
-from conftest import GUITAR, LAYOUTS, ROOT, assert_clean_error
+from helpers import GUITAR, LAYOUTS, ROOT, assert_clean_error
 
 GRAPH = "locations: [A, B]\nadjacency: {A: [B]}\n"
 BIG = "9" * 401

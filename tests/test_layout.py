@@ -7,7 +7,7 @@ import pytest
 from qroute.errors import LayoutError, UnknownLocationError
 from qroute.layouts.layout import load_layout
 
-from conftest import GUITAR
+from helpers import GUITAR
 
 
 def moves_of(layout) -> set[tuple[str, str]]:

@@ -12,7 +12,7 @@ import qroute.layouts.yamlfile
 from qroute.errors import LayoutError
 from qroute.layouts.layout import load_layout
 
-from conftest import GUITAR, assert_clean_error
+from helpers import GUITAR, assert_clean_error
 
 SYNTAX = {
     "missing-colon-in-block": (
@@ -234,7 +234,7 @@ def test_a_layout_with_one_move_is_enough(write_layout):
     ("locations: [A, B]\nadjacency: {A: [B]}\npositions: [A]\n", "{path}:3: 'positions' must map locations to [x, y]"),
 ])
 def test_positions_of_a_graph_layout_are_checked(run, write_layout, model_path, text, message):
-    from conftest import assert_layout_refused
+    from helpers import assert_layout_refused
 
     path = write_layout(text)
     assert_layout_refused(run, path, message.format(path=path), model_path)

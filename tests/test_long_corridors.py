@@ -16,7 +16,7 @@ from qroute.learning.plan import TrainingOptions, plan_training
 from qroute.learning.training import _learn_from_floor, sweep_orders, train
 from qroute.checking.optimality import check_model
 
-from conftest import ROOT
+from helpers import ROOT
 from test_optimality import oracle_graph
 
 sys.path.insert(0, str(ROOT / "benchmarks"))

@@ -23,7 +23,7 @@ from qroute.model.trained import load_model, open_model, save_model
 from qroute.routing.routes import plan_route
 from qroute.model.store import check_target
 
-from conftest import GUITAR
+from helpers import GUITAR
 from crafting import encoded, members, rewrite
 
 

@@ -22,7 +22,7 @@ import pytest
 import qroute.learning.training
 from qroute.model.trained import load_model
 
-from conftest import GUITAR, LAYOUTS, ROOT, assert_clean_error
+from helpers import GUITAR, LAYOUTS, ROOT, assert_clean_error
 
 SMALL = LAYOUTS / "small-warehouse.yaml"
 TWO = """

@@ -15,7 +15,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import GUITAR
+from helpers import GUITAR
 
 # A small weighted, slippery layout. Distances are multiples of 0.25, so every reward and every
 # return is exact in binary floating point and sums do not depend on their order.

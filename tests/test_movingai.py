@@ -16,7 +16,7 @@ import pytest
 from qroute.errors import LayoutError
 from qroute.layouts.layout import load_layout
 
-from conftest import GUITAR, LAYOUTS, assert_clean_error, assert_layout_refused, assert_routes_are_shortest
+from helpers import GUITAR, LAYOUTS, assert_clean_error, assert_layout_refused, assert_routes_are_shortest
 
 CROSS_DOCK = LAYOUTS / "cross-dock.map"
 SHARED_MAPS = Path(__file__).resolve().parents[2] / "shared" / "maps"  # shared/ lies beside the checkout

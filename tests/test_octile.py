@@ -18,7 +18,7 @@ from qroute.errors import LayoutError
 from qroute.layouts.layout import load_layout, parse_layout_yaml
 from qroute.mdp.octile import smallest_octile_gap
 
-from conftest import GUITAR, assert_clean_error
+from helpers import GUITAR, assert_clean_error
 from test_movingai import DEN312D, header, map_rows, needs_shared_maps
 
 SQRT2 = math.sqrt(2.0)

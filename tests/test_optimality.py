@@ -18,7 +18,7 @@ from qroute.learning.training import train
 from qroute.checking.optimality import check_model
 from qroute.routing.routes import plan_route, plan_routes
 
-from conftest import LAYOUTS
+from helpers import LAYOUTS
 
 SHIPPED = sorted(LAYOUTS.glob("*.yaml")) + sorted(LAYOUTS.glob("*.map"))
 LARGE = 300          # above this many locations, train and check a sample of goals

@@ -8,7 +8,7 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from conftest import GUITAR, LAYOUTS, assert_clean_error
+from helpers import GUITAR, LAYOUTS, assert_clean_error
 
 pytest.importorskip("matplotlib")
 from matplotlib.image import imread  # noqa: E402

@@ -32,7 +32,7 @@ from qroute.checking.montecarlo import run_trips as simulate  # noqa: E402
 from qroute.output.pictures.data import location_values, policy_next_hops  # noqa: E402
 from qroute.routing.routes import plan_route  # noqa: E402
 
-from conftest import GUITAR, LAYOUTS, ROOT  # noqa: E402
+from helpers import GUITAR, LAYOUTS, ROOT  # noqa: E402
 
 SVG = "{http://www.w3.org/2000/svg}"
 XLINK = "{http://www.w3.org/1999/xlink}"

@@ -13,7 +13,7 @@ import pytest
 
 from qroute.model.trained import load_model
 
-from conftest import assert_clean_error
+from helpers import assert_clean_error
 from test_movingai import DEN312D, header, map_rows, needs_shared_maps
 from test_octile import octile_graph
 

@@ -11,7 +11,7 @@ from qroute.layouts.layout import load_layout
 from qroute.learning.plan import TrainingOptions, plan_training
 from qroute.learning.training import train
 
-from conftest import GUITAR
+from helpers import GUITAR
 from test_optimality import random_layout_yaml
 
 OPTION_SETS = {
@@ -84,7 +84,7 @@ import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 
-from conftest import ROOT, assert_clean_error  # noqa: E402
+from helpers import ROOT, assert_clean_error  # noqa: E402
 from qroute.model.trained import load_model  # noqa: E402
 
 distributed = pytest.importorskip("distributed", reason="the Dask tests need qroute[dask]")

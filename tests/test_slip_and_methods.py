@@ -24,7 +24,7 @@ from qroute.learning.plan import TrainingOptions, plan_training
 from qroute.learning.training import train
 from qroute.model.trained import load_model
 
-from conftest import GUITAR, LAYOUTS
+from helpers import GUITAR, LAYOUTS
 
 SMALL = LAYOUTS / "small-warehouse.yaml"
 

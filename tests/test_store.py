@@ -23,7 +23,7 @@ from qroute.routing.routes import plan_route, plan_routes
 from qroute.model.store import ModelFile, content_hash, peek_model
 from qroute.model.store.reading import ModelFile as _ModelFile
 
-from conftest import LAYOUTS, assert_clean_error
+from helpers import LAYOUTS, assert_clean_error
 from crafting import guitar_model, members, metadata_of, rewrite, saved  # noqa: F401 (guitar_model, saved: fixtures)
 
 

@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 from qroute.errors import ModelError
 from qroute.model.trained import load_model
 
-from conftest import assert_clean_error
+from helpers import assert_clean_error
 from crafting import (encoded, guitar_model, members, metadata_of, npy_bytes, resealed, rewrite, saved,  # noqa: F401 (fixtures)
                       write_members, write_zip)
 

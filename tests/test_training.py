@@ -12,7 +12,7 @@ from qroute.learning.plan import TrainingOptions, plan_training
 from qroute.learning.training import train
 from qroute.routing.routes import plan_route
 
-from conftest import GUITAR
+from helpers import GUITAR
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,86 @@
+"""The public Python API: the README's "Use from Python" example runs as written, and the API
+answers what the commands answer."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import qroute
+from helpers import GUITAR, LAYOUTS, ROOT, invoke
+
+
+def readme_example() -> str:
+    text = (ROOT / "README.md").read_text()
+    section = text[text.index("## Use from Python"):]
+    return re.search(r"```python\n(.*?)```", section, re.S).group(1)
+
+
+def test_the_readme_example_runs_as_written(tmp_path):
+    shutil.copytree(LAYOUTS, tmp_path / "layouts")  # as in a clone, without writing into it
+    proc = subprocess.run([sys.executable, "-c", readme_example()], capture_output=True, text=True, cwd=tmp_path, timeout=120,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines() == [
+        "L9 -> L8 -> L5 -> L2 -> L1", "['L9', 'L8', 'L5', 'L2', 'L3', 'L2', 'L1']", "(9, 9)", "1266.7", "1.0", "1.0", "4"]
+
+
+@pytest.fixture(autouse=True)
+def _in_repository(monkeypatch):
+    monkeypatch.chdir(ROOT)
+
+
+def test_import_qroute_imports_nothing_heavy():
+    code = "import sys, qroute; print(sorted(m for m in ('numpy', 'yaml', 'rich', 'scipy', 'qroute.api') if m in sys.modules))"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=60)
+    assert proc.stdout.strip() == "[]"
+
+
+def test_all_names_resolve():
+    for name in qroute.__all__:
+        assert getattr(qroute, name) is not None
+    with pytest.raises(AttributeError):
+        qroute.no_such_thing  # noqa: B018
+
+
+def test_api_routes_match_the_command_line(tmp_path):
+    model = qroute.train(qroute.load_layout(GUITAR), save_to=tmp_path / "m.npz")
+    result = invoke(["route", "L9", "L1", "--model", tmp_path / "m.npz"])
+    assert str(qroute.route(model, "L9", "L1")).split(" -> ") == result.stdout.strip().split(" → ")
+    assert model.training["check"] == {"pairs": 72, "optimal": 72, "unreachable": 0, "measure": "hops"}
+
+
+def test_values_equal_show_values(tmp_path):
+    path = tmp_path / "m.npz"
+    model = qroute.train(qroute.load_layout(LAYOUTS / "aima-4x3.yaml"), save_to=path)
+    goal = model.goal_names[0]
+    rows = invoke(["show-values", "--goal", goal, "--model", path, "--format", "csv"]).stdout.splitlines()[1:]
+    shown = {name: (float(v) if v else np.nan) for name, v in (row.split(",") for row in rows)}
+    values = model.values(goal)
+    for name, value in shown.items():
+        assert values[name] == pytest.approx(value, rel=1e-6, nan_ok=True)
+
+
+def test_q_table_matrix_has_a_cell_per_move():
+    model = qroute.train(qroute.load_layout(GUITAR), goals=["L1"])
+    table = model.q_table("L1")
+    matrix = table.matrix()
+    assert np.isfinite(matrix).sum() == len(table.values) + 1  # every move, and staying at L1
+    assert matrix[table.names.index("L2"), table.names.index("L1")] == table.values.max()
+
+
+def test_errors_are_the_command_lines_types_without_option_names(tmp_path):
+    with pytest.raises(qroute.LayoutError, match="no such layout file"):
+        qroute.load_layout(tmp_path / "nope.yaml")
+    model = qroute.train(qroute.load_layout(GUITAR), goals=["L1"])
+    with pytest.raises(qroute.UnknownLocationError):
+        qroute.route(model, "L10", "L1")
+    with pytest.raises(qroute.OptionError, match="save_to"):
+        qroute.train(qroute.load_layout(GUITAR), workers=2)
