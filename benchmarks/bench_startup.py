@@ -5,7 +5,11 @@ Side by side in one run, interleaved round-robin so that load on the machine fal
 ``qroute --version`` and ``qroute --help``. Prints the median and the spread of each, and the
 targets: route within the floor + 60 ms, --version and --help within 150 ms.
 
-    python benchmarks/bench_startup.py [--runs 21]
+    python benchmarks/bench_startup.py [--runs 21] [--before CHECKOUT]
+
+``--before CHECKOUT`` also times another checkout of qroute (``python -m qroute`` with that
+checkout first on ``PYTHONPATH``), interleaved with this one run as ``python -m qroute`` the same
+way, for a before/after comparison of a change.
 """
 
 from __future__ import annotations
@@ -37,23 +41,31 @@ def timed(argv: list[str], env: dict) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=21)
+    parser.add_argument("--before", type=Path, help="another checkout of qroute to time side by side")
     args = parser.parse_args()
-    qroute = qroute_command()
+    qroute = qroute_command() if args.before is None else [sys.executable, "-m", "qroute"]
     with tempfile.TemporaryDirectory() as tmp:
         env = {**os.environ, "QROUTE_MODEL": str(Path(tmp) / "guitar.npz")}
+        if args.before is not None:
+            env["PYTHONPATH"] = str(ROOT)
         subprocess.run([*qroute, "train", str(ROOT / "layouts" / "guitar.yaml"), "--quiet"], env=env, check=True)
         cases = {
-            "python -c 'import numpy'": [sys.executable, "-c", "import numpy"],
-            "qroute route L9 L1": [*qroute, "route", "L9", "L1"],
-            "qroute --version": [*qroute, "--version"],
-            "qroute --help": [*qroute, "--help"],
+            "python -c 'import numpy'": ([sys.executable, "-c", "import numpy"], env),
+            "qroute route L9 L1": ([*qroute, "route", "L9", "L1"], env),
+            "qroute --version": ([*qroute, "--version"], env),
+            "qroute --help": ([*qroute, "--help"], env),
         }
-        for argv in cases.values():  # warm the file cache
-            timed(argv, env)
+        if args.before is not None:
+            before_env = {**env, "QROUTE_MODEL": str(Path(tmp) / "before.npz"), "PYTHONPATH": str(args.before.resolve())}
+            subprocess.run([*qroute, "train", str(ROOT / "layouts" / "guitar.yaml"), "--quiet"], env=before_env, check=True)
+            for name in ("qroute route L9 L1", "qroute --version", "qroute --help"):
+                cases[f"before: {name}"] = (cases[name][0], before_env)
+        for argv, case_env in cases.values():  # warm the file cache
+            timed(argv, case_env)
         times: dict[str, list[float]] = {name: [] for name in cases}
         for _ in range(args.runs):
-            for name, argv in cases.items():
-                times[name].append(timed(argv, env))
+            for name, (argv, case_env) in cases.items():
+                times[name].append(timed(argv, case_env))
     median = {name: statistics.median(t) for name, t in times.items()}
     print(f"start-up, median of {args.runs} interleaved runs ({os.cpu_count()} cores, Python {sys.version.split()[0]}):")
     for name, t in times.items():

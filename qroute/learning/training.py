@@ -77,9 +77,8 @@ def train(plan: Plan, progress: Callable[[ProgressReport], None] | None = None, 
         "longest_route": plan.longest_route,
         "history": [asdict(c) for c in result.history],
     }
-    model = Model(plan.layout, goals, result.q, result.q_stay, plan.rewards, plan.slip, options, training)
-    model.__dict__["environment"] = env  # a shard's check uses the floor value of the whole training
-    return model
+    # the environment trained in: a shard's check uses the floor value of the whole training
+    return Model(plan.layout, goals, result.q, result.q_stay, plan.rewards, plan.slip, options, training, environment=env)
 
 
 def model_options(plan: Plan) -> dict:

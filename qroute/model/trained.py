@@ -36,9 +36,12 @@ _WRITE_CHUNK = 16 << 20   # bytes of rows handed to the writer at a time
 
 class Model:
     def __init__(self, layout: Layout, goals: np.ndarray, q: np.ndarray | None, q_stay: np.ndarray, rewards: Rewards,
-                 slip: float, options: dict, training: dict | None = None, version: str = __version__, source: ModelFile | None = None):
+                 slip: float, options: dict, training: dict | None = None, version: str = __version__, source: ModelFile | None = None,
+                 environment: Environment | None = None):
         """``q``: (M, G) float32 Q(s, move) for each goal, or None with ``source``, the open file
-        whose rows are read as asked. ``q_stay``: (G,) Q(goal, stay), 0 under living-penalty rewards."""
+        whose rows are read as asked. ``q_stay``: (G,) Q(goal, stay), 0 under living-penalty rewards.
+        ``environment``: the one the model was trained in, when it is not the one its goals alone
+        make (a shard's check uses the floor value of the whole training)."""
         if q is None and source is None:
             raise ValueError("a model needs its Q-values or the file to read them from")
         self.layout = layout
@@ -53,10 +56,13 @@ class Model:
         self._q = q
         self._rows: dict[int, np.ndarray] = {}
         self._best: dict[int, np.ndarray] = {}
+        self._environment = environment
 
-    @cached_property
+    @property
     def environment(self) -> Environment:
-        return Environment(self.layout, self.goals, self.rewards, self.slip)
+        if self._environment is None:
+            self._environment = Environment(self.layout, self.goals, self.rewards, self.slip)
+        return self._environment
 
     @cached_property
     def _columns(self) -> dict[int, int]:

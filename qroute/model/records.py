@@ -1,0 +1,71 @@
+"""The records a model keeps besides its Q-values: the options it was trained with and what the
+training did. They travel in the model file's metadata as JSON objects, so they are typed dicts:
+the type checker knows every key, the file format stays as it is, and the store's validator
+(``store.meta``) says which values each key may hold. A key may be missing in a file written by
+another version, so every key is optional to a reader."""
+
+from __future__ import annotations
+
+from typing import TypedDict
+
+
+class ModelOptions(TypedDict, total=False):
+    """What the user asked for, with the defaults the plan chose filled in (``learning.training.model_options``)."""
+
+    method: str
+    alpha: float | None
+    gamma: float | None
+    episodes: int | None
+    epsilon: float | None
+    explore: str
+    temperature: float
+    decay: float | None
+    seed: int
+    rewards: str | None
+    slip: float | None
+    alpha_decay: bool
+    goals: list[str] | None
+
+
+class ChunkRecord(TypedDict, total=False):
+    """A run of episodes in the convergence history (``qroute.progress.Chunk`` as saved)."""
+
+    first: int
+    last: int
+    td_error: float
+    policy_changed: float
+    optimal_share: float | None
+
+
+class CheckRecord(TypedDict, total=False):
+    """The check made after training (``checking.optimality.CheckReport.record``)."""
+
+    pairs: int
+    optimal: int
+    unreachable: int
+    measure: str
+
+
+class ShardRecord(TypedDict, total=False):
+    """One goal shard of a training on a Dask cluster."""
+
+    goals: int
+    seconds: float
+    episodes: int
+    converged: bool
+    history: list[ChunkRecord]
+    worker: str
+
+
+class TrainingRecord(TypedDict, total=False):
+    """What a training did (``learning.training.train``; merged over shards by ``learning.cluster``)."""
+
+    episodes: int | None
+    budget: int | None
+    converged: bool
+    seconds: float | None
+    longest_route: int | None
+    history: list[ChunkRecord]
+    check: CheckRecord
+    shards: list[ShardRecord]
+    slowest_shard: int
