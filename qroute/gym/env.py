@@ -83,8 +83,9 @@ class QrouteEnv(gymnasium.Env):
 
     **Rendering**: ``"ansi"`` the text map (``R`` the robot, ``G`` the goal, ``X`` hazards, ``#``
     blocked) and a line naming where the robot is and where each action leads; on a list of
-    locations, that line. ``"rgb_array"`` (grids only): the grid picture in qroute's colours, one
-    block of pixels per cell, the robot a cyan disk; (H, W, 3) uint8, no matplotlib needed.
+    locations, that line. ``"rgb_array"``: the grid picture in qroute's colours, one block of pixels
+    per cell, the robot a cyan disk; (H, W, 3) uint8, drawn in numpy (no matplotlib needed). A list
+    of locations gets one block per location, placed by its ``positions:`` (or in reading order).
 
     Bad input is refused with qroute's own errors and the messages the CLI prints: a layout file
     that cannot be read (``LayoutError``), an unknown goal or start (``UnknownLocationError``), a
@@ -124,9 +125,6 @@ class QrouteEnv(gymnasium.Env):
         self.model = Environment(layout, np.array([goal_id]), self.rewards, self.slip)
         self.gamma = float(self.rewards.gamma)
         self.render_mode = render_mode
-        if render_mode == "rgb_array" and layout.grid is None:
-            raise OptionError(f"render_mode 'rgb_array' draws grid layouts; layout {shown(layout.name)} is a list of locations: "
-                              "use render_mode 'ansi'")
         self.max_episode_steps = int(max_episode_steps) if max_episode_steps is not None else default_max_steps(layout)
 
         n = layout.size
@@ -159,6 +157,7 @@ class QrouteEnv(gymnasium.Env):
         self.steps = 0
         self.last_action: int | None = None
         self._P: dict | None = None
+        self._graph_cells: np.ndarray | None = None
 
     @classmethod
     def for_model(cls, model, goal: str, **kwargs: Any) -> "QrouteEnv":
@@ -204,7 +203,8 @@ class QrouteEnv(gymnasium.Env):
             s2 = int(self.layout.targets[made])
             reward = float(self.move_rewards[made])
             terminated = bool(self.terminal[s2])
-            probability = self._probability(s, a, s2)
+            if self.slip > 0.0:
+                probability = self._probability(s, a, s2)
         self.state = s2
         truncated = not terminated and self.steps >= self.max_episode_steps
         return s2, float(reward), bool(terminated), bool(truncated), self._info(probability)
@@ -309,28 +309,57 @@ class QrouteEnv(gymnasium.Env):
 
     def picture(self, block: int | None = None) -> np.ndarray:
         """The rgb_array picture, (H, W, 3) uint8: a block of pixels per cell, walls dark, hazards
-        brown, the goal red, the robot a cyan disk (``qroute.palette``'s colours)."""
+        brown, the goal red, the robot a cyan disk (``qroute.palette``'s colours). A list of
+        locations is drawn as one block per location (no moves drawn), placed by the layout's
+        ``positions:`` where it gives them all, else in reading order on a square."""
         from qroute import palette
 
-        grid = self.layout.grid
-        if grid is None:
-            raise OptionError(f"layout {shown(self.layout.name)} is a list of locations, not a grid: render it with render_mode 'ansi'")
-        height, width = grid.shape
+        cells = self._cells()
+        height, width = cells.shape
         block = block or max(2, min(32, 512 // max(height, width, 1)))
         colours = np.tile(np.array(palette.rgb(palette.FLOOR), dtype=np.uint8), (self.layout.size, 1))
         if self.layout.hazards:
             colours[list(self.layout.hazards)] = palette.rgb(palette.HAZARD)
         colours[self.goal] = palette.rgb(palette.GOAL)
-        cells = grid.cell_location
         picture = np.where((cells >= 0)[:, :, None], colours[np.maximum(cells, 0)], np.array(palette.rgb(palette.WALL), dtype=np.uint8))
         raster = np.repeat(np.repeat(picture, block, axis=0), block, axis=1)
-        r, c = (int(x) for x in grid.location_cell[self.state])
+        if block >= 6:  # a thin line between cells, so that floor cells can be counted
+            lines = np.zeros((height * block, width * block), dtype=bool)
+            lines[block - 1::block, :] = True
+            lines[:, block - 1::block] = True
+            lines &= np.repeat(np.repeat(cells >= 0, block, axis=0), block, axis=1)
+            raster[lines] = (raster[lines] * 0.8).astype(np.uint8)
+        r, c = (int(x[0]) for x in np.nonzero(cells == self.state))
         yy, xx = np.mgrid[0:block, 0:block]
         centre = (block - 1) / 2
         disk = (yy - centre) ** 2 + (xx - centre) ** 2 <= (0.36 * block) ** 2 + 0.25
         cell = raster[r * block:(r + 1) * block, c * block:(c + 1) * block]
         cell[disk] = ROBOT_RGB
         return np.ascontiguousarray(raster, dtype=np.uint8)
+
+    def _cells(self) -> np.ndarray:
+        """(rows, columns) int: the location drawn in each cell of the picture, -1 for none."""
+        if self.layout.grid is not None:
+            return self.layout.grid.cell_location
+        if self._graph_cells is None:
+            n = self.layout.size
+            positions = self.layout.spec.get("positions") or {}
+            placed = None
+            if len(positions) == n:
+                xy = np.array([positions[self.layout.names[i]] for i in range(n)], dtype=np.float64)
+                xs, ys = np.unique(xy[:, 0], return_inverse=True), np.unique(xy[:, 1], return_inverse=True)
+                col, row = xs[1], len(ys[0]) - 1 - ys[1]  # y upward
+                if len(set(zip(row.tolist(), col.tolist()))) == n and len(xs[0]) * len(ys[0]) <= 16 * n:
+                    placed = np.full((len(ys[0]), len(xs[0])), -1, dtype=np.int64)
+                    placed[row, col] = np.arange(n)
+            if placed is None:
+                side = int(np.ceil(np.sqrt(n)))
+                placed = np.full(side * side, -1, dtype=np.int64)
+                placed[:n] = np.arange(n)
+                placed = placed.reshape(side, side)
+                placed = placed[(placed >= 0).any(axis=1)]
+            self._graph_cells = placed
+        return self._graph_cells
 
     # ------------------------------------------------------------------------------------------
 

@@ -15,7 +15,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from qroute.errors import OptionError
+from qroute.errors import OptionError, shown
 from qroute.exact import STAY, bellman_values, policy_values, shortest_distances
 from qroute.optimality import RELATIVE_TOLERANCE
 
@@ -24,10 +24,11 @@ class GreedyPolicy:
     """A trained model's greedy policy for one goal: ``policy(obs)`` -> action; ``actions`` holds
     the action of every location ((N,) int64, in ``QrouteEnv``'s numbering)."""
 
-    def __init__(self, actions: np.ndarray, goal: int, goal_name: str):
+    def __init__(self, actions: np.ndarray, goal: int, goal_name: str, values: np.ndarray | None = None):
         self.actions = actions
         self.goal = goal
         self.goal_name = goal_name
+        self.values = values  # the model's own V(s) = max Q(s, a), as show-values prints it
 
     def __call__(self, observation) -> int:
         return int(self.actions[int(observation)])
@@ -58,7 +59,11 @@ def policy(model, goal: str) -> GreedyPolicy:
             actions[goal_id] = int(best[goal_id] - layout.indptr[goal_id])
     else:
         actions[goal_id] = 0
-    return GreedyPolicy(actions, goal_id, layout.names[goal_id])
+    from qroute.picturedata import location_values
+
+    values = location_values(model, goal_id)
+    values[list(layout.hazards)] = 0.0  # terminal, as show-values prints them
+    return GreedyPolicy(actions, goal_id, layout.names[goal_id], values)
 
 
 @dataclass(frozen=True)
@@ -74,7 +79,10 @@ class Evaluation:
     ``route_lengths`` / ``shortest_lengths`` (deterministic layouts only, else None): the length of
     the policy's route from each state (hops, or distance when the layout gives distances; inf when
     it never arrives) and the shortest; ``shortest`` marks the judged starts whose route is a
-    shortest one (the goal itself excluded)."""
+    shortest one (the goal itself excluded). ``estimates``: what the policy's own table believes,
+    V(s) = max over the allowed actions of Q(s, a), for a Q-table (0 at terminal states) or a
+    ``qroute.gym.policy`` (the model's values, exactly as ``show-values`` prints them); None for
+    a table of actions or another callable; NaN where the goal cannot be reached."""
 
     names: Sequence[str]
     goal: int
@@ -87,6 +95,7 @@ class Evaluation:
     route_lengths: np.ndarray | None
     shortest_lengths: np.ndarray | None
     shortest: np.ndarray | None
+    estimates: np.ndarray | None = None
 
     @property
     def optimal_share(self) -> float:
@@ -137,6 +146,8 @@ def evaluate(env, policy: Any) -> Evaluation:
     base = env.unwrapped
     layout, model = base.layout, base.model
     n = layout.size
+    if isinstance(policy, GreedyPolicy) and (policy.goal != base.goal or len(policy.actions) != n):
+        raise OptionError(f"this policy heads for {shown(policy.goal_name)}, the environment for {shown(base.goal_name)}")
     actions = _actions(base, policy)
     actions = np.where(base.terminal, -1, actions)
     goal = base.goal
@@ -175,8 +186,26 @@ def evaluate(env, policy: Any) -> Evaluation:
     values = values.astype(np.float64)
     values[~reachable] = np.nan
     optimal_values[~reachable] = np.nan
+    estimates = _estimates(base, policy)
+    if estimates is not None:
+        estimates[~reachable] = np.nan
     return Evaluation(base.names, goal, values, optimal_values, actions, judged, optimal, tolerance,
-                      route_lengths, shortest_lengths, shortest)
+                      route_lengths, shortest_lengths, shortest, estimates)
+
+
+def _estimates(base, policy: Any) -> np.ndarray | None:
+    """The policy's own belief of each state's value, when it has one (see ``Evaluation``)."""
+    if isinstance(policy, GreedyPolicy) and policy.values is not None:
+        return np.array(policy.values, dtype=np.float64)
+    if callable(policy) and not isinstance(policy, np.ndarray):
+        return None
+    table = np.asarray(policy)
+    if table.ndim != 2:
+        return None
+    masked = np.where(base.action_masks.astype(bool), table.astype(np.float64), -np.inf)
+    estimates = masked.max(axis=1)
+    estimates[base.terminal] = 0.0
+    return estimates
 
 
 def _actions(base, policy: Any) -> np.ndarray:
