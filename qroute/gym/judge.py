@@ -170,7 +170,7 @@ def evaluate(env, policy: Any) -> Evaluation:
     if base.stay_action is not None and actions[goal] == base.stay_action:
         chosen_q[goal] = float(stay_star[0])
         stays[goal] = False
-    chosen_q[stays] = base.masked_reward + base.gamma * optimal_values[stays]
+    chosen_q[stays] = base.masked_reward + float(model.gamma) * optimal_values[stays]  # the model discounts in float32
     tolerance = 0.0 if base.slip == 0 else 0.5 * float(np.abs(model.move_reward).min(initial=1.0))  # as qroute check
     allowed_gap = tolerance + RELATIVE_TOLERANCE * np.maximum(1.0, np.abs(optimal_values))
     optimal = judged & (optimal_values - chosen_q <= allowed_gap)
@@ -184,11 +184,13 @@ def evaluate(env, policy: Any) -> Evaluation:
         shortest[goal] = judged[goal]
 
     values = values.astype(np.float64)
-    values[~reachable] = np.nan
-    optimal_values[~reachable] = np.nan
+    nowhere = ~reachable & ~base.terminal  # hazards are terminal: worth 0, as show-values prints them
+    values[nowhere] = np.nan
+    optimal_values[nowhere] = np.nan
+    values[base.terminal] = optimal_values[base.terminal] = 0.0
     estimates = _estimates(base, policy)
     if estimates is not None:
-        estimates[~reachable] = np.nan
+        estimates[nowhere] = np.nan
     return Evaluation(base.names, goal, values, optimal_values, actions, judged, optimal, tolerance,
                       route_lengths, shortest_lengths, shortest, estimates)
 
