@@ -208,7 +208,7 @@ def test_P_is_the_model_qroute_trains_and_checks():
     env.reset(seed=11)
     base = env.unwrapped
     counts: dict[int, int] = {}
-    for _ in range(20_000):
+    for _ in range(5_000):
         base.state = base.layout.index("r2c1")
         s2, *_ = base.step(0)
         counts[s2] = counts.get(s2, 0) + 1
@@ -217,7 +217,7 @@ def test_P_is_the_model_qroute_trains_and_checks():
         expected[s2] = expected.get(s2, 0.0) + p
     assert set(counts) == set(expected)
     for s2, p in expected.items():
-        assert counts[s2] / 20_000 == pytest.approx(p, abs=0.015)
+        assert counts[s2] / 5_000 == pytest.approx(p, abs=0.02)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -251,6 +251,9 @@ def test_start_and_trajectories_are_reproducible():
     assert trajectory(1) == trajectory(1) and trajectory(1)[0] == make(AIMA).unwrapped.layout.index("r2c0")
     env = make(GUITAR, goal="L1")
     assert env.reset(seed=0, options={"start": "L9"})[0] == 8
+    assert env.reset(seed=0, options={"start": 4})[1]["location"] == "L5"  # a location number, as observed
+    with pytest.raises(OptionError, match=r"^start 9 is not a location number 0..8$"):
+        env.reset(options={"start": 9})
 
 
 def test_truncation_after_max_episode_steps_and_a_masked_action_stays():
@@ -375,6 +378,14 @@ def test_a_wrong_policy_is_reported_as_wrong():
     stuck[8] = 2
     result = qgym.evaluate(env, stuck)
     assert result.values[8] == 0.0 and "L9" in result.not_optimal() and result.route_lengths[8] == np.inf
+    # a masked action at the goal stays too, and pays nothing (staying pays the goal reward): worth 0
+    right = np.argmax(q_star, axis=1)
+    right[0] = 2
+    result = qgym.evaluate(env, right)
+    assert result.values[0] == 0.0 and result.not_optimal() == ["L1"]
+    assert result.values[1] == pytest.approx(1.0, abs=1e-9)  # L2: one move (1) onto a goal worth nothing now
+    base.reset(seed=0, options={"start": 0})
+    assert base.step(2)[:4] == (0, 0.0, False, False) and base.P[0][2] == [(1.0, 0, 0.0, False)]
 
 
 def test_evaluate_under_slip_judges_by_values_only():

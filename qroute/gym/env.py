@@ -70,8 +70,8 @@ class QrouteEnv(gymnasium.Env):
     perpendicular heading with slip / 2, ``others`` to each of the location's other moves alike;
     drawn with the environment's generator (``reset(seed=...)``).
 
-    **Episodes** start at ``start`` (a location name; ``reset(options={"start": NAME})`` for one
-    episode), or else at a location drawn uniformly from those that are not terminal (hazards, and
+    **Episodes** start at ``start`` (a location name or number; ``reset(options={"start": NAME})``
+    for one episode), or else at a location drawn uniformly from those that are not terminal (hazards, and
     the goal under living-penalty rewards) with the environment's generator. They are truncated
     after ``max_episode_steps`` steps (default: ``qroute simulate``'s cap, 20 x locations and at
     least 1,000). ``gymnasium.make(..., max_episode_steps=n)`` adds Gymnasium's own ``TimeLimit``
@@ -367,7 +367,13 @@ class QrouteEnv(gymnasium.Env):
         return {"action_mask": self.action_masks[self.state].copy(), "prob": probability, "location": self.names[self.state]}
 
     def _location(self, name: Any) -> int:
-        location = self.layout.index(str(name))
+        """A start: a location name, or a location number (an observation)."""
+        if isinstance(name, (int, np.integer)) and not isinstance(name, (bool, np.bool_)):
+            if not 0 <= int(name) < self.layout.size:
+                raise OptionError(f"start {int(name)} is not a location number 0..{self.layout.size - 1}")
+            location = int(name)
+        else:
+            location = self.layout.index(str(name))
         if location in self.layout.hazards:
             raise OptionError(f"start {shown(self.names[location])} is a hazard: a trip that arrives there ends, so it never starts there")
         if self.terminal[location]:

@@ -10,6 +10,7 @@ shortest routes of ``qroute.exact.shortest_distances``, as ``qroute check`` judg
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from typing import Any, Sequence
 
@@ -156,7 +157,12 @@ def evaluate(env, policy: Any) -> Evaluation:
     if base.stay_action is not None and actions[goal] == base.stay_action:
         moves[goal] = STAY
     moves[base.terminal] = STAY
-    values = policy_values(model, moves[:, None])[:, 0]
+    judged_model = model
+    if base.stay_action is not None and moves[goal] == STAY and actions[goal] != base.stay_action:
+        # a masked action at the goal stays and pays nothing, where qroute's stay pays the goal reward
+        judged_model = copy.copy(model)
+        judged_model.goal_bonus = np.zeros_like(model.goal_bonus)
+    values = policy_values(judged_model, moves[:, None])[:, 0]
     q_star, stay_star, _ = bellman_values(model)
     optimal_values = model.values(q_star, stay_star)[:, 0].astype(np.float64)
     reachable = np.isfinite(shortest_distances(layout, np.array([goal]), hops=True)[:, 0])
