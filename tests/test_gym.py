@@ -443,6 +443,10 @@ def test_max_episode_steps_below_one_is_refused_as_simulate_refuses_max_steps(st
     cli = _message(run(["simulate", "L9", "L1", "--max-steps", str(steps)]))
     assert cli == f"--max-steps must be at least 1, got {steps}"
     assert str(err.value) == cli.replace("--max-steps", "max_episode_steps")
+    # given to gymnasium.make, the keyword is Gymnasium's own (its TimeLimit), refused by Gymnasium
+    with pytest.raises(ValueError, match="max_episode_steps"):
+        make(GUITAR, goal="L1", max_episode_steps=steps)
+    assert make(GUITAR, goal="L1", max_episode_steps=5).spec.max_episode_steps == 5
 
 
 def test_other_bad_options_are_refused_with_the_clis_messages(run, trained_guitar, model_path):

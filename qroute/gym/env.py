@@ -74,8 +74,9 @@ class QrouteEnv(gymnasium.Env):
     for one episode), or else at a location drawn uniformly from those that are not terminal (hazards, and
     the goal under living-penalty rewards) with the environment's generator. They are truncated
     after ``max_episode_steps`` steps (default: ``qroute simulate``'s cap, 20 x locations and at
-    least 1,000). ``gymnasium.make(..., max_episode_steps=n)`` adds Gymnasium's own ``TimeLimit``
-    on top (Gymnasium takes that keyword itself and checks it).
+    least 1,000). ``gymnasium.make(..., max_episode_steps=n)`` does not reach this cap: Gymnasium
+    takes that keyword itself, wraps the environment in its ``TimeLimit`` and refuses n < 1 with its
+    own ``ValueError``.
 
     **P**: ``P[s][a]`` is a list of ``(probability, next_state, reward, terminated)``, one entry per
     move the robot may actually make (the chosen one first, then where it may slip), as the toy-text
