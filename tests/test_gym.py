@@ -296,6 +296,10 @@ def test_qroutes_own_policy_steps_its_own_routes(run, tmp_path):
     route = run(["route", "L9", "L1", "--model", tmp_path / "m.npz"]).stdout.strip().split(" → ")
     assert stops == route == ["L9", "L8", "L5", "L2", "L1"]
     assert act(0) == env.unwrapped.stay_action  # at the goal it stays
+    with pytest.raises(OptionError, match=r"^this policy heads for 'L1', the environment for 'L6'$"):
+        qgym.evaluate(make(GUITAR, goal="L6"), act)
+    with pytest.raises(OptionError, match=r"^this policy was learned on layout 'guitar-factory', not on this environment's layout 'aima-4x3'$"):
+        qgym.evaluate(make(AIMA), act)
 
 
 def test_evaluate_values_equal_show_values_for_qroutes_own_policy(run, tmp_path):

@@ -25,10 +25,13 @@ class GreedyPolicy:
     """A trained model's greedy policy for one goal: ``policy(obs)`` -> action; ``actions`` holds
     the action of every location ((N,) int64, in ``QrouteEnv``'s numbering)."""
 
-    def __init__(self, actions: np.ndarray, goal: int, goal_name: str, values: np.ndarray | None = None):
+    def __init__(self, actions: np.ndarray, goal: int, goal_name: str, values: np.ndarray | None = None,
+                 layout_name: str | None = None, layout_hash: str | None = None):
         self.actions = actions
         self.goal = goal
         self.goal_name = goal_name
+        self.layout_name = layout_name
+        self.layout_hash = layout_hash  # the layout's content hash: a policy fits only its own layout
         self.values = values  # the model's own V(s) = max Q(s, a), as show-values prints it
 
     def __call__(self, observation) -> int:
@@ -64,7 +67,7 @@ def policy(model, goal: str) -> GreedyPolicy:
 
     values = location_values(model, goal_id)
     values[list(layout.hazards)] = 0.0  # terminal, as show-values prints them
-    return GreedyPolicy(actions, goal_id, layout.names[goal_id], values)
+    return GreedyPolicy(actions, goal_id, layout.names[goal_id], values, layout.name, layout.content_hash)
 
 
 @dataclass(frozen=True)
@@ -147,8 +150,12 @@ def evaluate(env, policy: Any) -> Evaluation:
     base = env.unwrapped
     layout, model = base.layout, base.model
     n = layout.size
-    if isinstance(policy, GreedyPolicy) and (policy.goal != base.goal or len(policy.actions) != n):
-        raise OptionError(f"this policy heads for {shown(policy.goal_name)}, the environment for {shown(base.goal_name)}")
+    if isinstance(policy, GreedyPolicy):
+        if policy.layout_hash is not None and policy.layout_hash != layout.content_hash:
+            raise OptionError(f"this policy was learned on layout {shown(policy.layout_name)}, not on this environment's "
+                              f"layout {shown(layout.name)}")
+        if policy.goal != base.goal or len(policy.actions) != n:
+            raise OptionError(f"this policy heads for {shown(policy.goal_name)}, the environment for {shown(base.goal_name)}")
     actions = _actions(base, policy)
     actions = np.where(base.terminal, -1, actions)
     goal = base.goal
