@@ -29,15 +29,14 @@ import pytest
 
 gymnasium = pytest.importorskip("gymnasium")
 
-from gymnasium.utils.env_checker import check_env  # noqa: E402
+from conftest import GUITAR, LAYOUTS, ROOT, assert_clean_error
+from gymnasium.utils.env_checker import check_env
 
-import qroute.gym as qgym  # noqa: E402
-from qroute.environment import Environment  # noqa: E402
-from qroute.errors import LayoutError, OptionError, RouteError, UnknownLocationError  # noqa: E402
-from qroute.exact import expected_move_values  # noqa: E402
-from qroute.model import open_model  # noqa: E402
-
-from conftest import GUITAR, LAYOUTS, ROOT, assert_clean_error  # noqa: E402
+import qroute.gym as qgym
+from qroute.environment import Environment
+from qroute.errors import LayoutError, OptionError, RouteError, UnknownLocationError
+from qroute.exact import expected_move_values
+from qroute.model import open_model
 
 AIMA = LAYOUTS / "aima-4x3.yaml"
 FROZEN = LAYOUTS / "frozen-lake-4x4.yaml"
@@ -87,14 +86,14 @@ def test_make_works_by_id_and_spaces_follow_the_layout():
 def test_make_with_the_module_in_the_id_imports_nothing_first():
     code = ("import gymnasium, sys; assert 'qroute.gym' not in sys.modules; "
             "env = gymnasium.make('qroute.gym:qroute/Route-v0', layout=sys.argv[1], goal='L1'); print(env.unwrapped.goal_name)")
-    out = subprocess.run([sys.executable, "-c", code, str(GUITAR)], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    out = subprocess.run([sys.executable, "-c", code, str(GUITAR)], check=False, capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout == "L1\n"
 
 
 def test_qroute_itself_never_imports_gymnasium():
     code = "import sys, qroute, qroute.cli, qroute.learning, qroute.exact; print('gymnasium' in sys.modules)"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    out = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout == "False\n"
 
@@ -289,7 +288,7 @@ def test_qroutes_own_policy_steps_its_own_routes(run, tmp_path):
     obs, _ = env.reset(seed=0, options={"start": "L9"})
     stops = [env.unwrapped.names[obs]]
     for _ in range(10):
-        obs, r, term, trunc, info = env.step(act(obs))
+        obs, *_ = env.step(act(obs))
         stops.append(env.unwrapped.names[obs])
         if obs == env.unwrapped.goal:
             break
@@ -375,7 +374,7 @@ def test_a_wrong_policy_is_reported_as_wrong():
     result = qgym.evaluate(env, wrong)
     assert result.not_optimal() == ["L1", "L5"]
     assert result.optimal_share == pytest.approx(7 / 9)
-    assert result.all_shortest is False and result.shortest[4] == False  # noqa: E712
+    assert result.all_shortest is False and result.shortest[4] == False
     assert np.all(result.values <= result.optimal_values + 1e-9) and result.values[4] < result.optimal_values[4]
     # a masked action stays: from L9 (one move) the robot never leaves, and is worth nothing
     stuck = wrong.copy()
@@ -486,9 +485,9 @@ def test_a_goal_the_model_was_not_trained_for_is_refused_as_route_refuses_it(run
 
 def test_the_docs_example_runs_and_prints_its_numbers():
     page = (ROOT / "docs" / "gymnasium.md").read_text(encoding="utf-8")
-    code = "\n".join(re.findall(r"```python\n(.*?)```", page, flags=re.S))
-    printed = re.findall(r"```text\n(.*?)```", page, flags=re.S)
+    code = "\n".join(re.findall(r"```python\n(.*?)```", page, flags=re.DOTALL))
+    printed = re.findall(r"```text\n(.*?)```", page, flags=re.DOTALL)
     assert code and printed
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=600)
+    out = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True, cwd=ROOT, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
     assert out.stdout == printed[-1]

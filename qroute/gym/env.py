@@ -8,8 +8,9 @@ The transitions and rewards are qroute's own model, ``qroute.environment.Environ
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import gymnasium
 import numpy as np
@@ -161,7 +162,7 @@ class QrouteEnv(gymnasium.Env):
         self._graph_cells: np.ndarray | None = None
 
     @classmethod
-    def for_model(cls, model, goal: str, **kwargs: Any) -> "QrouteEnv":
+    def for_model(cls, model, goal: str, **kwargs: Any) -> QrouteEnv:
         """The environment of a trained model (``qroute.model.open_model``): its layout, its reward
         scheme and discount, its slip; ``goal`` must be one it was trained for."""
         column = model.column(model.layout.index(goal))  # RouteError, as `route` says, for an untrained goal

@@ -11,8 +11,9 @@ shortest routes of ``qroute.exact.shortest_distances``, as ``qroute check`` judg
 from __future__ import annotations
 
 import copy
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
