@@ -491,3 +491,50 @@ def test_the_docs_example_runs_and_prints_its_numbers():
     out = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True, cwd=ROOT, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
     assert out.stdout == printed[-1]
+
+
+def test_distances_eight_headings_and_dead_ends(write_layout):
+    """A graph with distances and a dead end, and an 8-heading compass grid with slip: check_env,
+    P against qroute's exact expectation, routes judged by distance."""
+    graph = write_layout("""
+        locations: [A, B, C, D, E]
+        adjacency: {A: {B: 1, C: 4}, B: {C: 1}, C: {E: 2}}
+        one_way: {B: [D]}
+        priorities: {E: 10}
+        """, name="weighted.yaml")
+    env = make(graph, goal="E")
+    base = env.unwrapped
+    check_env(base)
+    assert base.rewards.scheme == "living-penalty" and base.layout.weighted
+    d = base.layout.index("D")
+    assert base.action_masks[d].tolist() == [0, 0, 0] and d in base.starts.tolist()  # a dead end: every action stays
+    assert base.P[d][0] == [(1.0, d, -1.0, False)]
+    def action(here: str, there: str) -> int:
+        s, names = base.layout.index(here), base.names
+        return [names[int(t)] for t in base.layout.targets[base.layout.indptr[s]:base.layout.indptr[s + 1]]].index(there)
+
+    a = base.layout.index("A")
+    direct = np.zeros(base.layout.size, dtype=int)
+    direct[[a, base.layout.index("B"), base.layout.index("C")]] = [action("A", "C"), action("B", "C"), action("C", "E")]
+    # A -> C is 4 long, A -> B -> C 2
+    result = qgym.evaluate(env, direct)
+    assert result.route_lengths[a] == 6.0 and result.shortest_lengths[a] == 4.0 and not result.shortest[a]
+    assert "A" in result.not_optimal() and np.isnan(result.values[d])  # D cannot reach E
+    # 8 headings, sideways slip: the headings at -90 and +90 degrees
+    grid = write_layout("grid: |\n  ...\n  .#.\n  ...\nactions: compass\nmoves: 8\nslip: 0.2\nhazards: {r2c0: -5}\n"
+                        "priorities: {r0c2: 10}\nrewards: {scheme: living-penalty}\n", name="eight.yaml")
+    env = make(grid)
+    base = env.unwrapped
+    check_env(base)
+    assert base.action_space.n == 8
+    model = Environment(base.layout, np.array([base.goal]), base.rewards, base.slip)
+    v = np.linspace(-3, 3, base.layout.size)
+    v[base.terminal] = 0.0
+    expected = expected_move_values(model, v[:, None])[:, 0]
+    for s in np.flatnonzero(~base.terminal).tolist():
+        for h in range(8):
+            got = sum(p * (r + float(model.gamma) * v[s2]) for p, s2, r, _ in base.P[s][h])
+            assert got == pytest.approx(expected[base.layout.indptr[s] + h], abs=1e-9)
+            assert len(base.P[s][h]) == 3
+    result = qgym.evaluate(env, np.zeros(base.layout.size, dtype=int))  # always north
+    assert result.shortest is None and 0 < result.optimal_share < 1
