@@ -538,3 +538,13 @@ def test_distances_eight_headings_and_dead_ends(write_layout):
             assert len(base.P[s][h]) == 3
     result = qgym.evaluate(env, np.zeros(base.layout.size, dtype=int))  # always north
     assert result.shortest is None and 0 < result.optimal_share < 1
+
+
+def test_the_docs_training_is_the_clis(run, tmp_path):
+    """docs/gymnasium.md trains in Python and says it is `qroute train ... --goal Packing`: the same Q-values."""
+    from qroute.layout import load_layout
+    from qroute.learning import TrainingOptions, plan_training, train
+
+    cli = open_model(trained(run, tmp_path, SMALL, "--goal", "Packing"))
+    python = train(plan_training(load_layout(SMALL), TrainingOptions(goals=("Packing",))))
+    assert np.array_equal(cli.q_column(0), python.q_column(0)) and cli.training["episodes"] == python.training["episodes"] == 36
