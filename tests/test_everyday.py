@@ -213,7 +213,7 @@ def test_odd_names_survive_csv_tsv_and_json(run, odd_names):
         assert len(rows) == 2
         record = dict(zip(rows[0], rows[1]))
         assert (record["start"], record["goal"]) == (start, goal)
-        from qroute.output.formats import split_stops
+        from qroute.routing.pairs import split_stops
 
         assert split_stops(record["route"]) == NAMES
         again = run(["route", "--pairs", "-", "--format", "json", "--model", odd_names], input=result.stdout)

@@ -18,7 +18,8 @@ from qroute.output import palette, render
 from qroute.layouts.layout import load_layout, parse_layout_yaml
 from qroute.learning.plan import TrainingOptions, plan_training
 from qroute.learning.training import train
-from qroute.output.pictures.data import layout_hazards, location_values, policy_next_hops
+from qroute.model.trained import location_values
+from qroute.output.pictures.data import layout_hazards, policy_next_hops
 from qroute.output.terminal import ARROWS, Streams
 
 from helpers import LAYOUTS, ROOT

@@ -122,7 +122,8 @@ def show_policy(
             raise OptionError("--format map draws grid layouts only; use csv, tsv or json")
         marks = render.policy_marks(layout, next_hops, target, out.arrows())
         if render.shows_colour(out):
-            from qroute.output.pictures.data import layout_hazards, location_values
+            from qroute.model.trained import location_values
+            from qroute.output.pictures.data import layout_hazards
 
             out.console().print(render.value_heatmap(layout, location_values(trained, target), goal=target,
                                                      hazards=layout_hazards(layout), marks=marks))

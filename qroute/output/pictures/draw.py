@@ -69,7 +69,8 @@ def draw_route(path, model: "Model", route: "Route", positions: Mapping[str, Seq
 
 
 def draw_policy(path, model: "Model", goal: int, positions: Mapping[str, Sequence[float]] | None = None) -> Picture:
-    from qroute.output.pictures.data import layout_hazards, location_values, policy_next_hops
+    from qroute.model.trained import location_values
+    from qroute.output.pictures.data import layout_hazards, policy_next_hops
 
     layout = model.layout
     next_hops = policy_next_hops(model, goal)
@@ -81,7 +82,8 @@ def draw_policy(path, model: "Model", goal: int, positions: Mapping[str, Sequenc
 
 
 def draw_values(path, model: "Model", goal: int, positions: Mapping[str, Sequence[float]] | None = None) -> Picture:
-    from qroute.output.pictures.data import layout_hazards, location_values
+    from qroute.model.trained import location_values
+    from qroute.output.pictures.data import layout_hazards
 
     layout = model.layout
     values = location_values(model, goal)
