@@ -19,7 +19,7 @@ from gymnasium import spaces
 from qroute.mdp.environment import Environment, Rewards
 from qroute.errors import OptionError, shown
 from qroute.layouts.layout import Layout, load_layout
-from qroute.learning.training.training import TrainingOptions, plan_training
+from qroute.learning.plan import TrainingOptions, plan_training
 
 RENDER_MODES = ("ansi", "rgb_array")
 ROBOT_RGB = (0, 229, 255)  # palette.START, cyan: the robot in rgb_array pictures
@@ -163,7 +163,7 @@ class QrouteEnv(gymnasium.Env):
 
     @classmethod
     def for_model(cls, model, goal: str, **kwargs: Any) -> QrouteEnv:
-        """The environment of a trained model (``qroute.model.trained.trained.open_model``): its layout, its reward
+        """The environment of a trained model (``qroute.model.trained.open_model``): its layout, its reward
         scheme and discount, its slip; ``goal`` must be one it was trained for."""
         column = model.column(model.layout.index(goal))  # RouteError, as `route` says, for an untrained goal
         del column
@@ -384,6 +384,6 @@ class QrouteEnv(gymnasium.Env):
 
 
 def _goal_id(layout: Layout, name: str) -> int:
-    from qroute.learning.training.training import goal_ids
+    from qroute.learning.plan import goal_ids
 
     return int(goal_ids(layout, (name,))[0])

@@ -43,7 +43,7 @@ class GreedyPolicy:
 
 
 def policy(model, goal: str) -> GreedyPolicy:
-    """The learned greedy action of ``model`` (``qroute.model.trained.trained.open_model``) for ``goal`` at every
+    """The learned greedy action of ``model`` (``qroute.model.trained.open_model``) for ``goal`` at every
     location, numbered as ``QrouteEnv`` numbers actions (the move's place among the location's moves;
     on compass grids the heading). At the goal under destination-bonus rewards: stay when staying is
     worth at least the best move (as ``check`` judges it), else that move; where nothing is to be
