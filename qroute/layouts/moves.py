@@ -12,6 +12,8 @@ than the rest) are done for just those locations, so the cost stays O(M x G) wha
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 
 
@@ -86,4 +88,4 @@ class MoveTable:
     def is_greedy(self, per_move: np.ndarray, location_best: np.ndarray) -> np.ndarray:
         """Which moves are the best of their location for at least one goal: (M,) bool."""
         sources = np.repeat(np.arange(self.size), self.degrees)
-        return (per_move >= location_best[sources]).any(axis=1)
+        return cast(np.ndarray, (per_move >= location_best[sources]).any(axis=1))  # numpy's stubs allow a scalar

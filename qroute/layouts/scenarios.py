@@ -112,6 +112,7 @@ def _whole(text: str, what: str, path: str, number: int) -> int:
 
 
 def _location(layout: Layout, x: int, y: int, what: str, path: str, number: int) -> int:
+    assert layout.grid is not None  # the caller refused a layout without a grid
     reason = layout.grid.describe(y, x)
     if reason is not None:
         raise InputError(f"{path}:{number}: the {what} (x {x}, y {y}: cell r{y}c{x}) {reason}")

@@ -225,7 +225,7 @@ def _hazards(doc: Document) -> dict[str, float]:
 
 
 def _rewards(doc: Document) -> dict[str, Any]:
-    rewards = dict(DEFAULT_REWARDS)
+    rewards: dict[str, Any] = dict(DEFAULT_REWARDS)
     section = doc.value.get("rewards")
     if section is None:
         return rewards
@@ -274,6 +274,7 @@ def _grid_rows(doc: Document, base: Path, read_map) -> list[str]:
             raise LayoutError(f"{doc.where(('grid',))}: without '|' after 'grid:', YAML folds the rows into one line; "
                               "write 'grid: |' so that each row stays a line of its own")
         rows = grid.split("\n")  # only newlines end a row: other line breaks are characters to refuse
+        assert mark is not None  # read_yaml gives every value in the document a mark
         for i, row in enumerate(rows):
             doc.marks[("grid", i)] = mark._replace(line=mark.line + i, text=row)
     elif isinstance(grid, list) and all(isinstance(r, str) for r in grid):

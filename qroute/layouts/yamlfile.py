@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass, field
-from typing import Any, Callable, NamedTuple
+from typing import Any, Callable, NamedTuple, NoReturn
 
 import yaml
 
@@ -138,7 +138,7 @@ class _Composer:
         self.documents = 0
         self.result: Any = None
 
-    def fail(self, event, message: str):
+    def fail(self, event, message: str) -> NoReturn:
         raise LayoutError(f"{self.path}:{event.start_mark.line + 1}: {message}")
 
     def handlers(self) -> dict[type, Callable]:
@@ -158,7 +158,7 @@ class _Composer:
         if self.documents > 1:
             self.fail(event, "the file holds more than one YAML document ('---'); a layout is one document")
 
-    def _too_many(self, event):
+    def _too_many(self, event) -> NoReturn:
         self.fail(event, f"the YAML holds more than {MAX_VALUES:,} values (an alias counts as often as it is used); "
                          "a layout that large is refused")
 
@@ -240,6 +240,7 @@ class _Composer:
                 self.fail(event, "a key must be a plain name, not a list or a mapping")
             line = parent.key_line  # a block collection starts on the line after its key
         at = self._place(event, value, line, None)
+        assert at is not None  # _place returns None only for a key, and a collection key failed above
         self.marks.append((at, Mark(line, event.start_mark.column + 1, None, None, line)))
         if event.anchor is not None:
             self.anchors[event.anchor] = None
