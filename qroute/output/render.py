@@ -45,7 +45,7 @@ def _heading_table(layout: Layout, per_move: np.ndarray, goal: int, title: str, 
         table.add_column(heading, justify="right")
     for s in range(layout.size):
         moves = layout.moves_from(s)
-        cells = [""] * len(headings)
+        cells: list[Text | str] = [""] * len(headings)
         for j, m in enumerate(moves):
             text = _value(per_move[m])
             cells[j] = Text(text + " *", style="bold green") if best is not None and best[s] == m and s != goal else text
@@ -71,7 +71,7 @@ def move_table(layout: Layout, per_move: np.ndarray, stay: float | None, goal: i
         for name in names:
             table.add_column(name, justify="right")
         for s in range(layout.size):
-            cells = [""] * layout.size
+            cells: list[Text | str] = [""] * layout.size
             for m in layout.moves_from(s):
                 text = _value(per_move[m])
                 cells[layout.targets[m]] = Text(text + " *", style="bold green") if best is not None and best[s] == m else text

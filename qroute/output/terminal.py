@@ -10,10 +10,11 @@ from __future__ import annotations
 import os
 import sys
 from dataclasses import dataclass
-from typing import IO, TYPE_CHECKING
+from typing import IO, TYPE_CHECKING, Any, cast
 
 if TYPE_CHECKING:
     from rich.console import Console
+    from rich.progress import Progress, TaskID
 
 ARROWS = {(-1, 0): "↑", (1, 0): "↓", (0, -1): "←", (0, 1): "→"}
 ASCII_ARROWS = {(-1, 0): "^", (1, 0): "v", (0, -1): "<", (0, 1): ">"}
@@ -77,7 +78,7 @@ def make_output_safe() -> None:
     for stream in (sys.stdout, sys.stderr):
         try:
             if stream is not None and getattr(stream, "errors", None) == "strict":
-                stream.reconfigure(errors="backslashreplace")
+                cast(Any, stream).reconfigure(errors="backslashreplace")  # not every TextIO has it: AttributeError is caught
         except (AttributeError, ValueError):
             pass
 
@@ -93,9 +94,9 @@ class ProgressBar:
     def __init__(self, streams: Streams, enabled: bool = True):
         self.enabled = enabled and streams.err_is_terminal and not streams.no_color
         self.streams = streams
-        self._progress = None
-        self._task = None
-        self._phase = None
+        self._progress: Progress | None = None
+        self._task: TaskID | None = None
+        self._phase: str | None = None
 
     def __enter__(self) -> "ProgressBar":
         return self
@@ -122,6 +123,7 @@ class ProgressBar:
                 self._progress.remove_task(self._task)
             self._task = self._progress.add_task(phase, total=total, unit=unit)
             self._phase = phase
+        assert self._task is not None  # the first update's phase (a str) differs from None, so a task was added
         self._progress.update(self._task, completed=done, total=total, unit=unit)
 
     def note(self, message: str) -> None:

@@ -176,11 +176,11 @@ def learning_curve(path, history: Sequence[Mapping[str, Any] | Any], *, title: s
     return Picture(path, fig_w, fig_h)
 
 
-def _chunk(chunk: Mapping[str, Any] | Any) -> dict:
+def _chunk(chunk: Mapping[str, Any] | Any) -> dict[str, float | None]:
     if not isinstance(chunk, Mapping):
         chunk = vars(chunk)
     try:
-        result = {key: float(chunk[key]) for key in ("first", "last", "td_error", "policy_changed")}
+        result: dict[str, float | None] = {key: float(chunk[key]) for key in ("first", "last", "td_error", "policy_changed")}
     except (KeyError, TypeError, ValueError):
         raise OptionError("the model's training history is damaged (a chunk lacks first, last, td_error or policy_changed); train it again") from None
     share = chunk.get("optimal_share")

@@ -11,7 +11,7 @@ markers one group ``locations``. Above ``GRAPH_ARROW_LIMIT`` moves they are plai
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -133,7 +133,7 @@ def _draw_moves(ax, layout: "Layout", points: np.ndarray, route_moves: set, poli
     return [f"moves are drawn as plain lines above {GRAPH_ARROW_LIMIT:,} moves; this layout has {layout.move_count:,}"]
 
 
-def _marker_faces(layout: "Layout", values, density, goal: int | None, value_label: str):
+def _marker_faces(layout: "Layout", values, density, goal: int | None, value_label: str) -> tuple[np.ndarray, tuple[Any, Any, str] | None]:
     """Every location's marker colour (N, 3) floats 0..1, and (norm, colormap, label) for the colour bar."""
     from matplotlib import colormaps
     from matplotlib.colors import LogNorm, Normalize

@@ -83,7 +83,7 @@ def components(n: int, edges: np.ndarray) -> list[np.ndarray]:
     """The connected parts, each a sorted array of locations, largest first (ties: lowest location first)."""
     neighbours = _neighbour_lists(n, edges)
     label = np.full(n, -1, dtype=np.int64)
-    parts = []
+    parts: list[np.ndarray] = []
     for root in range(n):
         if label[root] >= 0:
             continue

@@ -11,7 +11,7 @@ the legend) are drawn over it on axes aligned with the raster.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -142,7 +142,8 @@ def _ids(location: int | None) -> np.ndarray:
     return np.array([] if location is None else [location], dtype=np.int64)
 
 
-def _layer_colours(layout: "Layout", values, density, marked, value_label: str):
+def _layer_colours(layout: "Layout", values, density, marked,
+                   value_label: str) -> tuple[np.ndarray, list[tuple[str, str]], tuple[Any, Any, str] | None]:
     """Every location's colour (N, 3) uint8 from the values or visits (floor colour without
     either), the legend entries this adds, and (norm, colormap, label) for the colour bar."""
     from matplotlib import colormaps
@@ -176,6 +177,7 @@ def _layer_colours(layout: "Layout", values, density, marked, value_label: str):
 def _raster(layout: "Layout", colours: np.ndarray, route_squares: np.ndarray, block: int) -> np.ndarray:
     """The map as (height x block, width x block, 3) uint8 pixels: each cell a block of its
     location's colour (walls dark), ``route_squares`` cells with a route square in the middle."""
+    assert layout.grid is not None  # grid_image refused a layout without a grid
     cells = layout.grid.cell_location
     floor = cells >= 0
     picture = np.where(floor[:, :, None], colours[np.maximum(cells, 0)], np.array(palette.rgb(palette.WALL), dtype=np.uint8))
@@ -191,6 +193,7 @@ def _raster(layout: "Layout", colours: np.ndarray, route_squares: np.ndarray, bl
 
 def _policy_arrows(ax, layout: "Layout", next_hops: np.ndarray, block: int) -> None:
     """One white, black-edged arrow per cell with a move, centred in the cell, 0.6 cells long."""
+    assert layout.grid is not None  # grid_image refused a layout without a grid
     cells = layout.grid.location_cell
     moving = np.flatnonzero(next_hops >= 0)
     here, there = cells[moving], cells[next_hops[moving]]
