@@ -23,6 +23,7 @@ from qroute.layouts.layout import Layout
 FORMAT = "qroute-model"
 FORMAT_VERSION = 2
 ROW_DTYPE = np.dtype("<f4")
+MEMBERS: dict[str, np.dtype]
 MEMBERS = {"q": ROW_DTYPE, "q_stay": ROW_DTYPE, "goals": np.dtype("<i8"), "digests": np.dtype("u1"), "metadata": np.dtype("u1")}
 
 
@@ -55,7 +56,8 @@ def content_hash(meta: dict, goals: np.ndarray, q_stay: np.ndarray, digests: np.
     """SHA-256 over the canonical metadata (without its content_hash) and the small members."""
     h = hashlib.sha256(canonical(meta))
     for part in (np.ascontiguousarray(goals, MEMBERS["goals"]), np.ascontiguousarray(q_stay, ROW_DTYPE), np.ascontiguousarray(digests, np.uint8)):
-        h.update(part)
+        # an ndarray is a buffer; numpy's stubs say so only for Python >= 3.12
+        h.update(part)  # type: ignore[arg-type]
     return h.hexdigest()
 
 

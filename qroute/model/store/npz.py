@@ -23,7 +23,7 @@ from typing import BinaryIO
 import numpy as np
 import numpy.lib.format as npy
 
-_LOCAL_HEADER = struct.Struct(zipfile.structFileHeader)
+_LOCAL_HEADER = struct.Struct(zipfile.structFileHeader)  # type: ignore[attr-defined]  # a zipfile constant that typeshed does not list
 _LOCAL_SIGNATURE = b"PK\x03\x04"
 _NPY_HEADER_LIMIT = 10_000  # numpy's own default limit on a .npy header
 _READ_CHUNK = 1 << 30       # the most one pread asks for (Linux caps a read near 2 GiB)
@@ -120,7 +120,7 @@ def _array_header(fd: int, name: str, start: int, size: int) -> StoredArray:
 
 def read_into(fd: int, offset: int, out: np.ndarray) -> np.ndarray:
     """Fill the C-contiguous ``out`` with the file's bytes at ``offset``; a short read is damage."""
-    view = memoryview(out.reshape(-1).view(np.uint8))
+    view = memoryview(out.reshape(-1).view(np.uint8))  # type: ignore[arg-type]  # an ndarray is a buffer; numpy's stubs say so only for Python >= 3.12
     done = 0
     while done < len(view):
         got = os.preadv(fd, [view[done : done + _READ_CHUNK]], offset + done)
@@ -187,15 +187,15 @@ class ArchiveWriter:
             self._file.write(filename + extra)
         end = self._file.tell()
         count = len(self._entries)
-        self._file.write(struct.pack(zipfile.structEndArchive64, b"PK\x06\x06", 44, _ZIP64_VERSION, _ZIP64_VERSION, 0, 0,
+        self._file.write(struct.pack(zipfile.structEndArchive64, b"PK\x06\x06", 44, _ZIP64_VERSION, _ZIP64_VERSION, 0, 0,  # type: ignore[attr-defined]  # a zipfile constant that typeshed does not list
                                      count, count, end - start, start))
-        self._file.write(struct.pack(zipfile.structEndArchive64Locator, b"PK\x06\x07", 0, end, 1))
-        self._file.write(struct.pack(zipfile.structEndArchive, b"PK\x05\x06", 0, 0, 0xFFFF, 0xFFFF, 0xFFFFFFFF, 0xFFFFFFFF, 0))
+        self._file.write(struct.pack(zipfile.structEndArchive64Locator, b"PK\x06\x07", 0, end, 1))  # type: ignore[attr-defined]  # a zipfile constant that typeshed does not list
+        self._file.write(struct.pack(zipfile.structEndArchive, b"PK\x05\x06", 0, 0, 0xFFFF, 0xFFFF, 0xFFFFFFFF, 0xFFFFFFFF, 0))  # type: ignore[attr-defined]  # a zipfile constant that typeshed does not list
 
 
 _ZIP64_VERSION = 45
 _CRC_AT = 14  # where the CRC-32 sits in a local header
-_CENTRAL_HEADER = struct.Struct(zipfile.structCentralDir)
+_CENTRAL_HEADER = struct.Struct(zipfile.structCentralDir)  # type: ignore[attr-defined]  # a zipfile constant that typeshed does not list
 
 
 def _dos_timestamp() -> tuple[int, int]:
@@ -213,8 +213,8 @@ class _MemberWriter:
         if data.nbytes > self._left:
             raise ValueError("more bytes than the member's shape holds")
         if data.nbytes:
-            self._archive._file.write(data)
-            self._crc = zlib.crc32(data, self._crc)
+            self._archive._file.write(data)  # type: ignore[call-overload]  # an ndarray is a buffer; numpy's stubs say so only for Python >= 3.12
+            self._crc = zlib.crc32(data, self._crc)  # type: ignore[arg-type]  # as above
         self._left -= data.nbytes
 
     def close(self) -> None:

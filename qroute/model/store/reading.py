@@ -30,7 +30,7 @@ _PIECE_BYTES = 8 << 20   # ... and ``read_rows`` in pieces of about this size, o
 _THREADS = min(4, os.cpu_count() or 1)  # this many threads
 
 
-def place(path: Path | str) -> str:
+def place(path: str | os.PathLike) -> str:
     """A path as messages show it: as typed, unless it holds characters that would break the line."""
     text = str(path)
     return text if text.isprintable() else shown(text)

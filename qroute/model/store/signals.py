@@ -11,7 +11,8 @@ from __future__ import annotations
 import signal
 import threading
 from contextlib import contextmanager
-from typing import Iterator
+from types import FrameType
+from typing import Any, Callable, Iterator
 
 from qroute.errors import Interrupted
 from qroute.model.store.targets import ModelTarget
@@ -54,7 +55,9 @@ def signals_held() -> Iterator[None]:
         yield
         return
     pending: list[int] = []
-    previous = {s: signal.signal(s, lambda signum, frame: pending.append(signum)) for s in _HANDLED}
+    # keyed by int: a recorded signum is an int (Signals is an IntEnum, so the lookup finds it)
+    previous: dict[int, Callable[[int, FrameType | None], Any] | int | None] = {
+        s: signal.signal(s, lambda signum, frame: pending.append(signum)) for s in _HANDLED}
     try:
         yield
     finally:

@@ -115,6 +115,7 @@ def _temp_pattern(file: Path) -> re.Pattern:
 
 def remove_stale_temp_files(file: Path) -> list[str]:
     """Remove the temporary files of earlier writers to ``file`` whose process is gone."""
+    removed: list[str]
     pattern, removed = _temp_pattern(file), []
     try:
         entries = list(os.scandir(file.parent))

@@ -12,6 +12,7 @@ import datetime
 import hashlib
 import json
 import os
+from typing import BinaryIO
 
 import numpy as np
 
@@ -55,7 +56,7 @@ class ModelWriter:
         self.digests = np.zeros((g, 32), dtype=np.uint8)
         self.rows_written = 0
         self._temp: str | None = None
-        self._file = None
+        self._file: BinaryIO | None = None
 
     def _layout(self, metadata: dict) -> Layout:
         try:
@@ -109,6 +110,7 @@ class ModelWriter:
             self._abort()
             raise ValueError(f"the writer got {self.rows_written} of {len(self.goals)} goals' rows; nothing was saved")
         try:
+            assert self._temp is not None  # __enter__ created it, or the with block did not run
             self._finish()
             self._check_written()
             self._recheck()
@@ -124,6 +126,7 @@ class ModelWriter:
             raise
 
     def _finish(self) -> None:
+        assert self._file is not None and self._temp is not None  # __enter__ created both
         self._rows.close()
         meta = self._final_metadata()
         meta["content_hash"] = content_hash(meta, self.goals, self.q_stay, self.digests)
@@ -146,6 +149,7 @@ class ModelWriter:
 
     def _check_written(self) -> None:
         """The last line of defence: the file must load, every row, before it replaces anything."""
+        assert self._temp is not None  # __enter__ created it
         try:
             with ModelFile(self._temp, label=self.target.path) as written:
                 written.verify()
