@@ -76,6 +76,7 @@ class Model:
             return self._q[:, column]
         row = self._rows.get(column)
         if row is None:
+            assert self.source is not None  # without its Q-values a model has its file (__init__)
             row = self.source.read_rows([column])[0]
             if len(self._rows) >= _CACHED_ROWS:
                 self._rows.pop(next(iter(self._rows)))
@@ -87,6 +88,7 @@ class Model:
         columns = np.asarray(columns, dtype=np.int64).reshape(-1)
         if self._q is not None:
             return self._q[:, columns]
+        assert self.source is not None  # without its Q-values a model has its file (__init__)
         return self.source.read_rows(columns).T
 
     def best_moves_for(self, column: int) -> np.ndarray:
@@ -116,6 +118,7 @@ class Model:
     def q(self) -> np.ndarray:
         """Q(s, move) for every goal, (M, G) float32 (a file-backed model reads and checks every row)."""
         if self._q is None:
+            assert self.source is not None  # without its Q-values a model has its file (__init__)
             self._q = self.source.read_all().T
             self._rows.clear()
         return self._q
@@ -140,6 +143,7 @@ class Model:
         """Check every goal's row now, keeping none (a file-backed model), so that a command that
         goes through all goals fails before it prints anything rather than halfway."""
         if self._q is None:
+            assert self.source is not None  # without its Q-values a model has its file (__init__)
             self.source.verify()
 
     def close(self) -> None:
