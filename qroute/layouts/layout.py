@@ -26,6 +26,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -183,8 +184,8 @@ def spec_hash(spec: dict) -> str:
 # Reading files
 
 
-def load_layout(path: str | Path, legend: dict[str, str] | None = None,
-                check_size: Callable[[LayoutSize], None] | None = None, moves: int | None = None,
+def load_layout(path: str | os.PathLike, legend: dict[str, str] | None = None,
+                check_size: Callable[[LayoutSize], object] | None = None, moves: int | None = None,
                 slip_to: str | None = None) -> Layout:
     """Load a YAML layout or a MovingAI ``.map`` file, validated.
 
@@ -197,7 +198,7 @@ def load_layout(path: str | Path, legend: dict[str, str] | None = None,
     return _build_checked(with_moves(spec, moves, str(path), slip_to), str(path), where, check_size)
 
 
-def read_spec(path: str | Path, legend: dict[str, str] | None = None) -> tuple[dict, Where]:
+def read_spec(path: str | os.PathLike, legend: dict[str, str] | None = None) -> tuple[dict, Where]:
     """A layout file's spec (not yet built) and its ``where(at)``: ``file:line`` of a spec path."""
     path = Path(path)
     text = read_text_file(path, MAX_LAYOUT_BYTES, LayoutError)
@@ -211,7 +212,7 @@ def read_spec(path: str | Path, legend: dict[str, str] | None = None) -> tuple[d
     return _yaml_spec(text, str(path))
 
 
-def parse_layout_yaml(text: str, path: str = "<layout>", check_size: Callable[[LayoutSize], None] | None = None) -> Layout:
+def parse_layout_yaml(text: str, path: str = "<layout>", check_size: Callable[[LayoutSize], object] | None = None) -> Layout:
     spec, where = _yaml_spec(text, path)
     return _build_checked(spec, path, where, check_size)
 

@@ -41,7 +41,7 @@ class MoveTable:
                 rows = np.flatnonzero(has)
                 self.sparse.append((rows, starts[rows] + j))
 
-    def reduce(self, per_move: np.ndarray, ufunc: np.ufunc, empty: float) -> np.ndarray:
+    def reduce(self, per_move: np.ndarray, ufunc: np.ufunc, empty: float | np.generic) -> np.ndarray:
         """``ufunc``-reduce ``per_move`` (M, ...) over each location's moves, for an idempotent
         ``ufunc`` (maximum, minimum, logical_or); ``empty`` for locations without moves."""
         if not self.dense:
