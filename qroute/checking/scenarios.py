@@ -4,6 +4,7 @@ policy and its length compared with the line's optimal length (``qroute check --
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 from qroute.errors import RouteError
 from qroute.layouts.layout import Layout
@@ -48,12 +49,12 @@ def scenario_report(layout: Layout, results: list[LineResult], worst: int = 5) -
     gap between a routed line's length and its optimal length, None when nothing was routed),
     ``worst_lines`` (the worst unmatched routed lines, worst first) and ``unroutable``."""
     names = layout.names
-    routed = [r for r in results if r.length is not None]
-    unmatched = sorted((r for r in routed if not r.matched), key=lambda r: -abs(r.gap))
+    routed = [r for r in results if r.length is not None]  # their gap is a float
+    unmatched = sorted((r for r in routed if not r.matched), key=lambda r: -abs(cast(float, r.gap)))
     return {
         "lines": len(results),
         "matched": sum(r.matched for r in results),
-        "worst_gap": max((abs(r.gap) for r in routed), default=None),
+        "worst_gap": max((abs(cast(float, r.gap)) for r in routed), default=None),
         "worst_lines": [{"line": r.problem.line, "start": names[r.problem.start], "goal": names[r.problem.goal],
                          "length": r.length, "optimal": r.problem.optimal} for r in unmatched[:worst]],
         "unroutable": [{"line": r.problem.line, "start": names[r.problem.start], "goal": names[r.problem.goal], "error": r.error}

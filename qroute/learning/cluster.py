@@ -31,7 +31,7 @@ import time
 import warnings
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
-from typing import Callable, Iterator
+from typing import Any, Callable, Iterator, cast
 
 import numpy as np
 
@@ -122,9 +122,11 @@ def shard_size(layout: Layout, goal_count: int, workers: int, worker_memory: int
     per_goal_client = CLIENT_SHARD_COPIES * 4 * max(1, layout.move_count)
     fits_client = int(client_memory * 0.5 // per_goal_client) if client_memory else None
     if fits_worker is not None and fits_worker < 1:
+        assert worker_memory is not None  # fits_worker is None without it
         raise ResourceError(f"one goal of '{layout.name}' needs about {(fixed + per_goal) / 1e6:,.0f} MB, "
                             f"more than {SHARD_MEMORY_SHARE:.0%} of a worker's {worker_memory / 1e6:,.0f} MB")
     if fits_client is not None and fits_client < 1:
+        assert client_memory is not None  # fits_client is None without it
         raise ResourceError(f"one goal of '{layout.name}' has {4 * layout.move_count / 1e6:,.0f} MB of Q-values, more than this "
                             f"machine's {client_memory / 1e6:,.0f} MB of free memory can pass on to the model file")
     limits = [f for f in (fits_worker, fits_client) if f is not None]
@@ -252,7 +254,7 @@ def _sigint_ignored() -> Iterator[None]:
         signal.signal(signal.SIGINT, previous)
 
 
-def _ignoring_interrupts(distributed):
+def _ignoring_interrupts(distributed: Any):
     """A worker plugin: the worker ignores SIGINT (qroute alone acts on a Ctrl-C, and closes it)."""
 
     class IgnoreInterrupts(distributed.WorkerPlugin):
@@ -443,6 +445,6 @@ def merged_check(reports: list[CheckReport], worst: int = 5) -> CheckReport:
     pairs = [p for r in reports for p in r.worst_pairs]
     pairs.sort(key=lambda p: -math.inf if p[2] is None else -p[2])
     never = any(r.worst_gap is None for r in reports)
-    worst_gap = None if never else max((r.worst_gap for r in reports), default=0.0)
+    worst_gap = None if never else max((cast(float, r.worst_gap) for r in reports), default=0.0)  # none is None
     return CheckReport(sum(r.pairs for r in reports), sum(r.optimal for r in reports), sum(r.unreachable for r in reports),
                        worst_gap, pairs[:worst], reports[0].measure if reports else "hops")

@@ -90,7 +90,7 @@ def model_options(plan: Plan) -> dict:
     return options
 
 
-def goal_environment(plan: Plan, goals: np.ndarray, floor: float | None = None) -> Environment:
+def goal_environment(plan: Plan, goals: np.ndarray, floor: float | np.floating | None = None) -> Environment:
     """The environment of some of the plan's goals, with the floor value of all of them (the
     floor depends on the goal rewards' sum), so that a shard learns what the whole training does."""
     env = Environment(plan.layout, goals, plan.rewards, plan.slip)
@@ -239,6 +239,7 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
     previous_best = table.best_moves(q)
     chunk_first, chunk_td, converged, episode = 1, 0.0, False, 0
     last_report = time.perf_counter()
+    v: np.ndarray | None  # the episode's values; None once goals freeze, until the next episode
     for episode in range(1, plan.budget + 1):
         chunk_ends = episode % chunk_size == 0 or episode == plan.budget
         alpha = Q_DTYPE(step_size(plan, episode))
@@ -252,7 +253,7 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
         episode_td = np.zeros(env.goal_count)
         for block in orders[(episode - 1) % len(orders)]:
             whole = block.moves is None
-            chosen = all_moves if whole else block.moves
+            chosen = all_moves if block.moves is None else block.moves  # the test of whole, spelled out for mypy
             if len(chosen):
                 delta = None
                 informed = None
@@ -268,10 +269,12 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
                         informed = next_values > env.stuck_value
                     target = env.td_targets(made, next_values)  # a fresh array, updated in place
                     delta = target if delta is None else np.add(delta, target, out=delta)
+                assert delta is not None  # at least one robot ran
                 if plan.slip > 0 and ROBOTS_PER_MOVE > 1:
                     delta /= ROBOTS_PER_MOVE
                 current = q if whole else q[chosen]
                 if unknown_start:
+                    assert informed is not None  # set by every robot under unknown_start
                     np.maximum(episode_td, _learn_from_floor(current, delta, informed, alpha, env.stuck_value, measure), out=episode_td)
                 else:
                     delta -= current
@@ -285,6 +288,7 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
                 if not whole:
                     q[chosen] = current
             if block.locations is not None:  # later blocks see what this one learned
+                assert block.table is not None  # _blocks gives a table with the locations
                 v[block.locations] = block.table.reduce(q, np.maximum, env.stuck_value)
                 env.settle_goals(v, q_stay)
         if not env.rewards.terminal:
