@@ -342,7 +342,8 @@ def build_layout(spec: dict, source: str = "<layout>", where: Where | None = Non
     )
 
 
-def _hazards(given: dict[str, float], resolve: Callable[[str, tuple, str], int], priorities: dict[int, float], where: Where) -> dict[int, float]:
+def _hazards(given: dict[str, float], resolve: Callable[[str, tuple, str], int], priorities: dict[int, float],
+             where: Where) -> dict[int, float]:
     """Location -> the reward of arriving at that hazard; never a destination with a priority."""
     hazards: dict[int, float] = {}
     for name, reward in given.items():
