@@ -12,6 +12,8 @@ than the rest) are done for just those locations, so the cost stays O(M x G) wha
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 
 
@@ -39,7 +41,7 @@ class MoveTable:
                 rows = np.flatnonzero(has)
                 self.sparse.append((rows, starts[rows] + j))
 
-    def reduce(self, per_move: np.ndarray, ufunc: np.ufunc, empty: float) -> np.ndarray:
+    def reduce(self, per_move: np.ndarray, ufunc: np.ufunc, empty: float | np.generic) -> np.ndarray:
         """``ufunc``-reduce ``per_move`` (M, ...) over each location's moves, for an idempotent
         ``ufunc`` (maximum, minimum, logical_or); ``empty`` for locations without moves."""
         if not self.dense:
@@ -86,4 +88,4 @@ class MoveTable:
     def is_greedy(self, per_move: np.ndarray, location_best: np.ndarray) -> np.ndarray:
         """Which moves are the best of their location for at least one goal: (M,) bool."""
         sources = np.repeat(np.arange(self.size), self.degrees)
-        return (per_move >= location_best[sources]).any(axis=1)
+        return cast(np.ndarray, (per_move >= location_best[sources]).any(axis=1))  # numpy's stubs allow a scalar
