@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 import sys
 import warnings
-from typing import Any
+from typing import Any, Sequence
 
 import typer
 from typer._click.globals import get_current_context
@@ -34,8 +34,8 @@ class QrouteGroup(TyperGroup):
         except BrokenPipeError:
             raise _PipeClosed() from None
 
-    def main(self, args: Any = None, prog_name: str | None = None, complete_var: str | None = None,
-             standalone_mode: bool = True, **extra: Any) -> Any:
+    def main(self, args: Sequence[str] | None = None, prog_name: str | None = None, complete_var: str | None = None,
+             standalone_mode: bool = True, windows_expand_args: bool = True, **extra: Any) -> Any:
         from qroute.cli.options import refresh_model_help
 
         make_output_safe()
@@ -44,7 +44,7 @@ class QrouteGroup(TyperGroup):
         warnings.simplefilter("ignore", RuntimeWarning)
         try:
             code = super().main(args=args, prog_name=prog_name or "qroute", complete_var=complete_var,
-                                standalone_mode=False, **extra)
+                                standalone_mode=False, windows_expand_args=windows_expand_args, **extra)
         except typer.TyperException as exc:  # typer's own usage errors: bad option, missing argument
             code = _usage_error(exc)
         except typer.Abort:

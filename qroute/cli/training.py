@@ -14,7 +14,7 @@ from qroute.errors import InputError, OptionError
 from qroute.output.terminal import ProgressBar
 
 if TYPE_CHECKING:
-    from qroute.layouts.layout import Layout
+    from qroute.layouts.layout import Layout, LayoutSize
     from qroute.output.terminal import Streams
 
 
@@ -120,7 +120,7 @@ def train(
         progress.update("reading the layout")
         memory = available_memory()
 
-        def early_check(size: Layout) -> int:
+        def early_check(size: LayoutSize) -> int:
             # before anything proportional to the layout is built: would its training fit in memory?
             return check_memory(size, len(set(goal)) if goal else size.size, memory, Path(layout_file).stem)
 

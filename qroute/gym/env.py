@@ -197,7 +197,7 @@ class QrouteEnv(gymnasium.Env):
             reward, s2, terminated = 0.0, s, True
         elif not self.action_masks[s, a]:
             reward, s2, terminated = self.masked_reward, s, False
-        elif a == self.stay_action and s == self.goal:
+        elif self.stay_reward is not None and a == self.stay_action and s == self.goal:
             reward, s2, terminated = self.stay_reward, s, False
         else:
             chosen = int(self.layout.indptr[s]) + a
@@ -235,7 +235,7 @@ class QrouteEnv(gymnasium.Env):
             return [(1.0, s, 0.0, True)]
         if not self.action_masks[s, a]:
             return [(1.0, s, self.masked_reward, False)]
-        if a == self.stay_action and s == self.goal:
+        if self.stay_reward is not None and a == self.stay_action and s == self.goal:
             return [(1.0, s, self.stay_reward, False)]
         chosen = int(self.layout.indptr[s]) + a
         out = []
@@ -356,9 +356,9 @@ class QrouteEnv(gymnasium.Env):
                     placed[row, col] = np.arange(n)
             if placed is None:
                 side = int(np.ceil(np.sqrt(n)))
-                placed = np.full(side * side, -1, dtype=np.int64)
-                placed[:n] = np.arange(n)
-                placed = placed.reshape(side, side)
+                flat = np.full(side * side, -1, dtype=np.int64)
+                flat[:n] = np.arange(n)
+                placed = flat.reshape(side, side)
                 placed = placed[(placed >= 0).any(axis=1)]
             self._graph_cells = placed
         return self._graph_cells

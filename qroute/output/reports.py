@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Sequence
 
 from qroute.errors import shown
 from qroute.output.formats import json_number
@@ -46,7 +46,8 @@ def replaced_warning(replaced: dict[str, Any] | None, trained: Model, path: Path
     """A warning when the model replaced was trained on another layout, else None."""
     if replaced is None or replaced.get("layout_hash") == trained.layout.content_hash:
         return None
-    old = replaced.get("layout") if isinstance(replaced.get("layout"), dict) else {}
+    layout = replaced.get("layout")
+    old = layout if isinstance(layout, dict) else {}
     return (f"the model replaced at {path} was trained on another layout, {shown(old.get('name') or replaced.get('layout_source') or '?')} "
             f"({shown(replaced.get('layout_source') or '?')}); its routes are gone")
 
@@ -102,7 +103,7 @@ def undertrained_warning(quality: CheckReport, episodes: int | None) -> str | No
 # check
 
 
-def check_record(report: CheckReport, names: list[str], tolerance: float) -> dict[str, Any]:
+def check_record(report: CheckReport, names: Sequence[str], tolerance: float) -> dict[str, Any]:
     """``qroute check --format json``."""
     return {
         "optimal_fraction": report.optimal_fraction, "pairs": report.pairs, "optimal": report.optimal,
