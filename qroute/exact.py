@@ -7,6 +7,7 @@ learned policy with. They are planning algorithms, not learning: they read the l
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -233,15 +234,40 @@ def _reachable(env: Environment) -> np.ndarray:
     return np.isfinite(shortest_distances(env.layout, env.goals, hops=True))
 
 
-def bellman_values(env: Environment, tolerance: float = 1e-9, max_sweeps: int = 1_000_000,
+def bellman_values(env: Environment, tolerance: float = 1e-9, max_sweeps: int | None = None,
                    progress: Callable[[Progress], None] | None = None) -> tuple[np.ndarray, np.ndarray, int]:
     """Solve the Bellman optimality equation under the environment's slip model.
 
     Q(s,a) = sum_s' P(s'|s,a) [R(s,a,s') + gamma V(s')], V(s) = max_a Q(s,a), by value iteration
     in float64 until no value moves more than ``tolerance`` (relative to the largest value).
     Returns Q (M, G), the stay values (G,) and the sweeps taken. ``progress`` hears of every
-    ``SWEEPS_PER_REPORT`` sweeps (phase "value-iteration", total None).
+    ``SWEEPS_PER_REPORT`` sweeps (phase "value-iteration", total None) and of what ended them
+    (``value_iteration``).
     """
+    solution = value_iteration(env, tolerance, max_sweeps, progress)
+    return solution.q, solution.q_stay, solution.sweeps
+
+
+@dataclass
+class Solution:
+    q: np.ndarray
+    q_stay: np.ndarray
+    sweeps: int     # value iteration sweeps, plus one per policy improvement
+    ended: str      # "settled" (sweeps), "solved" (policy iteration reached a stable policy) or "sweep cap"
+
+    @property
+    def settled(self) -> bool:
+        return self.ended != "sweep cap"
+
+
+def value_iteration(env: Environment, tolerance: float = 1e-9, max_sweeps: int | None = None,
+                    progress: Callable[[Progress], None] | None = None) -> Solution:
+    """``bellman_values`` with what ended it. Value iteration sweeps until its values settle; when
+    they have not after ``ITERATE_BEFORE_SOLVING`` sweeps (a discount near 1 under slip) and the
+    layout is small enough for direct solves, it goes on by policy iteration from its greedy
+    policy (each policy solved exactly) until an improvement changes no value more than
+    ``tolerance``; otherwise it stops at ``max_sweeps`` (``SWEEP_CAP``) and says so."""
+    max_sweeps = SWEEP_CAP if max_sweeps is None else max_sweeps
     g = env.goal_count
     q = np.zeros((env.layout.move_count, g))
     q_stay = np.zeros(g)
@@ -249,35 +275,89 @@ def bellman_values(env: Environment, tolerance: float = 1e-9, max_sweeps: int = 
     unreachable = ~_reachable(env) if env.rewards.terminal else None
     if unreachable is not None:
         unreachable[env.hazards] = False  # terminal: worth 0
+    solve = direct_solvable(env)
     sweep = 0
+    ended = "sweep cap"
     for sweep in range(1, max_sweeps + 1):
-        v = env.values(q, q_stay)
-        if unreachable is not None:
-            v[unreachable] = env.stuck_value
+        q, q_stay, change, scale = _sweep(env, q, q_stay, unreachable)
+        if change <= tolerance * scale:
+            ended = "settled"
+            break
+        if progress and sweep % SWEEPS_PER_REPORT == 0:
+            progress(Progress(sweep, None, phase="value-iteration"))
+        if solve and sweep >= ITERATE_BEFORE_SOLVING:
+            q, q_stay, improvements, ended = _policy_iteration(env, q, q_stay, tolerance)
+            sweep += improvements
+            break
+    if progress and ended != "settled":  # settling by sweeps simply ends the phase, as training does
+        progress(Progress(sweep, sweep, phase="value-iteration", ended=ended))
+    return Solution(q, q_stay, sweep, ended)
+
+
+def _sweep(env: Environment, q: np.ndarray, q_stay: np.ndarray, unreachable: np.ndarray | None):
+    g = env.goal_count
+    v = env.values(q, q_stay)
+    if unreachable is not None:
+        v[unreachable] = env.stuck_value
+    new_q = expected_move_values(env, v)
+    new_stay = q_stay if env.rewards.terminal else env.goal_bonus + env.rewards.gamma * v[env.goals, np.arange(g)]
+    change = max(np.abs(new_q - q).max(initial=0.0), np.abs(new_stay - q_stay).max(initial=0.0))
+    scale = max(1.0, np.abs(new_q).max(initial=0.0))
+    return new_q, new_stay, change, scale
+
+
+def _greedy(env: Environment, q: np.ndarray, q_stay: np.ndarray) -> np.ndarray:
+    g = env.goal_count
+    columns = np.arange(g)
+    policy = env.moves.best_moves(q)
+    if not env.rewards.terminal:  # at its destination the robot stays if staying is best
+        at = policy[env.goals, columns]
+        best_q = np.where(at >= 0, q[np.maximum(at, 0), columns], -np.inf)
+        policy[env.goals, columns] = np.where(q_stay >= best_q, STAY, at)
+    return policy
+
+
+def _policy_iteration(env: Environment, q: np.ndarray, q_stay: np.ndarray, tolerance: float):
+    p = transition_matrix(env)
+    g = env.goal_count
+    for improvement in range(1, POLICY_ITERATIONS + 1):
+        v = _direct_policy_values(env, _greedy(env, q, q_stay), p)
+        env.settle_goals(v, q_stay)
         new_q = expected_move_values(env, v)
         new_stay = q_stay if env.rewards.terminal else env.goal_bonus + env.rewards.gamma * v[env.goals, np.arange(g)]
         change = max(np.abs(new_q - q).max(initial=0.0), np.abs(new_stay - q_stay).max(initial=0.0))
         scale = max(1.0, np.abs(new_q).max(initial=0.0))
         q, q_stay = new_q, new_stay
         if change <= tolerance * scale:
-            break
-        if progress and sweep % SWEEPS_PER_REPORT == 0:
-            progress(Progress(sweep, None, phase="value-iteration"))
-    return q, q_stay, sweep
+            return q, q_stay, improvement, "solved"
+    return q, q_stay, POLICY_ITERATIONS, "sweep cap"
 
 
 STAY = -1  # in a policy: stay put (at the destination under destination-bonus rewards, or stuck)
 
 
-def policy_values(env: Environment, policy: np.ndarray, tolerance: float = 1e-10, max_sweeps: int = 1_000_000,
+def policy_values(env: Environment, policy: np.ndarray, tolerance: float = 1e-10, max_sweeps: int | None = None,
                   progress: Callable[[Progress], None] | None = None) -> np.ndarray:
     """The exact value of following ``policy`` ((N, G) move ids, or STAY) from every location, (N, G).
 
-    Iterative policy evaluation in float64 under the slip model. Under the living penalty, a
-    location from which the policy can never arrive gets the environment's floor value, far below
-    any value a route can have. (With slip, every location the layout connects to the goal arrives
-    in the end, since each of its moves has a chance; without, the policy's own path decides.)
+    In float64 under the slip model. Under the living penalty, a location from which the policy
+    has no chance of arriving (its own moves and their slips considered) gets the environment's
+    floor value, far below any value a route can have. Small layouts (``direct_solvable``) are
+    solved directly, (I - gamma P) V = R by sparse LU; larger ones by sweeps until no value moves
+    more than ``tolerance`` of the largest, or ``max_sweeps`` (``SWEEP_CAP``). ``progress`` hears of
+    every ``SWEEPS_PER_REPORT`` sweeps and, at the end, of what ended them (``Progress.ended``:
+    "solved", "settled" or "sweep cap").
     """
+    if direct_solvable(env):
+        values = _direct_policy_values(env, policy)
+        if progress:
+            progress(Progress(1, 1, phase="value-iteration", ended="solved"))
+        return values
+    return _swept_policy_values(env, policy, tolerance, SWEEP_CAP if max_sweeps is None else max_sweeps, progress)
+
+
+def _swept_policy_values(env: Environment, policy: np.ndarray, tolerance: float, max_sweeps: int,
+                         progress: Callable[[Progress], None] | None) -> np.ndarray:
     layout = env.layout
     n, g = layout.size, env.goal_count
     columns = np.arange(g)
@@ -286,7 +366,11 @@ def policy_values(env: Environment, policy: np.ndarray, tolerance: float = 1e-10
     moves = np.where(stays, 0, policy)
     at_goal = (env.goals, columns)
     floor = float(env.stuck_value)
-    never = ~(_reachable(env) if env.slip > 0 else _policy_arrives(env, policy)) if env.rewards.terminal else None
+    never = None
+    if env.rewards.terminal:
+        never = _never_arrives(env, policy, transition_matrix(env)) if layout.move_count else np.ones((n, g), dtype=bool)
+    ended = "sweep cap"
+    sweep = 0
     for sweep in range(1, max_sweeps + 1):
         q = expected_move_values(env, v) if layout.move_count else np.zeros((0, g))
         new = q[moves, columns] if layout.move_count else np.zeros((n, g))
@@ -301,9 +385,12 @@ def policy_values(env: Environment, policy: np.ndarray, tolerance: float = 1e-10
         change = np.abs(new - v).max(initial=0.0)
         v = new
         if change <= tolerance * max(1.0, np.abs(v).max(initial=0.0)):
+            ended = "settled"
             break
         if progress and sweep % SWEEPS_PER_REPORT == 0:
             progress(Progress(sweep, None, phase="value-iteration"))
+    if progress and ended != "settled":
+        progress(Progress(sweep, sweep, phase="value-iteration", ended=ended))
     return v
 
 
@@ -321,3 +408,130 @@ def _policy_arrives(env: Environment, policy: np.ndarray) -> np.ndarray:
         arrived = arrived | arrived[pointer, columns]
         pointer = pointer[pointer, columns]
     return arrived
+
+
+# ----------------------------------------------------------------------------------------------
+# Bounded solvers: a direct sparse solve where the system is small enough, sweeps with a cap
+# elsewhere, and a word on what ended them (``Progress.ended``).
+
+SWEEP_CAP = 20_000          # sweeps at most, of policy evaluation or value iteration, by default
+DIRECT_LOCATIONS = 5_000    # policy evaluation solves (I - gamma P) V = R directly up to this many locations
+DIRECT_UNKNOWNS = 1 << 22   # ... and this many locations x goals, in chunks of goals
+DIRECT_CHUNK = 1 << 16      # unknowns per sparse solve
+ITERATE_BEFORE_SOLVING = 2_000  # value iteration sweeps before it switches to policy iteration
+POLICY_ITERATIONS = 200     # improvements at most
+
+
+def direct_solvable(env: Environment) -> bool:
+    n = env.layout.size
+    return n <= DIRECT_LOCATIONS and n * env.goal_count <= DIRECT_UNKNOWNS
+
+
+def transition_matrix(env: Environment):
+    """P (M, N) as a scipy CSR matrix: the probability that choosing move m ends at each location,
+    under the slip model (as ``expected_move_values`` weighs them)."""
+    from scipy.sparse import csr_matrix
+
+    layout = env.layout
+    m = layout.move_count
+    moves = np.arange(m)
+    targets = layout.targets
+    if env.slip <= 0:
+        return csr_matrix((np.ones(m), (moves, targets)), shape=(m, layout.size))
+    if layout.slip_to == "sides":
+        left = env.side_moves(moves, env.sources, True)
+        right = env.side_moves(moves, env.sources, False)
+        rows = np.concatenate([moves, moves, moves])
+        cols = np.concatenate([targets, targets[left], targets[right]])
+        weights = np.concatenate([np.full(m, 1 - env.slip), np.full(2 * m, env.slip / 2)])
+        return csr_matrix((weights, (rows, cols)), shape=(m, layout.size))  # duplicates are summed
+    degrees = env.moves.degrees[env.sources]
+    indptr = layout.indptr
+    # every move of the same location: (chosen, other) pairs
+    chosen = np.repeat(moves, degrees)
+    offsets = np.arange(len(chosen)) - np.repeat(np.cumsum(degrees) - degrees, degrees)
+    other = indptr[env.sources[chosen]] + offsets
+    single = degrees[chosen] <= 1
+    weight = np.where(other == chosen, np.where(single, 1.0, 1 - env.slip), env.slip / np.maximum(degrees[chosen] - 1, 1))
+    return csr_matrix((weight, (chosen, targets[other])), shape=(m, layout.size))
+
+
+def _never_arrives(env: Environment, policy: np.ndarray, p) -> np.ndarray:
+    """Under the living penalty: the locations (N, G) from which the policy, slips included, has no
+    chance of arriving at the goal; staying put never arrives. (As before: a hazard's own move
+    decides whether a route through it counts as arriving.)"""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import breadth_first_order
+
+    n, g = env.layout.size, env.goal_count
+    columns = np.arange(g)
+    ends = np.zeros((n, g), dtype=bool)
+    ends[env.goals, columns] = True
+    moving = (policy >= 0) & ~ends
+    s, c = np.nonzero(moving)
+    if env.layout.move_count == 0 or len(s) == 0:
+        return ~ends
+    rows = p[policy[s, c]]
+    counts = np.diff(rows.indptr)
+    node = np.repeat(c * n + s, counts)
+    nxt = np.repeat(c, counts) * n + rows.indices
+    start = n * g  # one extra node leading to every end, searched over the reversed moves
+    end_nodes = np.flatnonzero(ends.T.ravel())
+    graph = csr_matrix((np.ones(len(node) + len(end_nodes)), (np.concatenate([nxt, np.full(len(end_nodes), start)]),
+                                                                np.concatenate([node, end_nodes]))), shape=(start + 1, start + 1))
+    found = breadth_first_order(graph, start, directed=True, return_predecessors=False)
+    arrives = np.zeros(start + 1, dtype=bool)
+    arrives[found] = True
+    return ~arrives[:start].reshape(g, n).T
+
+
+def _direct_policy_values(env: Environment, policy: np.ndarray, p=None) -> np.ndarray:
+    """``policy_values`` by sparse linear solves, chunks of goals at a time."""
+    from scipy.sparse import csr_matrix, identity
+    from scipy.sparse.linalg import spsolve
+
+    layout = env.layout
+    n, g = layout.size, env.goal_count
+    gamma = float(env.rewards.gamma)
+    columns = np.arange(g)
+    p = transition_matrix(env) if p is None else p
+    stays = policy == STAY
+    moves = np.where(stays, 0, policy)
+    # R of each chosen move: expected_move_values of V = 0
+    reward = expected_move_values(env, np.zeros((n, g))) if layout.move_count else np.zeros((0, g))
+    fixed = np.zeros((n, g), dtype=bool)
+    value = np.zeros((n, g))
+    at_goal = (env.goals, columns)
+    if env.rewards.terminal:
+        never = _never_arrives(env, policy, p)
+        fixed |= stays | never
+        value[stays | never] = float(env.stuck_value)
+        fixed[at_goal] = True
+        value[at_goal] = 0.0
+        fixed[env.hazards] = True
+        value[env.hazards] = 0.0
+    else:  # staying: V = bonus + gamma V (gamma < 1 here), so bonus / (1 - gamma) at the goal, else 0
+        stay_value = np.zeros((n, g))
+        stay_value[at_goal] = env.goal_bonus
+        fixed |= stays
+        value[stays] = (stay_value / (1.0 - gamma))[stays]
+    chunk = max(1, DIRECT_CHUNK // max(1, n))
+    for first in range(0, g, chunk):
+        cols = columns[first:first + chunk]
+        k = len(cols)
+        sub_fixed = fixed[:, cols].T.ravel()         # unknown i = column j * n + location s
+        c = np.repeat(np.arange(k), n)
+        free = np.flatnonzero(~sub_fixed)
+        rhs = value[:, cols].T.ravel().copy()
+        if len(free):
+            chosen = moves[:, cols].T.ravel()[free]
+            rows = p[chosen]
+            counts = np.diff(rows.indptr)
+            i = np.repeat(free, counts)
+            j = np.repeat(c[free], counts) * n + rows.indices
+            a = identity(n * k, format="csr") - csr_matrix((gamma * rows.data, (i, j)), shape=(n * k, n * k))
+            rhs[free] = reward[chosen, cols[c[free]]]
+            solved = spsolve(a.tocsc(), rhs)
+            rhs = np.where(sub_fixed, rhs, solved)
+        value[:, cols] = rhs.reshape(k, n).T
+    return value

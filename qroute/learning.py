@@ -48,7 +48,7 @@ import numpy as np
 from qroute import streams
 from qroute.environment import Q_DTYPE, Environment, Rewards, choose_rewards, floor_value, number, route_values
 from qroute.errors import OptionError, ResourceError, shown
-from qroute.exact import bellman_values, breadth_first_bands, shortest_distances
+from qroute.exact import breadth_first_bands, shortest_distances, value_iteration
 from qroute.layout import REWARD_SCHEMES, Layout
 from qroute.model import Model
 from qroute.moves import MoveTable
@@ -278,8 +278,8 @@ def train(plan: Plan, progress: Callable[[Progress], None] | None = None, column
     env = goal_environment(plan, goals)
     rng = np.random.default_rng(plan.options.seed)
     if plan.options.method == "value-iteration":
-        q, q_stay, sweeps = bellman_values(env, progress=progress)
-        result = _Result(q.astype(Q_DTYPE), q_stay.astype(Q_DTYPE), sweeps, True, [])
+        solved = value_iteration(env, progress=progress)
+        result = _Result(solved.q.astype(Q_DTYPE), solved.q_stay.astype(Q_DTYPE), solved.sweeps, solved.settled, [])
     else:
         result = _temporal_difference(env, plan, rng, progress)
     options = model_options(plan)

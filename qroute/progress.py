@@ -20,6 +20,11 @@ Protocol:
   between, every ``SWEEPS_PER_REPORT`` sweeps. Short phases may make no call at all. Phases come
   in the order planning, training (or value-iteration), checking; a check under slip reports
   value-iteration sweeps before its own end.
+- Value iteration and policy evaluation that settle by their sweeps (no value moved more than the
+  tolerance) simply end; otherwise they end with one call whose ``done == total`` and whose
+  ``ended`` says what ended them: "solved"
+  (a direct sparse solve, or policy iteration to a stable policy) or "sweep cap" (``exact.SWEEP_CAP``
+  sweeps without settling: the values are the last sweep's). No other call has ``ended``.
 - The callback must not raise, except to stop the work (KeyboardInterrupt).
 """
 
@@ -42,6 +47,7 @@ class Progress:
     total: int | None
     chunk: Chunk | None = None
     phase: str = "training"
+    ended: str | None = None  # value-iteration's last call: "settled", "solved" or "sweep cap"
 
     @property
     def episode(self) -> int:

@@ -106,6 +106,8 @@ class Progress:
     def core(self, report) -> None:
         """A progress callback for the core modules (``qroute.progress.Progress``)."""
         self.update(report.phase, report.done, report.total)
+        if getattr(report, "ended", None) == "sweep cap":  # said even when no bar is shown
+            self.note(f"warning: the values did not settle within {report.done:,} sweeps; they are the last sweep's")
 
     def update(self, phase: str, done: int = 0, total: int | None = None, unit: str | None = None) -> None:
         if not self.enabled:
