@@ -61,10 +61,14 @@ def info_lines(d: dict[str, Any]) -> list[str]:
     r = d["rewards"]
     o = d["options"]
     method = o.get("method", "?")
+    # The metadata validator allows training: {} and episodes: null (older or hand-made models):
+    # every field the text form words is shown as '?' when it is missing.
+    ran_count = _count_text(d["episodes"])
     if method == "value-iteration":
-        ran = f"value iteration, {d['episodes']:,} sweeps"
+        ran = f"value iteration, {ran_count} sweeps"
     else:
-        ran = f"{method}, {d['episodes']:,} episodes ({'converged' if d['converged'] else 'budget used'})"
+        stop = "converged" if d["converged"] is True else "budget used" if d["converged"] is False else "?"
+        ran = f"{method}, {ran_count} episodes ({stop})"
     lines = [
         f"model      {d['path']} ({shown_size}, format {d['format_version']}, written by qroute {d['qroute_version']})",
         f"layout     {d['layout']} from {d['layout_source']}, sha256 {d['layout_hash'][:16]}",
@@ -76,12 +80,29 @@ def info_lines(d: dict[str, Any]) -> list[str]:
         f"slip       {d['slip']:g}",
         "options    " + ", ".join(f"{k} {_value(v)}" for k, v in o.items() if k not in ("method", "rewards", "slip", "gamma")),
     ]
-    check = d.get("check")
+    check = _usable_check(d.get("check"))
     if check:
         share = math.floor(1000 * check["optimal"] / check["pairs"]) / 10 if check["pairs"] else 100.0
         kind = "optimal (exact Bellman values under slip)" if check["measure"] == "value" else f"shortest ({check['measure']})"
         lines.append(f"routes     {share:.1f}% {kind}: {check['optimal']:,} of {check['pairs']:,} trained pairs, when trained")
     return lines
+
+
+def _count_text(v: Any) -> str:
+    return f"{v:,}" if isinstance(v, int) and not isinstance(v, bool) else "?"
+
+
+def _usable_check(check: Any) -> dict | None:
+    """training.check as ``train`` writes it, or None: the validator does not look inside it, so a
+    model may hold anything there (JSON shows it as it is; the text form leaves it out)."""
+    if not isinstance(check, dict):
+        return None
+    counts = [check.get(k) for k in ("pairs", "optimal")]
+    if not all(isinstance(c, int) and not isinstance(c, bool) and c >= 0 for c in counts) or counts[1] > counts[0]:
+        return None
+    if not isinstance(check.get("measure"), str):
+        return None
+    return check
 
 
 def _value(v: Any) -> str:
