@@ -73,6 +73,12 @@ class QrouteGroup(TyperGroup):
         except KeyboardInterrupt:
             _error("interrupted")
             code = ExitCode.INTERRUPTED
+        except MemoryError as exc:  # an allocation the memory checks did not foresee: one line, exit 1
+            from qroute.memory import allocation_failure
+
+            failure = allocation_failure(exc)
+            _error(str(failure))
+            code = failure.exit_code
         except (BrokenPipeError, _PipeClosed):
             code = _reader_went_away()
         if code == ExitCode.INTERRUPTED and not isinstance(code, ExitCode):
@@ -442,17 +448,9 @@ def _now() -> float:
 
 
 def _available_memory() -> int | None:
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):
-        return None
+    from qroute.memory import available_memory  # free memory, RLIMIT_AS and cgroup limits: the smallest
+
+    return available_memory()
 
 
 def _training_summary(streams: Streams, model: "Model", quality, elapsed: float, path: Path, verbose: bool) -> None:
