@@ -300,7 +300,7 @@ def train(
     if curve is not None and method is Method.value_iteration:
         raise OptionError("--curve draws a learning curve; value iteration plans in sweeps and has none")
     curve = _image_path(curve, "--curve")
-    on_cluster = workers is not None or bool(scheduler)
+    on_cluster = workers is not None or scheduler is not None  # --scheduler '' is refused, not trained locally
     if on_cluster:
         from qroute.shards import check_cluster_options
 

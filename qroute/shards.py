@@ -43,6 +43,16 @@ from qroute.optimality import CheckReport, check_model
 from qroute.store import ModelTarget, ModelWriter, model_metadata, signals_held
 
 SCHEDULER_ENV = "QROUTE_SCHEDULER"
+# --workers is refused above this many workers per CPU, or above one per this much available memory.
+WORKERS_PER_CPU = 4
+WORKER_BYTES = 256 << 20
+# When every worker the run started with is gone and no shard has moved on for this long, the run
+# ends in one line (Dask keeps a task bound to a dead worker's address waiting for ever).
+LOST_WORKERS_SECONDS = 30.0
+# Dask's own bounds while qroute uses a cluster: a task without any worker fails after this long,
+# and a connection that stops answering is dropped after this long.
+NO_WORKERS_TIMEOUT = "60s"
+TCP_TIMEOUT = "30s"
 # A shard may use at most this share of a worker's memory limit (the rest: Dask, the rows in transit).
 SHARD_MEMORY_SHARE = 0.5
 # Without --shard-goals, this many shards per worker at least, so that a slow shard does not leave
@@ -92,13 +102,35 @@ def import_dask(option: str = "--workers"):
     return distributed
 
 
+def max_workers() -> int:
+    """The most local workers qroute starts: ``WORKERS_PER_CPU`` per CPU it may use, and no more
+    than ``WORKER_BYTES`` of available memory each (at least 1)."""
+    from qroute.memory import available_memory
+
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cpus = os.cpu_count() or 1
+    bound = WORKERS_PER_CPU * max(1, cpus)
+    memory = available_memory()
+    if memory is not None:
+        bound = min(bound, max(1, memory // WORKER_BYTES))
+    return bound
+
+
 def check_cluster_options(workers: int | None, scheduler: str | None, shard_goals: int | None) -> None:
     """The cluster options refused before any work, and Dask's presence."""
+    if scheduler is not None and not scheduler.strip():
+        raise OptionError("--scheduler needs the address of a running Dask scheduler (such as tcp://10.0.0.5:8786), got an empty one")
     if workers is not None and scheduler:
         raise OptionError("--workers starts a local cluster and --scheduler uses a running one: give one of them"
                           + (f" (${SCHEDULER_ENV} is set)" if os.environ.get(SCHEDULER_ENV) else ""))
     if workers is not None and workers < 1:
         raise OptionError(f"--workers must be at least 1, got {workers}")
+    if workers is not None and workers > max_workers():
+        got = f"{workers:,}" if workers < 10**15 else f"a number of {len(str(workers))} digits"
+        raise OptionError(f"--workers must be at most {max_workers():,} on this machine ({WORKERS_PER_CPU} per CPU, "
+                          f"{WORKER_BYTES / 1e6:,.0f} MB of available memory each), got {got}")
     if shard_goals is not None and shard_goals < 1:
         raise OptionError(f"--shard-goals must be at least 1, got {shard_goals}")
     import_dask("--workers" if workers is not None else "--scheduler")
@@ -211,7 +243,8 @@ def open_cluster(target: ModelTarget, workers: int | None = None, scheduler: str
                 import dask
 
                 # silence Dask's own logging on the user's terminal; errors reach the user as one line
-                dask.config.set({"distributed.logging.distributed": "error", "logging.distributed": "error"})
+                dask.config.set({"distributed.logging.distributed": "error", "logging.distributed": "error",
+                                 "distributed.scheduler.no-workers-timeout": NO_WORKERS_TIMEOUT})
                 # a SIGTERM while the cluster starts is acted on once it is up, so that it is closed whole
                 with signals_held(), _sigint_ignored():
                     local = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
@@ -221,6 +254,12 @@ def open_cluster(target: ModelTarget, workers: int | None = None, scheduler: str
                     client.register_plugin(_ignoring_interrupts(distributed), name="qroute-ignore-sigint")
                 where = "the local Dask cluster"
             else:
+                import dask
+
+                from qroute.peers import probe_scheduler
+
+                probe_scheduler(address)  # a peer that never answers or announces a huge message: one line, before Dask
+                dask.config.set({"distributed.comm.timeouts.connect": "10s", "distributed.comm.timeouts.tcp": TCP_TIMEOUT})
                 try:
                     client = distributed.Client(address, timeout="10s")
                 except (OSError, TimeoutError, ValueError, TypeError) as exc:
@@ -381,6 +420,7 @@ class Cluster:
     def _wait_all(self, futures: list, tick: Callable[[], None] | None) -> None:
         # Wait, then fetch: Future.result(timeout=) would start fetching a large shard again each
         # time the timeout ran out, and never finish fetching it.
+        lost_since = None
         while not all(f.done() for f in futures):
             try:
                 self._distributed.wait(futures, timeout=0.5)
@@ -388,6 +428,25 @@ class Cluster:
                 pass
             if tick:
                 tick()
+            lost_since = self._check_lost_workers(lost_since)
+
+    def _check_lost_workers(self, lost_since: float | None) -> float | None:
+        """When every worker the run started with has been gone for ``LOST_WORKERS_SECONDS``, the
+        run's one-line error (tasks placed on them would wait for ever, even for their successors)."""
+        try:
+            alive = set(self._client.scheduler_info()["workers"])
+        except Exception:  # noqa: BLE001 - the scheduler itself gone: Dask's own error follows
+            return lost_since
+        if len(self._addresses) < 2 or alive & set(self._addresses):  # (one worker: its tasks are not bound to it)
+            return None
+        now = time.monotonic()
+        if lost_since is None:
+            return now
+        if now - lost_since >= LOST_WORKERS_SECONDS:
+            left = "the model there was left as it was" if self._target.existed else "no model was saved"
+            raise ResourceError(f"every Dask worker the run started with died, and the cluster did not go on within "
+                                f"{LOST_WORKERS_SECONDS:g} s; {left}")
+        return lost_since
 
     @contextmanager
     def _failures(self) -> Iterator[None]:
