@@ -55,6 +55,7 @@ from qroute.moves import MoveTable
 from qroute.progress import REPORT_SECONDS, Progress
 
 METHODS = ("q-learning", "sarsa", "value-iteration")
+MAX_EPISODES = 10**9  # --episodes above this is refused: days of training on the smallest layout
 EXPLORATION = ("epsilon", "softmax")
 
 
@@ -88,6 +89,9 @@ class TrainingOptions:
             raise OptionError(f"--gamma must be in [0, 1], got {self.gamma:g}")
         if self.episodes is not None and self.episodes < 1:
             raise OptionError(f"--episodes must be at least 1, got {self.episodes}")
+        if self.episodes is not None and self.episodes > MAX_EPISODES:
+            got = f"{self.episodes:,}" if self.episodes < 10**21 else f"a number of {len(str(self.episodes))} digits"
+            raise OptionError(f"--episodes must be at most {MAX_EPISODES:,} (a billion episodes), got {got}")
         if self.epsilon is not None and not 0.0 <= self.epsilon <= 1.0:
             raise OptionError(f"--epsilon must be in [0, 1], got {self.epsilon:g}")
         if not self.temperature > 0.0:

@@ -247,8 +247,13 @@ def open_cluster(target: ModelTarget, workers: int | None = None, scheduler: str
                                  "distributed.scheduler.no-workers-timeout": NO_WORKERS_TIMEOUT})
                 # a SIGTERM while the cluster starts is acted on once it is up, so that it is closed whole
                 with signals_held(), _sigint_ignored():
-                    local = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                                     dashboard_address=None, silence_logs=50)
+                    try:
+                        local = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                                         dashboard_address=None, silence_logs=50)
+                    except (RuntimeError, OSError, TimeoutError) as exc:  # a worker killed while it started, say
+                        left = "the model there was left as it was" if target.existed else "no model was saved"
+                        reason = (str(exc).splitlines() or [type(exc).__name__])[0]
+                        raise ResourceError(f"the local Dask cluster did not start ({shown(reason)}); {left}") from None
                     client = distributed.Client(local)
                     # and workers that a nanny starts again after a crash ignore it too
                     client.register_plugin(_ignoring_interrupts(distributed), name="qroute-ignore-sigint")

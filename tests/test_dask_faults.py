@@ -161,7 +161,11 @@ def test_a_run_whose_local_workers_all_die_ends_in_one_line(tmp_path, old_model)
     child = subprocess.Popen([sys.executable, "-m", "qroute", "train", layout, "--model", old_model, "--workers", "2", *options],
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)))
     try:
-        for victim in busy_worker_processes(child.pid):
+        victims = busy_worker_processes(child.pid)
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not all(p.cpu_times().user > 4.0 for p in victims):
+            time.sleep(0.2)  # past their start-up: training
+        for victim in victims:
             os.kill(victim.pid, signal.SIGKILL)
         started = time.monotonic()
         out, err = child.communicate(timeout=150)
@@ -170,11 +174,12 @@ def test_a_run_whose_local_workers_all_die_ends_in_one_line(tmp_path, old_model)
         if child.poll() is None:
             child.kill()
     assert child.returncode == 1, err
-    assert "Traceback" not in err
+    assert "Traceback" not in err, err
     assert err.splitlines()[-1] in (
         "error: every Dask worker the run started with died, and the cluster did not go on within 30 s; the model there was left as it was",
         # (Dask may instead give up on a shard first: its allowed failures)
     ) or err.splitlines()[-1].startswith("error: a Dask worker died while "), err
+    print(f"ended {waited:.1f} s after the kill: {err.splitlines()[-1]}")
     assert waited < 120
     assert old_model.read_bytes() == before
     assert sorted(p.name for p in tmp_path.glob("*.npz*")) == ["model.npz"]
