@@ -1,3 +1,3 @@
-from qroute.cli import main
+from qroute.cli import main  # (qroute/__init__.py already made a Ctrl-C during these imports one line)
 
 main()

@@ -54,6 +54,8 @@ class QrouteGroup(TyperGroup):
                     param.help = _model_help()
         # numpy's floating-point RuntimeWarnings are the core's business, never a user's message
         warnings.simplefilter("ignore", RuntimeWarning)
+        # matplotlib's multi-line "Glyph 8594 (...) missing from font(s)": a box in the picture, not the user's business
+        warnings.filterwarnings("ignore", message=r"Glyph \d+ .*missing from", category=UserWarning)
         try:
             code = super().main(args=args, prog_name=prog_name or "qroute", complete_var=complete_var, standalone_mode=False, **extra)
         except typer.TyperException as exc:  # typer's own usage errors: bad option, missing argument
@@ -900,6 +902,8 @@ def _check_scenarios(streams: Streams, trained: "Model", path: Path, worst: int,
     if worst < 0:
         raise OptionError(f"--worst must be 0 or more, got {worst}")
     scenario = read_scenario(path, trained.layout)
+    if not scenario.problems:  # "matched 0 of 0" would pass any model
+        raise InputError(f"{path}: the scenario file has no line: nothing to check")
     for warning in scenario.warnings:
         streams.warn(warning)
     report = scenario_report(trained.layout, check_scenario(trained, scenario), worst)
@@ -916,6 +920,7 @@ def _check_scenarios(streams: Streams, trained: "Model", path: Path, worst: int,
             first = report["unroutable"][0]
             out.write(f"unroutable {len(report['unroutable']):,} lines (line {first['line']}: {first['error']})\n")
     if report["matched"] < report["lines"]:
+        streams.note(f"error: {report['lines'] - report['matched']:,} of {report['lines']:,} scenario lines were not routed at their optimal length")
         raise typer.Exit(ExitCode.FAILED)
 
 
@@ -1076,4 +1081,11 @@ def values_command(
 
 
 def main() -> None:
-    app()
+    from qroute.startup import interrupts_as_exceptions
+
+    try:
+        interrupts_as_exceptions()  # a Ctrl-C during start-up was one line (qroute.startup); from here KeyboardInterrupt
+        app()
+    except KeyboardInterrupt:  # a Ctrl-C before or after the command's own handling
+        _error("interrupted")
+        sys.exit(ExitCode.INTERRUPTED)

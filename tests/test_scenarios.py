@@ -100,7 +100,8 @@ def test_four_move_model_misses_octile_lengths_and_says_why(run, tmp_path):
     result = run(["check", "--scenarios", scen, "--model", model, "--format", "json"])
     assert result.exit_code == 1
     assert result.stderr == (f"warning: {scen}: scenario lengths assume 8-connected octile moves, and 'open' has 4 moves per cell "
-                             "(train it with --moves 8)\n")
+                             "(train it with --moves 8)\n"
+                             "error: 1 of 2 scenario lines were not routed at their optimal length\n")  # (issue 21: exit 1 says why)
     report = json.loads(result.stdout)
     assert report["matched"] == 1 and report["worst_gap"] == pytest.approx(7 - 5.24264069)
     assert report["worst_lines"] == [{"line": 2, "start": "r0c0", "goal": "r4c3", "length": 7.0, "optimal": 5.24264069}]
