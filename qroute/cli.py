@@ -458,7 +458,7 @@ def _available_memory() -> int | None:
 def _training_summary(streams: Streams, model: "Model", quality, elapsed: float, path: Path, verbose: bool) -> None:
     t = model.training
     if model.options.get("method") == "value-iteration":
-        ran = f"value iteration converged in {_plural(t['episodes'], 'sweep')}"
+        ran = f"value iteration {'converged' if t.get('converged', True) else 'stopped at its sweep cap'} in {_plural(t['episodes'], 'sweep')}"
     else:
         stop = "converged" if t["converged"] else "budget used"
         ran = f"{_plural(t['episodes'], 'episode')} ({stop})"
