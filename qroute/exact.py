@@ -460,16 +460,28 @@ def _never_arrives(env: Environment, policy: np.ndarray, p) -> np.ndarray:
     """Under the living penalty: the locations (N, G) from which the policy, slips included, has no
     chance of arriving at the goal; staying put never arrives. (As before: a hazard's own move
     decides whether a route through it counts as arriving.)"""
+    n, g = env.layout.size, env.goal_count
+    chunk = max(1, DIRECT_CHUNK // max(1, n))  # searched a chunk of goals at a time: memory stays small
+    if g > chunk:
+        never = np.empty((n, g), dtype=bool)
+        for first in range(0, g, chunk):
+            cols = slice(first, min(g, first + chunk))
+            never[:, cols] = _never_arrives_of(n, env.goals[cols], policy[:, cols], p)
+        return never
+    return _never_arrives_of(n, env.goals, policy, p)
+
+
+def _never_arrives_of(n: int, goals: np.ndarray, policy: np.ndarray, p) -> np.ndarray:
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import breadth_first_order
 
-    n, g = env.layout.size, env.goal_count
+    g = len(goals)
     columns = np.arange(g)
     ends = np.zeros((n, g), dtype=bool)
-    ends[env.goals, columns] = True
+    ends[goals, columns] = True
     moving = (policy >= 0) & ~ends
     s, c = np.nonzero(moving)
-    if env.layout.move_count == 0 or len(s) == 0:
+    if p.shape[0] == 0 or len(s) == 0:
         return ~ends
     rows = p[policy[s, c]]
     counts = np.diff(rows.indptr)

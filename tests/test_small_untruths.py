@@ -197,3 +197,14 @@ def test_value_iteration_stops_at_its_cap_and_the_cli_says_so(monkeypatch, tmp_p
     result = invoke(["train", GUITAR, "--method", "value-iteration", "--slip", "0.2", "--model", tmp_path / "m.npz"])
     assert result.exit_code in (0, 1), result.stderr
     assert "warning: the values did not settle within 30 sweeps; they are the last sweep's" in result.stderr
+
+
+def test_never_arriving_is_searched_in_chunks_of_goals_with_the_same_answer(monkeypatch):
+    layout = load_layout(AIMA)
+    model = train(plan_training(layout, TrainingOptions(episodes=1)))
+    env = model.environment
+    p = qroute.exact.transition_matrix(env)
+    whole = qroute.exact._never_arrives(env, model.best_moves, p)
+    monkeypatch.setattr(qroute.exact, "DIRECT_CHUNK", 2 * layout.size)  # two goals a chunk
+    np.testing.assert_array_equal(qroute.exact._never_arrives(env, model.best_moves, p), whole)
+    assert whole.any()
