@@ -14,9 +14,28 @@ so ``import qroute`` stays cheap::
 
 from __future__ import annotations
 
+import signal as _signal
+import os as _os
+import sys as _sys
 from typing import TYPE_CHECKING, Any
 
 from qroute.version import __version__
+
+
+def _interrupted_at_start(signum, frame):  # see qroute.cli.startup
+    try:
+        _os.write(2, b"error: interrupted\n")
+    finally:
+        _os._exit(130)
+
+
+# First thing, when the qroute script or python -m qroute (argv[0] "-m" meanwhile) imports the package:
+# a Ctrl-C before cli.main takes over is one line, exit 130, not a traceback from inside an import.
+if _os.path.basename(_sys.argv[0] if _sys.argv else "") in ("qroute", "-m") and _signal.getsignal(_signal.SIGINT) is _signal.default_int_handler:
+    try:
+        _signal.signal(_signal.SIGINT, _interrupted_at_start)
+    except ValueError:  # not the main thread
+        pass
 
 __all__ = [
     "CheckReport", "Layout", "LocationValues", "Model", "QTable", "Route", "TripStats", "__version__",

@@ -42,6 +42,8 @@ class QrouteGroup(TyperGroup):
         refresh_model_help(self.commands.values())  # the default model path follows this run's environment
         # numpy's floating-point RuntimeWarnings are the core's business, never a user's message
         warnings.simplefilter("ignore", RuntimeWarning)
+        # matplotlib's multi-line "Glyph 8594 (...) missing from font(s)": a box in the picture, not the user's business
+        warnings.filterwarnings("ignore", message=r"Glyph \d+ .*missing from", category=UserWarning)
         try:
             code = super().main(args=args, prog_name=prog_name or "qroute", complete_var=complete_var,
                                 standalone_mode=False, windows_expand_args=windows_expand_args, **extra)
@@ -56,6 +58,12 @@ class QrouteGroup(TyperGroup):
         except KeyboardInterrupt:
             error("interrupted")
             code = ExitCode.INTERRUPTED
+        except MemoryError as exc:  # an allocation the memory checks did not foresee: one line, exit 1
+            from qroute.learning.memory import allocation_failure
+
+            failure = allocation_failure(exc)
+            error(str(failure))
+            code = failure.exit_code
         except (BrokenPipeError, _PipeClosed):
             code = _reader_went_away()
         if code == ExitCode.INTERRUPTED and not isinstance(code, ExitCode):
@@ -134,4 +142,11 @@ def _root(version: bool = typer.Option(False, "--version", "-V", callback=_versi
 
 
 def main() -> None:
-    app()
+    from qroute.cli.startup import interrupts_as_exceptions
+
+    try:
+        interrupts_as_exceptions()  # a Ctrl-C during start-up was one line (cli.startup); from here KeyboardInterrupt
+        app()
+    except KeyboardInterrupt:  # a Ctrl-C before or after the command's own handling
+        error("interrupted")
+        sys.exit(ExitCode.INTERRUPTED)

@@ -10,7 +10,7 @@ import typer
 
 from qroute.cli.app import app, examples, streams
 from qroute.cli.options import ModelOption, ReportFormat, model_path, report_format_option
-from qroute.errors import ExitCode, OptionError
+from qroute.errors import ExitCode, InputError, OptionError
 
 if TYPE_CHECKING:
     from qroute.model.trained import Model
@@ -68,6 +68,8 @@ def _check_scenarios(out: Streams, trained: Model, path: Path, worst: int, fmt: 
     if worst < 0:
         raise OptionError(f"--worst must be 0 or more, got {worst}")
     scenario = read_scenario(path, trained.layout)
+    if not scenario.problems:  # "matched 0 of 0" would pass any model
+        raise InputError(f"{path}: the scenario file has no line: nothing to check")
     for warning in scenario.warnings:
         out.warn(warning)
     report = scenario_report(trained.layout, check_scenario(trained, scenario), worst)
@@ -76,4 +78,5 @@ def _check_scenarios(out: Streams, trained: Model, path: Path, worst: int, fmt: 
     else:
         out.out.writelines(line + "\n" for line in reports.scenario_lines(report, out.arrow()))
     if report["matched"] < report["lines"]:
+        out.note(f"error: {report['lines'] - report['matched']:,} of {report['lines']:,} scenario lines were not routed at their optimal length")
         raise typer.Exit(ExitCode.FAILED)

@@ -164,7 +164,7 @@ def _map_legend(passable: str, blocked: str) -> dict[str, str]:
 def _cluster_spec(workers: Optional[int], scheduler: Optional[str], shard_goals: Optional[int]):  # -> ClusterSpec | None
     from qroute.learning.pipeline import ClusterSpec
 
-    if workers is not None or scheduler:
+    if workers is not None or scheduler is not None:  # --scheduler '' is refused, not trained locally
         from qroute.learning.cluster import check_cluster_options
 
         check_cluster_options(workers, scheduler, shard_goals)  # before any work: Dask there, options that fit

@@ -49,7 +49,7 @@ from qroute.layouts.moves import MoveTable
 from qroute.learning import draws
 from qroute.learning.plan import (SMALLEST_TEMPERATURE, Plan)
 from qroute.mdp.environment import Q_DTYPE, Environment, floor_value, route_values
-from qroute.mdp.exact import bellman_values, breadth_first_bands
+from qroute.mdp.exact import breadth_first_bands, value_iteration
 from qroute.model.trained import Model
 from qroute.progress import REPORT_SECONDS, Chunk, ProgressReport
 
@@ -64,8 +64,8 @@ def train(plan: Plan, progress: Callable[[ProgressReport], None] | None = None, 
     env = goal_environment(plan, goals)
     rng = np.random.default_rng(plan.options.seed)
     if plan.options.method == "value-iteration":
-        q, q_stay, sweeps = bellman_values(env, progress=progress)
-        result = _Result(q.astype(Q_DTYPE), q_stay.astype(Q_DTYPE), sweeps, True, [])
+        solved = value_iteration(env, progress=progress)
+        result = _Result(solved.q.astype(Q_DTYPE), solved.q_stay.astype(Q_DTYPE), solved.sweeps, solved.settled, [])
     else:
         result = _temporal_difference(env, plan, rng, progress)
     options = model_options(plan)

@@ -65,7 +65,8 @@ def training_summary(model: Model, quality: CheckReport, elapsed: float, path: P
     """What a training did, in lines for stderr: episodes and time, the convergence table, the check."""
     t = model.training
     if model.options.get("method") == "value-iteration":
-        ran = f"value iteration converged in {plural(t['episodes'], 'sweep')}"
+        ended = "converged" if t.get("converged", True) else "stopped at its sweep cap"
+        ran = f"value iteration {ended} in {plural(t['episodes'], 'sweep')}"
     else:
         stop = "converged" if t["converged"] else "budget used"
         ran = f"{plural(t['episodes'], 'episode')} ({stop})"
