@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeGuard
 
 from qroute.model.trained import Model
 from qroute.model.store import FORMAT_VERSION
@@ -115,5 +115,5 @@ def _value(v: Any) -> str:
     return str(v)
 
 
-def _count(value: Any) -> bool:
+def _count(value: object) -> TypeGuard[int]:
     return isinstance(value, int) and not isinstance(value, bool) and value >= 0
