@@ -225,13 +225,14 @@ def _root(version: bool = typer.Option(False, "--version", "-V", callback=_versi
 ImageOption = typer.Option(None, "--image", help="Also draw it into this PNG or SVG file (needs the plot extra: pip install 'qroute[plot]').", show_default=False)
 
 
-def _image_path(image: Optional[Path], option: str = "--image") -> Optional[Path]:
-    """Refuse, before any work, an image that cannot be written (format, folder, matplotlib)."""
+def _image_path(image: Optional[Path], option: str = "--image", inputs=()) -> Optional[Path]:
+    """Refuse, before any work, an image that cannot be written (qroute.outputfile's refusals,
+    ``inputs`` being the run's other files; format, folder, matplotlib)."""
     if image is None:
         return None
     from qroute.pictures import check_image_path
 
-    return check_image_path(image, option)
+    return check_image_path(image, option, inputs)
 
 
 def _drew(streams: Streams, picture) -> None:
@@ -293,7 +294,7 @@ def train(
     legend = {c: "floor" for c in passable} | {c: "blocked" for c in blocked}
     if curve is not None and method is Method.value_iteration:
         raise OptionError("--curve draws a learning curve; value iteration plans in sweeps and has none")
-    curve = _image_path(curve, "--curve")
+    curve = _image_path(curve, "--curve", [("the layout", layout_file), ("the model", _model_path(model)), ("the scenario file", scenarios)])
     on_cluster = workers is not None or bool(scheduler)
     if on_cluster:
         from qroute.shards import check_cluster_options
@@ -507,7 +508,7 @@ def route(
         raise OptionError("--map draws one route for people; use it without --pairs and with --format text")
     if image is not None and pairs is not None:
         raise OptionError("--image draws one route; use it without --pairs")
-    image = _image_path(image)
+    image = _image_path(image, inputs=[("the model", _model_path(model))])
     if pairs is not None:
         if start is not None or goal is not None:
             raise OptionError("give either START [GOAL] or --pairs FILE, not both")
@@ -760,7 +761,7 @@ def show_policy(
     from qroute.model import open_model
 
     streams = Streams.current()
-    image = _image_path(image)
+    image = _image_path(image, inputs=[("the model", _model_path(model))])
     trained = open_model(_model_path(model))
     layout = trained.layout
     target = _shown_goal(trained, goal)
@@ -815,7 +816,7 @@ def show_values(
     from qroute.picturedata import layout_hazards, location_values
 
     streams = Streams.current()
-    image = _image_path(image)
+    image = _image_path(image, inputs=[("the model", _model_path(model))])
     trained = open_model(_model_path(model))
     layout = trained.layout
     target = _shown_goal(trained, goal)
@@ -996,7 +997,10 @@ def simulate(
         raise OptionError(f"--seed must be 0 or more, got {seed}")
     if max_steps is not None and max_steps < 1:
         raise OptionError(f"--max-steps must be at least 1, got {max_steps}")
-    image = _image_path(image)
+    from qroute.outputfile import check_output, open_output
+
+    log_target = None if log in (None, "-") else check_output(log, "--log", [("the model", _model_path(model)), ("the --image file", image)])
+    image = _image_path(image, inputs=[("the model", _model_path(model))])
     trained = open_model(_model_path(model))  # reads the one goal simulated
     layout = trained.layout
     origin, target = layout.index(start), layout.index(goal)
@@ -1017,12 +1021,9 @@ def simulate(
         result = run_trips(trained, origin, target, trips, np.random.default_rng(seed), cap,
                           trip_rows(formats.TableWriter(streams.out, "csv", LOG_COLUMNS)))
     else:
-        try:
-            with open(log, "w", encoding="utf-8", newline="") as f:
-                result = run_trips(trained, origin, target, trips, np.random.default_rng(seed), cap,
-                                  trip_rows(formats.TableWriter(f, "csv", LOG_COLUMNS)))
-        except OSError as exc:
-            raise InputError(f"{log}: cannot write the trip log: {exc.strerror}") from None
+        with open_output(log_target, what="the trip log") as f:
+            result = run_trips(trained, origin, target, trips, np.random.default_rng(seed), cap,
+                               trip_rows(formats.TableWriter(f, "csv", LOG_COLUMNS)))
     stats = result.stats
     hazards = bool(trained.layout.hazards)  # hazard_rate only where there are hazards
     if fmt is ReportFormat.json:

@@ -14,8 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from qroute.errors import OptionError, StorageError, shown
-from qroute.paths import kept_mode
+from qroute.errors import OptionError, shown
 
 IMAGE_FORMATS = {".png": "png", ".svg": "svg"}
 DPI = 100
@@ -39,12 +38,16 @@ class Picture:
     notes: tuple[str, ...] = ()
 
 
-def check_image_path(path: str | os.PathLike, option: str = "--image") -> Path:
+def check_image_path(path: str | os.PathLike, option: str = "--image", inputs=()) -> Path:
     """The image path, if qroute can write a picture there; else a one-line OptionError. For the
-    CLI to call before any work: the extension, the directory, and matplotlib are checked."""
+    CLI to call before any work: what ``qroute.outputfile.check_output`` refuses (``inputs``: the
+    run's other files), the extension, the directory, and matplotlib are checked."""
+    from qroute.outputfile import check_output
+
     path = Path(path)
     if path.suffix.lower() not in IMAGE_FORMATS:
         raise OptionError(f"{option} {shown(str(path), PATH_LIMIT)}: the picture's format is told by its extension, .png or .svg")
+    check_output(path, option, inputs, name="a file name ending in .png or .svg")
     if path.is_dir():
         raise OptionError(f"{option} {shown(str(path), PATH_LIMIT)}: is a directory; give a file name ending in .png or .svg")
     folder = path.parent if str(path.parent) else Path(".")
@@ -72,35 +75,19 @@ def new_figure(width: int, height: int):
 
 
 def save(fig, path: Path) -> None:
-    """Write the figure as the path's format, through a temporary file renamed over the target."""
-    import errno
-    import tempfile
-
+    """Write the figure as the path's format, through a temporary file renamed over the target
+    (``qroute.outputfile.open_output``: fsynced, the old file's mode kept)."""
     import matplotlib
+
+    from qroute.outputfile import OutputTarget, open_output
 
     fmt = IMAGE_FORMATS[path.suffix.lower()]
     metadata = {"Date": None} if fmt == "svg" else {"Software": None}
-    tmp = None
-    try:
-        fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", prefix=f".{path.name}.", suffix=".tmp")
-        with os.fdopen(fd, "wb") as f:
-            # svg.fonttype none: names stay <text> (searchable, small); a fixed salt: same file each run
-            with matplotlib.rc_context({"svg.fonttype": "none", "svg.hashsalt": "qroute"}):
-                fig.savefig(f, format=fmt, dpi=DPI, metadata=metadata)
-        os.chmod(tmp, kept_mode(path))
-        os.replace(tmp, path)
-        tmp = None
-    except OSError as exc:
-        what = exc.strerror or str(exc)
-        if exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EIO):
-            raise StorageError(f"cannot write the picture {shown(str(path), PATH_LIMIT)}: {what}") from None
-        raise OptionError(f"cannot write the picture {shown(str(path), PATH_LIMIT)}: {what}") from None
-    finally:
-        if tmp is not None:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
+    file = Path(os.path.realpath(path))
+    # svg.fonttype none: names stay <text> (searchable, small); a fixed salt: same file each run
+    with open_output(OutputTarget("--image", path, file, file.exists()), text=False, what="the picture") as f, \
+            matplotlib.rc_context({"svg.fonttype": "none", "svg.hashsalt": "qroute"}):
+        fig.savefig(f, format=fmt, dpi=DPI, metadata=metadata)
 
 
 
