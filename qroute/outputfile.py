@@ -26,6 +26,7 @@ import contextlib
 import errno
 import io
 import os
+import re
 import stat
 import tempfile
 from collections.abc import Iterable, Iterator
@@ -40,10 +41,12 @@ NAME_MAX = 255    # bytes of one path component, where the file system does not 
 PATH_MAX = 4096   # bytes of a whole path, likewise
 
 # An existing file with one of these extensions is taken for a layout and never replaced, whatever
-# it holds; so is a file of any name that starts like a MovingAI map or scenario file.
+# it holds; so is a file of any name that starts like a MovingAI map or scenario file, or whose
+# first 64 KiB hold a YAML layout's top-level key (a line starting "locations:", "grid:" or "map:").
 LAYOUT_EXTENSIONS = (".yaml", ".yml", ".map", ".scen")
 _LAYOUT_STARTS = (b"type ", b"version ")
-_SNIFF_BYTES = 64
+_LAYOUT_KEYS = re.compile(rb"^(locations|grid|map)[ \t]*:", re.MULTILINE)
+_SNIFF_BYTES = 1 << 16
 
 
 @dataclass(frozen=True)
@@ -81,10 +84,11 @@ def _name_limits(folder: str) -> tuple[int, int]:
     return name_max if name_max > 0 else NAME_MAX, path_max if path_max > 0 else PATH_MAX
 
 
-def is_layout_file(path: str | os.PathLike, info: os.stat_result | None = None) -> bool:
+def is_layout_file(path: str | os.PathLike) -> bool:
     """Whether the existing regular file at ``path`` is taken for a layout: it has one of the layout
     extensions (.yaml, .yml, .map, .scen, any case), or its first line starts with ``type`` (a
-    MovingAI map) or ``version`` (a MovingAI scenario)."""
+    MovingAI map) or ``version`` (a MovingAI scenario), or a line of its first 64 KiB starts with a
+    YAML layout's top-level key ``locations:``, ``grid:`` or ``map:``."""
     if Path(path).suffix.lower() in LAYOUT_EXTENSIONS:
         return True
     try:
@@ -99,7 +103,8 @@ def is_layout_file(path: str | os.PathLike, info: os.stat_result | None = None) 
         return False
     finally:
         os.close(fd)
-    return head.lstrip(b"\xef\xbb\xbf").lower().startswith(_LAYOUT_STARTS)
+    head = head.lstrip(b"\xef\xbb\xbf")
+    return head.lower().startswith(_LAYOUT_STARTS) or _LAYOUT_KEYS.search(head) is not None
 
 
 def _identity(path: str | os.PathLike) -> tuple[int, int] | None:
