@@ -606,25 +606,9 @@ def _route_batch(streams: Streams, trained: "Model", source: str, pairs_format: 
 def _read_text(source: str) -> str:
     """The whole text of a file, or of stdin for ``-``, line ends as they are (a quoted CSV field may
     hold a ``\\r`` that universal-newline reading would turn into ``\\n``)."""
-    if source == "-":
-        try:
-            stdin = getattr(sys.stdin, "buffer", None)
-            return stdin.read().decode("utf-8") if stdin is not None else sys.stdin.read()
-        except UnicodeDecodeError:
-            raise InputError("stdin: the input is not UTF-8 text") from None
-    path = Path(source)
-    try:
-        if path.exists() and not (path.is_file() or path.is_fifo()):
-            raise InputError(f"{source}: not a regular file")
-        return path.read_bytes().decode("utf-8")
-    except FileNotFoundError:
-        raise InputError(f"{source}: no such file") from None
-    except IsADirectoryError:
-        raise InputError(f"{source}: is a directory") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{source}: not UTF-8 text") from None
-    except OSError as exc:
-        raise InputError(f"{source}: cannot read: {exc.strerror}") from None
+    from qroute.inputfile import read_input
+
+    return read_input(source, sys.stdin)  # capped at 64 MiB like layouts, stdin and pipes too
 
 
 # ----------------------------------------------------------------------------------------------

@@ -11,9 +11,10 @@ import os
 import stat
 from pathlib import Path
 
-from qroute.errors import QrouteError
+from qroute.errors import InputError, QrouteError
 
 MIB = 1 << 20
+INPUT_LIMIT = 64 * MIB  # pairs files and trip logs, stdin included: the same cap as layouts
 
 
 def read_text_file(path: str | Path, limit: int, error: type[QrouteError], what: str = "layout file") -> str:
@@ -47,7 +48,10 @@ def read_text_file(path: str | Path, limit: int, error: type[QrouteError], what:
         if not stat.S_ISREG(info.st_mode):
             raise error(f"{path}: is not a regular file (it is {_kind(info.st_mode)}); give a {what}")
         if info.st_size > limit:
-            raise error(f"{path}: the {what} is {_size(info.st_size)}, more than the {_size(limit)} qroute reads")
+            size, cap = _size(info.st_size), _size(limit)
+            if size == cap:  # "64 MiB, more than the 64 MiB": say the bytes instead
+                size, cap = f"{info.st_size:,} bytes", f"{limit:,} bytes"
+            raise error(f"{path}: the {what} is {size}, more than the {cap} qroute reads")
         with os.fdopen(fd, "rb", closefd=True) as stream:
             fd = -1
             data = stream.read(limit + 1)
@@ -62,6 +66,56 @@ def read_text_file(path: str | Path, limit: int, error: type[QrouteError], what:
         return data.decode("utf-8")
     except UnicodeDecodeError:
         raise error(f"{path}: not a text file (it is not UTF-8)") from None
+
+
+def read_input(source: str, stdin=None, limit: int | None = None, what: str = "file", error: type[QrouteError] = InputError) -> str:
+    """The UTF-8 text of a line-oriented input (``route --pairs``, a trip log): the file ``source``,
+    or ``stdin`` (a binary or text stream) for ``-``; line ends are kept as they are (a quoted CSV
+    field may hold a ``\r`` that universal-newline reading would turn into ``\n``).
+
+    A regular file is read as ``read_text_file`` reads layouts; a pipe (a FIFO, ``<(command)``, stdin)
+    is read up to ``limit`` bytes (default ``INPUT_LIMIT``), and more is refused. Devices, sockets
+    and folders are refused."""
+    limit = INPUT_LIMIT if limit is None else limit
+    if source == "-":
+        return _read_stream(stdin, "stdin", limit, what, error)
+    try:
+        kind = os.stat(source).st_mode
+    except (OSError, ValueError):
+        kind = None
+    if kind is None or not stat.S_ISFIFO(kind):
+        return read_text_file(source, limit, error, what)
+    try:
+        fd = os.open(source, os.O_RDONLY | getattr(os, "O_CLOEXEC", 0))  # a pipe: wait for its writer
+    except OSError as exc:
+        raise error(f"{source}: cannot read: {exc.strerror or exc}") from None
+    try:
+        if not stat.S_ISFIFO(os.fstat(fd).st_mode):
+            raise error(f"{source}: is not a regular file (it is {_kind(os.fstat(fd).st_mode)}); give a {what}")
+        with os.fdopen(fd, "rb", closefd=True) as stream:
+            fd = -1
+            return _read_stream(stream, source, limit, what, error)
+    finally:
+        if fd >= 0:
+            os.close(fd)
+
+
+def _read_stream(stream, label: str, limit: int, what: str, error: type[QrouteError]) -> str:
+    if stream is None:
+        raise error(f"{label}: there is no input to read")
+    raw = getattr(stream, "buffer", stream)
+    try:
+        data = raw.read(limit + 1)
+    except OSError as exc:
+        raise error(f"{label}: cannot read: {exc.strerror or exc}") from None
+    if isinstance(data, str):  # a text stream without a buffer (tests)
+        data = data.encode("utf-8", "surrogateescape")
+    if len(data) > limit:
+        raise error(f"{label}: the input is more than the {_size(limit)} qroute reads")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise error(f"{label}: not a text file (it is not UTF-8)") from None
 
 
 def _kind(mode: int) -> str:
