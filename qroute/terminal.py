@@ -72,12 +72,16 @@ class Streams:
         return ARROWS if self.unicode() else ASCII_ARROWS
 
 
+_NEVER_FAILING = ("backslashreplace", "replace", "ignore", "xmlcharrefreplace", "namereplace")
+
+
 def make_output_safe() -> None:
     """Non-UTF-8 streams (``PYTHONIOENCODING=ascii``, a C locale) print what they cannot encode as
-    backslash escapes instead of failing with UnicodeEncodeError."""
+    backslash escapes instead of failing with UnicodeEncodeError: whatever their error handler
+    ("strict", "surrogateescape", "surrogatepass", ...), unless it is one that never fails."""
     for stream in (sys.stdout, sys.stderr):
         try:
-            if stream is not None and getattr(stream, "errors", None) == "strict":
+            if stream is not None and getattr(stream, "errors", None) not in (None, *_NEVER_FAILING):
                 stream.reconfigure(errors="backslashreplace")
         except (AttributeError, ValueError):
             pass
