@@ -5,7 +5,8 @@ single results (a route, a check) are one JSON object. Floats are written with 9
 digits, enough to read a float32 Q-value back exactly; route distances keep full float64 precision.
 
 CSV and TSV follow the csv module's quoting: a field holding the delimiter, a quote, ``\\r`` or
-``\\n`` is quoted (quotes doubled), so any location name survives a round trip. JSON never holds
+``\\n``, with whitespace (U+2028 too) at an end, or starting with ``#`` is quoted (quotes doubled),
+so any location name survives a round trip. JSON never holds
 NaN or Infinity (invalid JSON): a value that is not finite is written as null.
 
 In the ``route`` and ``via`` fields of csv/tsv route rows the stops are joined by ``>``; a name that
@@ -107,7 +108,9 @@ def route_row(record: dict[str, Any]) -> list[str]:
 
 
 def quote_field(text: str, delimiter: str) -> str:
-    if delimiter in text or '"' in text or "\n" in text or "\r" in text:
+    """The field as csv/tsv writes it; quoted also when it has whitespace at an end or starts with
+    ``#``, which a reader of hand-written files trims or takes for a comment (``qroute.readers``)."""
+    if delimiter in text or '"' in text or "\n" in text or "\r" in text or text != text.strip() or text.startswith("#"):
         return '"' + text.replace('"', '""') + '"'
     return text
 

@@ -76,6 +76,63 @@ def csv_records(text: str, delimiter: str, source: str) -> Iterator[tuple[int, l
         csv.field_size_limit(limit)
 
 
+def quoted_csv_records(text: str, delimiter: str, source: str) -> Iterator[tuple[int, list[str], list[bool]]]:
+    """As ``csv_records``, with whether each field was quoted: a quoted field is kept exactly as it
+    is (leading and trailing spaces, U+2028, a leading ``#``), an unquoted one may be trimmed."""
+    seen: list[str] = []
+
+    def recorded(lines: Iterator[str]) -> Iterator[str]:
+        for line in lines:
+            seen.append(line)
+            yield line
+
+    limit = csv.field_size_limit()
+    csv.field_size_limit(max(limit, len(text) + 1))
+    try:
+        reader = csv.reader(recorded(_physical_lines(text)), delimiter=delimiter, strict=True)
+        first = 1
+        while True:
+            try:
+                fields = next(reader)
+            except StopIteration:
+                return
+            except csv.Error as exc:
+                raise InputError(f"{source}:{reader.line_num}: not valid {'CSV' if delimiter == ',' else 'TSV'}: {exc}") from None
+            quoted = _quoted_fields("".join(seen), delimiter, len(fields))
+            seen.clear()
+            if fields and any(f.strip() or q for f, q in zip(fields, quoted)):
+                yield first, fields, quoted
+            first = reader.line_num + 1
+    finally:
+        csv.field_size_limit(limit)
+
+
+def _quoted_fields(raw: str, delimiter: str, count: int) -> list[bool]:
+    """Which fields of one strict-CSV record (as read, so well formed) began with a quote."""
+    flags, i, n = [], 0, len(raw)
+    while len(flags) < count:
+        if i < n and raw[i] == '"':
+            flags.append(True)
+            i += 1
+            while i < n:
+                if raw[i] == '"':
+                    if i + 1 < n and raw[i + 1] == '"':
+                        i += 2
+                        continue
+                    i += 1
+                    break
+                i += 1
+        else:
+            flags.append(False)
+        while i < n and raw[i] != delimiter and raw[i] not in "\r\n":
+            i += 1
+        if i < n and raw[i] == delimiter:
+            i += 1
+        else:
+            break
+    return flags + [False] * (count - len(flags))
+
+
 def _content(lines: list[str]) -> Iterator[tuple[int, str]]:
     for number, line in enumerate(lines, start=1):
         if line.strip() and not line.lstrip().startswith("#"):
@@ -116,20 +173,21 @@ def _line_pairs(text: str, source: str) -> Iterator[Pair]:
 
 
 def _table_pairs(text: str, source: str, delimiter: str) -> Iterator[Pair]:
-    records = ((n, f) for n, f in csv_records(text, delimiter, source) if not f[0].lstrip().startswith("#"))
+    records = ((n, f, q) for n, f, q in quoted_csv_records(text, delimiter, source) if q[0] or not f[0].lstrip().startswith("#"))
     header_line = next(records, None)
     if header_line is None:
         return
-    number, header = header_line
+    number, header, _ = header_line
     columns = [h.strip().lstrip("\ufeff").lower() for h in header]
     missing = [c for c in ("start", "goal") if c not in columns]
     if missing:
         raise InputError(f"{source}:{number}: the header must name 'start' and 'goal' columns; it lacks {', '.join(repr(m) for m in missing)}")
     at = {c: columns.index(c) for c in ("start", "goal", "via") if c in columns}
-    for number, fields in records:
+    for number, fields, quoted in records:
         if len(fields) != len(columns):
             raise InputError(f"{source}:{number}: expected {len(columns)} fields as in the header, got {len(fields)}")
-        start, goal = fields[at["start"]].strip(), fields[at["goal"]].strip()
+        # a quoted name is exact (qroute quotes names with spaces at an end); an unquoted one is trimmed
+        start, goal = (fields[c] if quoted[c] else fields[c].strip() for c in (at["start"], at["goal"]))
         if not start or not goal:
             raise InputError(f"{source}:{number}: the start and the goal must not be empty")
         via = tuple(split_stops(fields[at["via"]])) if "via" in at else ()
