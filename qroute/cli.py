@@ -25,6 +25,7 @@ from qroute import __version__
 from qroute.errors import ExitCode, InputError, OptionError, QrouteError, RouteError, shown
 from qroute.paths import MODEL_ENV, default_model_path
 from qroute.terminal import Progress, Streams, make_output_safe
+from qroute.textsafe import escape_lines, escape_text
 
 if TYPE_CHECKING:
     from qroute.layout import Layout
@@ -106,7 +107,7 @@ def _examples(*commands: str) -> str:
 
 
 def _error(message: str) -> None:
-    print(f"error: {message}", file=sys.stderr)
+    print(f"error: {escape_lines(message)}", file=sys.stderr)  # a name in a message sends no control sequence
 
 
 app = typer.Typer(
@@ -552,7 +553,7 @@ def _print_routes(streams: Streams, records: list[dict], fmt: RouteFormat, singl
     if fmt is RouteFormat.text:
         arrow = streams.arrow()
         for record in records:
-            out.write((arrow.join(record["route"]) if record.get("route") else "") + "\n")
+            out.write((arrow.join(map(escape_text, record["route"])) if record.get("route") else "") + "\n")
         return
     if fmt is RouteFormat.json:
         if single:
@@ -874,7 +875,7 @@ def check(
         out.write(f"optimal_fraction {report.optimal_fraction:.6g} ({report.optimal:,} of {report.pairs:,} pairs optimal against {against}, tolerance {used:g})\n")
         out.write(f"worst_gap {gap}\n")
         for pair in worst_pairs:
-            out.write(f"  {pair['start']}{arrow}{pair['goal']}: gap {'never arrives' if pair['gap'] is None else pair['gap']}\n")
+            out.write(escape_text(f"  {pair['start']}{arrow}{pair['goal']}: gap {'never arrives' if pair['gap'] is None else pair['gap']}") + "\n")
     if report.optimal_fraction < min_optimal:
         streams.note(f"error: optimal fraction {report.optimal_fraction:.6g} is below --min-optimal {min_optimal:g}")
         raise typer.Exit(ExitCode.FAILED)
@@ -898,10 +899,10 @@ def _check_scenarios(streams: Streams, trained: "Model", path: Path, worst: int,
         out.write(f"matched {report['matched']:,} of {report['lines']:,} scenario lines (optimal length within 1e-6 relative)\n")
         out.write(f"worst_gap {gap}\n")
         for line in report["worst_lines"]:
-            out.write(f"  line {line['line']}: {line['start']}{arrow}{line['goal']}: length {line['length']:.8g}, optimal {line['optimal']:.8g}\n")
+            out.write(escape_text(f"  line {line['line']}: {line['start']}{arrow}{line['goal']}: length {line['length']:.8g}, optimal {line['optimal']:.8g}") + "\n")
         if report["unroutable"]:
             first = report["unroutable"][0]
-            out.write(f"unroutable {len(report['unroutable']):,} lines (line {first['line']}: {first['error']})\n")
+            out.write(escape_text(f"unroutable {len(report['unroutable']):,} lines (line {first['line']}: {first['error']})") + "\n")
     if report["matched"] < report["lines"]:
         raise typer.Exit(ExitCode.FAILED)
 
@@ -953,7 +954,7 @@ def info(
 
         formats.write_json(streams.out, described)
     else:
-        streams.out.writelines(line + "\n" for line in info_lines(described))
+        streams.out.writelines(escape_text(line) + "\n" for line in info_lines(described))  # model strings are untrusted
 
 
 @app.command(epilog=_examples('qroute simulate L9 L1 --trips 1000', 'qroute simulate L9 L1 --log - | qroute values - --first-visit'))

@@ -19,6 +19,8 @@ import json
 import math
 from typing import IO, TYPE_CHECKING, Any, Iterable, Sequence
 
+from qroute.textsafe import UNSAFE, escape_text
+
 if TYPE_CHECKING:
     from qroute.routes import Route
 
@@ -118,14 +120,20 @@ def quote_field(text: str, delimiter: str) -> str:
 class TableWriter:
     """Rows to csv or tsv (with a header), or to JSON lines (one object per row)."""
 
-    def __init__(self, out: IO[str], fmt: str, columns: Sequence[str]):
+    def __init__(self, out: IO[str], fmt: str, columns: Sequence[str], escape: bool | None = None):
+        """``escape``: write csv/tsv fields with their control characters escaped
+        (``qroute.textsafe``); by default when ``out`` is a terminal, where people read them."""
         self.out, self.fmt, self.columns = out, fmt, tuple(columns)
         self.delimiter = "," if fmt == "csv" else "\t"
+        self.escape = _is_terminal(out) if escape is None else escape
         if fmt in ("csv", "tsv"):
             self._write_fields(self.columns)
 
     def _write_fields(self, values: Sequence[Any]) -> None:
-        self.out.write(self.delimiter.join(quote_field(_text(v), self.delimiter) for v in values) + "\n")
+        texts = (_text(v) for v in values)
+        if self.escape:
+            texts = (escape_text(t) for t in texts)
+        self.out.write(self.delimiter.join(quote_field(t, self.delimiter) for t in texts) + "\n")
 
     def row(self, values: Sequence[Any], record: dict[str, Any] | None = None) -> None:
         """One row; floats are formatted here. ``record`` replaces the JSON object if given."""
@@ -138,6 +146,13 @@ class TableWriter:
     def rows(self, rows: Iterable[Sequence[Any]]) -> None:
         for values in rows:
             self.row(values)
+
+
+def _is_terminal(out: IO[str]) -> bool:
+    try:
+        return bool(out.isatty())
+    except (AttributeError, ValueError, OSError):
+        return False
 
 
 def _text(value: Any) -> str:
@@ -160,10 +175,13 @@ def _finite(obj: Any) -> Any:
 
 
 def json_line(obj: Any) -> str:
+    """One JSON line; besides what JSON escapes itself (C0 controls), DEL, C1 controls, line
+    separators and bidi controls are written as ``\\uXXXX`` escapes: the same strings, safe on a terminal."""
     try:
-        return json.dumps(obj, ensure_ascii=False, allow_nan=False) + "\n"
+        text = json.dumps(obj, ensure_ascii=False, allow_nan=False)
     except ValueError:  # a NaN or an infinity somewhere: null is what JSON can carry
-        return json.dumps(_finite(obj), ensure_ascii=False, allow_nan=False) + "\n"
+        text = json.dumps(_finite(obj), ensure_ascii=False, allow_nan=False)
+    return UNSAFE.sub(lambda m: f"\\u{ord(m.group()):04x}", text) + "\n"
 
 
 def write_json(out: IO[str], obj: Any) -> None:

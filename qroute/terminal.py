@@ -13,6 +13,8 @@ import time
 from dataclasses import dataclass
 from typing import IO, TYPE_CHECKING, Callable
 
+from qroute.textsafe import escape_lines, escape_text
+
 if TYPE_CHECKING:
     from rich.console import Console
 
@@ -42,18 +44,17 @@ class Streams:
         return cls(sys.stdout, sys.stderr, _is_terminal(sys.stdout), _is_terminal(sys.stderr), bool(os.environ.get("NO_COLOR")))
 
     def console(self, err: bool = False) -> "Console":
-        from rich.console import Console
-
         stream, terminal = (self.err, self.err_is_terminal) if err else (self.out, self.out_is_terminal)
         plain = self.no_color or not terminal  # no ANSI codes at all: no colour, no bold
-        return Console(file=stream, force_terminal=terminal, no_color=plain, color_system=None if plain else "auto",
-                       highlight=False, soft_wrap=not terminal, width=None if terminal else 10_000)
+        # names are text, never markup ("[/]" is a name), and their control characters are escaped
+        return _safe_console()(file=stream, force_terminal=terminal, no_color=plain, color_system=None if plain else "auto",
+                               highlight=False, soft_wrap=not terminal, width=None if terminal else 10_000, markup=False, emoji=False)
 
     def note(self, message: str) -> None:
-        print(message, file=self.err)
+        print(escape_lines(message), file=self.err)
 
     def warn(self, message: str) -> None:
-        print(f"warning: {message}", file=self.err)
+        print(f"warning: {escape_lines(message)}", file=self.err)
 
     def unicode(self) -> bool:
         encoding = getattr(self.out, "encoding", None) or "utf-8"
@@ -73,6 +74,24 @@ class Streams:
 
 
 _NEVER_FAILING = ("backslashreplace", "replace", "ignore", "xmlcharrefreplace", "namereplace")
+
+
+_SAFE_CONSOLE = None
+
+
+def _safe_console():
+    """rich's Console, with every string it is given to show (table cells, titles) escaped by
+    ``qroute.textsafe.escape_text``: a name cannot send control sequences to the terminal."""
+    global _SAFE_CONSOLE
+    if _SAFE_CONSOLE is None:
+        from rich.console import Console
+
+        class SafeConsole(Console):
+            def render_str(self, text, **kwargs):
+                return super().render_str(escape_text(text), **kwargs)
+
+        _SAFE_CONSOLE = SafeConsole
+    return _SAFE_CONSOLE
 
 
 def make_output_safe() -> None:

@@ -9,7 +9,7 @@ import threading
 import pytest
 
 import qroute.inputfile
-from conftest import GUITAR, assert_clean_error
+from conftest import assert_clean_error
 from qroute.errors import LayoutError
 from qroute.layout import load_layout
 

@@ -299,3 +299,38 @@ def test_a_picture_replaces_an_old_picture(site, tmp_path):
     assert picture.read_bytes().startswith(b"\x89PNG")
     assert stat.S_IMODE(picture.stat().st_mode) == 0o600
     site.untouched()
+
+
+def test_a_model_put_there_while_the_work_ran_is_not_replaced(site, tmp_path):
+    from qroute.errors import OptionError
+    from qroute.outputfile import check_output, open_output
+
+    target = tmp_path / "late.csv"
+    checked = check_output(target, "--log", [("the model", site.model)])
+    with pytest.raises(OptionError) as err, open_output(checked, what="the trip log") as f:
+        f.write("trip,location,reward\n")
+        shutil.copyfile(site.model, target)
+    assert str(err.value) == f"--log '{target}': a model or a layout appeared there while qroute worked; nothing was written"
+    assert target.read_bytes() == site.model_bytes
+    site.untouched()
+
+
+@pytest.mark.parametrize(("name", "content", "layout"), [
+    ("site.YAML", "anything\n", True),
+    ("site.yml", "", True),
+    ("den.map", "x", True),
+    ("den.map.scen", "x", True),
+    ("notes.txt", "type octile\nheight 1\n", True),
+    ("notes.txt", "version 1\n0\tden.map\n", True),
+    ("notes.txt", "# a site\nlocations: [A, B]\n", True),
+    ("notes.txt", "name: x\ngrid: |\n  ..\n", True),
+    ("trips.csv", "trip,location,reward\n1,A,0\n", False),
+    ("old.png", "\x89PNG\r\n", False),
+    ("notes.txt", "  locations: indented, not a top-level key\n", False),
+])
+def test_what_is_taken_for_a_layout(tmp_path, name, content, layout):
+    from qroute.outputfile import is_layout_file
+
+    path = tmp_path / name
+    path.write_text(content, encoding="utf-8")
+    assert is_layout_file(path) is layout
