@@ -102,7 +102,9 @@ def _reader_went_away() -> int:
 
 
 def error(message: str) -> None:
-    print(f"error: {message}", file=sys.stderr)
+    from qroute.output.text import escape_lines
+
+    print(f"error: {escape_lines(message)}", file=sys.stderr)  # a name in a message sends no control sequence
 
 
 def streams() -> Streams:

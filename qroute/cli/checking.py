@@ -34,6 +34,7 @@ def check(
     from qroute.checking.optimality import check_model, default_tolerance
     from qroute.model.trained import load_model
     from qroute.output import formats, reports
+    from qroute.output.text import escape_text
     from qroute.output.terminal import ProgressBar
 
     out = streams()
@@ -54,7 +55,7 @@ def check(
     if fmt is ReportFormat.json:
         formats.write_json(out.out, record)
     else:
-        out.out.writelines(line + "\n" for line in reports.check_lines(record, out.arrow()))
+        out.out.writelines(escape_text(line) + "\n" for line in reports.check_lines(record, out.arrow()))  # names are untrusted
     if report.optimal_fraction < min_optimal:
         out.note(f"error: optimal fraction {report.optimal_fraction:.6g} is below --min-optimal {min_optimal:g}")
         raise typer.Exit(ExitCode.FAILED)
@@ -64,6 +65,7 @@ def _check_scenarios(out: Streams, trained: Model, path: Path, worst: int, fmt: 
     from qroute.checking.scenarios import check_scenario, scenario_report
     from qroute.layouts.scenarios import read_scenario
     from qroute.output import formats, reports
+    from qroute.output.text import escape_text
 
     if worst < 0:
         raise OptionError(f"--worst must be 0 or more, got {worst}")
@@ -76,7 +78,7 @@ def _check_scenarios(out: Streams, trained: Model, path: Path, worst: int, fmt: 
     if fmt is ReportFormat.json:
         formats.write_json(out.out, report)
     else:
-        out.out.writelines(line + "\n" for line in reports.scenario_lines(report, out.arrow()))
+        out.out.writelines(escape_text(line) + "\n" for line in reports.scenario_lines(report, out.arrow()))
     if report["matched"] < report["lines"]:
         out.note(f"error: {report['lines'] - report['matched']:,} of {report['lines']:,} scenario lines were not routed at their optimal length")
         raise typer.Exit(ExitCode.FAILED)

@@ -27,4 +27,6 @@ def info(
 
         formats.write_json(out.out, described)
     else:
-        out.out.writelines(line + "\n" for line in info_lines(described))
+        from qroute.output.text import escape_text
+
+        out.out.writelines(escape_text(line) + "\n" for line in info_lines(described))  # model strings are untrusted

@@ -99,13 +99,14 @@ def model_path(model: Optional[Path]) -> Path:
     return model if model is not None else default_model_path()
 
 
-def image_path(image: Optional[Path], option: str = "--image") -> Optional[Path]:
-    """Refuse, before any work, an image that cannot be written (format, folder, matplotlib)."""
+def image_path(image: Optional[Path], option: str = "--image", inputs: Iterable[tuple[str, Any]] = ()) -> Optional[Path]:
+    """Refuse, before any work, an image that cannot be written (``output.writing``'s refusals,
+    ``inputs`` being the run's other files as (what, path); format, folder, matplotlib)."""
     if image is None:
         return None
     from qroute.output.pictures.files import check_image_path
 
-    return check_image_path(image, option)
+    return check_image_path(image, option, inputs)
 
 
 def drew(streams: "Streams", picture: "Picture") -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Optional
 
@@ -44,7 +45,7 @@ def route(
         raise OptionError("--map draws one route for people; use it without --pairs and with --format text")
     if image is not None and pairs is not None:
         raise OptionError("--image draws one route; use it without --pairs")
-    image = image_path(image)
+    image = image_path(image, inputs=[("the model", model_path(model))])
     if pairs is not None:
         if start is not None or goal is not None:
             raise OptionError("give either START [GOAL] or --pairs FILE, not both")
@@ -74,11 +75,12 @@ def route(
 
 def print_routes(out: Streams, records: list[dict[str, Any]], fmt: RouteFormat, single: bool = False) -> None:
     from qroute.output import formats
+    from qroute.output.text import escape_text
 
     if fmt is RouteFormat.text:
         arrow = out.arrow()
         for record in records:
-            out.out.write((arrow.join(record["route"]) if record.get("route") else "") + "\n")
+            out.out.write((arrow.join(map(escape_text, record["route"])) if record.get("route") else "") + "\n")
         return
     if fmt is RouteFormat.json:
         if single:
@@ -96,7 +98,7 @@ def _route_batch(out: Streams, trained: Model, source: str, pairs_format: str, f
     from qroute.routing.pairs import read_pairs
 
     label = "stdin" if source == "-" else source
-    answers = route_pairs(trained, read_pairs(read_input(source), label, pairs_format), label, via)
+    answers = route_pairs(trained, read_pairs(read_input(source, sys.stdin), label, pairs_format), label, via)
     names = tuple(trained.layout.names)  # every name made once, not once per stop
     records = []
     for answer in answers:

@@ -108,7 +108,7 @@ def show_policy(
     from qroute.routing.routes import arriving_next_hops
 
     out = streams()
-    image = image_path(image)
+    image = image_path(image, inputs=[("the model", model_path(model))])
     trained = open_model(model_path(model))
     layout = trained.layout
     target = shown_goal(trained, goal)
@@ -160,7 +160,7 @@ def show_values(
     from qroute.output.pictures.data import layout_hazards
 
     out = streams()
-    image = image_path(image)
+    image = image_path(image, inputs=[("the model", model_path(model))])
     trained = open_model(model_path(model))
     layout = trained.layout
     target = shown_goal(trained, goal)

@@ -11,6 +11,7 @@ import typer
 from qroute.cli.app import app, examples, streams
 from qroute.cli.options import ModelOption, drew, image_path
 from qroute.errors import InputError, OptionError
+from qroute.model.location import default_model_path
 from qroute.output.terminal import ProgressBar
 
 if TYPE_CHECKING:
@@ -113,7 +114,8 @@ def train(
     legend = _map_legend(passable, blocked)
     if curve is not None and method is Method.value_iteration:
         raise OptionError("--curve draws a learning curve; value iteration plans in sweeps and has none")
-    curve = image_path(curve, "--curve")
+    curve = image_path(curve, "--curve", [("the layout", layout_file), ("the model", model or default_model_path()),
+                                          ("the scenario file", scenarios)])
     cluster = _cluster_spec(workers, scheduler, shard_goals)
     target = model_target(model)  # refuses devices, folders, non-models, read-only files, missing folders
     with ProgressBar(out) as progress:

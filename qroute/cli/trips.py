@@ -4,6 +4,7 @@ prediction from a trip log)."""
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 from typing import Any, Callable, Optional
 
@@ -12,7 +13,7 @@ import typer
 from qroute.cli.app import app, examples, streams
 from qroute.cli.options import ModelOption, ReportFormat, TableFormat, complete_location, drew, image_path, model_path, \
     report_format_option, table_format, table_format_option
-from qroute.errors import InputError, OptionError, RouteError, shown
+from qroute.errors import OptionError, RouteError, shown
 
 
 @app.command(epilog=examples("qroute simulate L9 L1 --trips 1000", "qroute simulate L9 L1 --log - | qroute values - --first-visit"))
@@ -46,7 +47,10 @@ def simulate(
         raise OptionError(f"--seed must be 0 or more, got {seed}")
     if max_steps is not None and max_steps < 1:
         raise OptionError(f"--max-steps must be at least 1, got {max_steps}")
-    image = image_path(image)
+    from qroute.output.writing import check_output, open_output
+
+    log_target = None if log in (None, "-") else check_output(log, "--log", [("the model", model_path(model)), ("the --image file", image)])
+    image = image_path(image, inputs=[("the model", model_path(model))])
     trained = open_model(model_path(model))  # reads the one goal simulated
     layout = trained.layout
     origin, target = layout.index(start), layout.index(goal)
@@ -66,11 +70,9 @@ def simulate(
     elif log == "-":
         result = run_trips(trained, origin, target, trips, rng, cap, trip_rows(formats.TableWriter(out.out, "csv", LOG_COLUMNS)))
     else:
-        try:
-            with open(log, "w", encoding="utf-8", newline="") as f:
-                result = run_trips(trained, origin, target, trips, rng, cap, trip_rows(formats.TableWriter(f, "csv", LOG_COLUMNS)))
-        except OSError as exc:
-            raise InputError(f"{log}: cannot write the trip log: {exc.strerror}") from None
+        assert log_target is not None  # checked above for every --log but "-"
+        with open_output(log_target, what="the trip log") as f:
+            result = run_trips(trained, origin, target, trips, rng, cap, trip_rows(formats.TableWriter(f, "csv", LOG_COLUMNS)))
     stats = result.stats
     hazards = bool(trained.layout.hazards)  # hazard_rate only where there are hazards
     if fmt is ReportFormat.json:
@@ -103,7 +105,7 @@ def values_command(
     if not 0.0 <= gamma <= 1.0:
         raise OptionError(f"--gamma must be in [0, 1], got {gamma:g}")
     label = "stdin" if trips_log == "-" else trips_log
-    values = monte_carlo_values(read_trip_log(read_input(trips_log), label), gamma, first_visit)
+    values = monte_carlo_values(read_trip_log(read_input(trips_log, sys.stdin), label), gamma, first_visit)
     overflowed = [v.location for v in values if not math.isfinite(v.value)]
     if overflowed:
         out.warn(f"the returns of {len(overflowed):,} locations (first: {shown(overflowed[0])}) overflow a float64; "

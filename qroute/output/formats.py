@@ -5,7 +5,8 @@ single results (a route, a check) are one JSON object. Floats are written with 9
 digits, enough to read a float32 Q-value back exactly; route distances keep full float64 precision.
 
 CSV and TSV follow the csv module's quoting: a field holding the delimiter, a quote, ``\\r`` or
-``\\n`` is quoted (quotes doubled), so any location name survives a round trip. JSON never holds
+``\\n``, with whitespace (U+2028 too) at an end, or starting with ``#`` is quoted (quotes doubled),
+so any location name survives a round trip. JSON never holds
 NaN or Infinity (invalid JSON): a value that is not finite is written as null.
 
 In the ``route`` and ``via`` fields of csv/tsv route rows the stops are joined by ``>``; a name that
@@ -19,6 +20,8 @@ import math
 from typing import IO, TYPE_CHECKING, Any, Iterable, Iterator, Sequence
 
 from qroute.routing.pairs import ROUTE_JOIN, join_stops, split_stops  # noqa: F401 (the stops field, both ways)
+
+from qroute.output.text import UNSAFE, escape_text
 
 if TYPE_CHECKING:
     from qroute.layouts.layout import Layout
@@ -85,7 +88,9 @@ def route_row(record: dict[str, Any]) -> list[str]:
 
 
 def quote_field(text: str, delimiter: str) -> str:
-    if delimiter in text or '"' in text or "\n" in text or "\r" in text:
+    """The field as csv/tsv writes it; quoted also when it has whitespace at an end or starts with
+    ``#``, which a reader of hand-written files trims or takes for a comment (``qroute.routing.pairs``)."""
+    if delimiter in text or '"' in text or "\n" in text or "\r" in text or text != text.strip() or text.startswith("#"):
         return '"' + text.replace('"', '""') + '"'
     return text
 
@@ -93,14 +98,20 @@ def quote_field(text: str, delimiter: str) -> str:
 class TableWriter:
     """Rows to csv or tsv (with a header), or to JSON lines (one object per row)."""
 
-    def __init__(self, out: IO[str], fmt: str, columns: Sequence[str]):
+    def __init__(self, out: IO[str], fmt: str, columns: Sequence[str], escape: bool | None = None):
+        """``escape``: write csv/tsv fields with their control characters escaped
+        (``qroute.output.text``); by default when ``out`` is a terminal, where people read them."""
         self.out, self.fmt, self.columns = out, fmt, tuple(columns)
         self.delimiter = "," if fmt == "csv" else "\t"
+        self.escape = _is_terminal(out) if escape is None else escape
         if fmt in ("csv", "tsv"):
             self._write_fields(self.columns)
 
     def _write_fields(self, values: Sequence[Any]) -> None:
-        self.out.write(self.delimiter.join(quote_field(_text(v), self.delimiter) for v in values) + "\n")
+        texts = (_text(v) for v in values)
+        if self.escape:
+            texts = (escape_text(t) for t in texts)
+        self.out.write(self.delimiter.join(quote_field(t, self.delimiter) for t in texts) + "\n")
 
     def row(self, values: Sequence[Any], record: dict[str, Any] | None = None) -> None:
         """One row; floats are formatted here. ``record`` replaces the JSON object if given."""
@@ -113,6 +124,13 @@ class TableWriter:
     def rows(self, rows: Iterable[Sequence[Any]]) -> None:
         for values in rows:
             self.row(values)
+
+
+def _is_terminal(out: IO[str]) -> bool:
+    try:
+        return bool(out.isatty())
+    except (AttributeError, ValueError, OSError):
+        return False
 
 
 def _text(value: Any) -> str:
@@ -135,10 +153,13 @@ def _finite(obj: Any) -> Any:
 
 
 def json_line(obj: Any) -> str:
+    """One JSON line; besides what JSON escapes itself (C0 controls), DEL, C1 controls, line
+    separators and bidi controls are written as ``\\uXXXX`` escapes: the same strings, safe on a terminal."""
     try:
-        return json.dumps(obj, ensure_ascii=False, allow_nan=False) + "\n"
+        text = json.dumps(obj, ensure_ascii=False, allow_nan=False)
     except ValueError:  # a NaN or an infinity somewhere: null is what JSON can carry
-        return json.dumps(_finite(obj), ensure_ascii=False, allow_nan=False) + "\n"
+        text = json.dumps(_finite(obj), ensure_ascii=False, allow_nan=False)
+    return UNSAFE.sub(lambda m: f"\\u{ord(m.group()):04x}", text) + "\n"
 
 
 def write_json(out: IO[str], obj: Any) -> None:
