@@ -14,12 +14,9 @@ so ``import qroute`` stays cheap::
 
 from __future__ import annotations
 
-import signal as _signal
+import _signal  # type: ignore[import-not-found]  # the C module: the handler is in place before any other import
 import os as _os
 import sys as _sys
-from typing import TYPE_CHECKING, Any
-
-from qroute.version import __version__
 
 
 def _interrupted_at_start(signum, frame):  # see qroute.cli.startup
@@ -36,6 +33,10 @@ if _os.path.basename(_sys.argv[0] if _sys.argv else "") in ("qroute", "-m") and 
         _signal.signal(_signal.SIGINT, _interrupted_at_start)
     except ValueError:  # not the main thread
         pass
+
+from typing import TYPE_CHECKING, Any  # noqa: E402
+
+from qroute.version import __version__  # noqa: E402
 
 __all__ = [
     "CheckReport", "Layout", "LocationValues", "Model", "QTable", "Route", "TripStats", "__version__",

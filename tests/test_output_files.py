@@ -276,7 +276,7 @@ def test_a_run_that_fails_leaves_the_old_log_whole(site, tmp_path, monkeypatch):
     def broken(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(qroute.checking.montecarlo, "simulate", broken)
+    monkeypatch.setattr(qroute.checking.montecarlo, "run_trips", broken)
     result = invoke(["simulate", "A", "C", "--log", log, "--model", site.model])
     assert result.exit_code == 130
     assert log.read_text() == "old\n"

@@ -16,6 +16,7 @@ import numpy as np
 
 from qroute.mdp.exact import STAY, bellman_values, policy_values, shortest_distances
 from qroute.model.trained import Model
+from qroute.model.records import CheckRecord
 from qroute.progress import ProgressReport
 
 RELATIVE_TOLERANCE = 1e-6
@@ -34,7 +35,7 @@ class CheckReport:
     def optimal_fraction(self) -> float:
         return self.optimal / self.pairs if self.pairs else 1.0
 
-    def record(self) -> dict[str, int | str]:
+    def record(self) -> CheckRecord:
         """What the model's training record keeps of this check (``training["check"]``)."""
         return {"pairs": self.pairs, "optimal": self.optimal, "unreachable": self.unreachable, "measure": self.measure}
 

@@ -41,6 +41,7 @@ from qroute.layouts.layout import Layout
 from qroute.learning.plan import Plan, RouteExtent, estimate_bytes, search_routes
 from qroute.learning.training import model_options, train
 from qroute.checking.optimality import CheckReport, check_model
+from qroute.model.records import TrainingRecord
 from qroute.model.store import ModelTarget, ModelWriter, model_metadata, signals_held
 
 SCHEDULER_ENV = "QROUTE_SCHEDULER"
@@ -80,7 +81,7 @@ class ShardResult:
     first: int                 # position of its first goal in the plan's goals
     rows: np.ndarray           # (k, M) float32, goal-major as the model file stores them
     q_stay: np.ndarray         # (k,)
-    training: dict             # learning.train's training record for these goals
+    training: TrainingRecord   # learning.train's training record for these goals
     check: CheckReport
     seconds: float             # on the worker: training and check
     worker: str

@@ -81,7 +81,7 @@ def _train_here(plan: Plan, target: ModelTarget, progress: Progress | None) -> T
         _report(progress, "training", 0, plan.budget)
     trained = training.train(plan, progress=progress)
     if learning:
-        ran = trained.training["episodes"]
+        ran = trained.training.get("episodes") or 0
         _report(progress, "training", ran, ran)  # an early stop ends the bar where it stopped
     quality = check_model(trained, hops=plan.hops, progress=progress)
     trained.training["check"] = quality.record()

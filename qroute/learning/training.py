@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import asdict, dataclass, field
-from typing import Callable
+from typing import Callable, cast
 
 import numpy as np
 
@@ -50,6 +50,7 @@ from qroute.learning import draws
 from qroute.learning.plan import (SMALLEST_TEMPERATURE, Plan)
 from qroute.mdp.environment import Q_DTYPE, Environment, floor_value, route_values
 from qroute.mdp.exact import breadth_first_bands, value_iteration
+from qroute.model.records import ChunkRecord, ModelOptions, TrainingRecord
 from qroute.model.trained import Model
 from qroute.progress import REPORT_SECONDS, Chunk, ProgressReport
 
@@ -69,24 +70,25 @@ def train(plan: Plan, progress: Callable[[ProgressReport], None] | None = None, 
     else:
         result = _temporal_difference(env, plan, rng, progress)
     options = model_options(plan)
-    training = {
+    training: TrainingRecord = {
         "episodes": result.episodes,
         "budget": plan.budget if plan.options.method != "value-iteration" else None,
         "converged": result.converged,
         "seconds": round(time.perf_counter() - started, 4),
         "longest_route": plan.longest_route,
-        "history": [asdict(c) for c in result.history],
+        "history": [cast(ChunkRecord, asdict(c)) for c in result.history],
     }
     # the environment trained in: a shard's check uses the floor value of the whole training
     return Model(plan.layout, goals, result.q, result.q_stay, plan.rewards, plan.slip, options, training, environment=env)
 
 
-def model_options(plan: Plan) -> dict:
+def model_options(plan: Plan) -> ModelOptions:
     """The options a model records: what was asked, with the defaults the plan chose filled in."""
-    options = asdict(plan.options)
-    options.update(alpha=plan.alpha, epsilon=plan.epsilon, decay=plan.decay, gamma=plan.rewards.gamma, rewards=plan.rewards.scheme, slip=plan.slip,
-                   goals=[plan.layout.names[g] for g in plan.goals] if plan.options.goals else None)
-    return options
+    asked = plan.options
+    return ModelOptions(method=asked.method, alpha=plan.alpha, gamma=plan.rewards.gamma, episodes=asked.episodes, epsilon=plan.epsilon,
+                        explore=asked.explore, temperature=asked.temperature, decay=plan.decay, seed=asked.seed,
+                        rewards=plan.rewards.scheme, slip=plan.slip, alpha_decay=asked.alpha_decay,
+                        goals=[plan.layout.names[g] for g in plan.goals] if asked.goals else None)
 
 
 def goal_environment(plan: Plan, goals: np.ndarray, floor: float | np.floating | None = None) -> Environment:

@@ -27,6 +27,7 @@ from qroute.layouts.layout import Layout
 from qroute.model.location import MODEL_ENV, default_model_path  # noqa: F401 (part of this module's API)
 from qroute.model.store import ModelFile, ModelTarget, ModelWriter, model_metadata
 from qroute.model.store.meta import ROW_DTYPE
+from qroute.model.records import ModelOptions, TrainingRecord
 from qroute.model.values import LocationValues, QTable
 
 
@@ -36,7 +37,7 @@ _WRITE_CHUNK = 16 << 20   # bytes of rows handed to the writer at a time
 
 class Model:
     def __init__(self, layout: Layout, goals: np.ndarray, q: np.ndarray | None, q_stay: np.ndarray, rewards: Rewards,
-                 slip: float, options: dict, training: dict | None = None, version: str = __version__, source: ModelFile | None = None,
+                 slip: float, options: ModelOptions, training: TrainingRecord | None = None, version: str = __version__, source: ModelFile | None = None,
                  environment: Environment | None = None):
         """``q``: (M, G) float32 Q(s, move) for each goal, or None with ``source``, the open file
         whose rows are read as asked. ``q_stay``: (G,) Q(goal, stay), 0 under living-penalty rewards.
@@ -50,7 +51,7 @@ class Model:
         self.rewards = rewards
         self.slip = slip
         self.options = options        # what the user asked for: method, alpha, episodes, epsilon, seed, ...
-        self.training = training if training is not None else {}  # what happened: episodes run, seconds, history
+        self.training: TrainingRecord = training if training is not None else {}  # what happened: episodes run, seconds, history
         self.version = version
         self.source = source
         self._q = q

@@ -66,10 +66,10 @@ def training_summary(model: Model, quality: CheckReport, elapsed: float, path: P
     t = model.training
     if model.options.get("method") == "value-iteration":
         ended = "converged" if t.get("converged", True) else "stopped at its sweep cap"
-        ran = f"value iteration {ended} in {plural(t['episodes'], 'sweep')}"
+        ran = f"value iteration {ended} in {plural(t.get('episodes') or 0, 'sweep')}"
     else:
         stop = "converged" if t["converged"] else "budget used"
-        ran = f"{plural(t['episodes'], 'episode')} ({stop})"
+        ran = f"{plural(t.get('episodes') or 0, 'episode')} ({stop})"
     lines = [f"trained {ran} in {elapsed:.2f} s: {plural(model.layout.size, 'location')}, {plural(len(model.goals), 'goal')}"]
     history = t.get("history") or []
     if history:

@@ -12,6 +12,7 @@ import hashlib
 import json
 import math
 import re
+from collections.abc import Mapping
 from typing import Any, Callable
 
 import numpy as np
@@ -31,7 +32,7 @@ class MetadataError(Exception):
     """Metadata that qroute did not write; the message says which field."""
 
 
-def model_metadata(layout: Layout, rewards: Rewards, slip: float, options: dict, training: dict) -> dict:
+def model_metadata(layout: Layout, rewards: Rewards, slip: float, options: Mapping[str, Any], training: Mapping[str, Any]) -> dict:
     """The metadata of a model to write (the writer adds the format, counts, time and hashes)."""
     return {
         "layout": layout.spec, "layout_hash": layout.content_hash, "layout_source": layout.source,
