@@ -144,7 +144,7 @@ def _root(version: bool = typer.Option(False, "--version", "-V", callback=_versi
 
 
 def main() -> None:
-    from qroute.cli.startup import interrupts_as_exceptions
+    from qroute.cli.startup import ignore_interrupts, interrupts_as_exceptions
 
     try:
         interrupts_as_exceptions()  # a Ctrl-C during start-up was one line (cli.startup); from here KeyboardInterrupt
@@ -152,3 +152,7 @@ def main() -> None:
     except KeyboardInterrupt:  # a Ctrl-C before or after the command's own handling
         error("interrupted")
         sys.exit(ExitCode.INTERRUPTED)
+    finally:
+        # the command has said all it will: a Ctrl-C while the interpreter shuts down has nothing
+        # left to stop, and would only print a traceback from its exit handlers
+        ignore_interrupts()

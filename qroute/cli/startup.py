@@ -21,3 +21,9 @@ def interrupts_as_exceptions() -> None:
     """From here on a Ctrl-C is KeyboardInterrupt again (unless SIGINT was ignored from the start)."""
     if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGINT) is qroute._interrupted_at_start:
         signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
+def ignore_interrupts() -> None:
+    """A Ctrl-C from here on is ignored (the command is over; the interpreter is shutting down)."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
