@@ -1,0 +1,116 @@
+"""PIBT (priority inheritance with backtracking, Okumura et al. 2019): one time step for all robots.
+
+``Pibt.generate`` turns a configuration (where every robot is now) into the next one: robots, in
+priority order, take their best free candidate (a move of the layout, directed, or staying), by
+the ranks of ``guidance`` (the learned values, ties broken by the seeded generator); a robot that
+wants a location another robot still stands on lends it its priority, and that robot must move
+first, or the first one tries its next candidate. No two robots end on one location and no two
+swap along one move. ``constraints`` (robot, location) fix some robots' next locations first, as
+LaCAM's low-level search asks; the step fails (None) when those cannot all be kept.
+
+The step is self-contained: ``step(positions, ranks, columns, priorities)`` plans one step with
+whatever goals the rank rows say, so a lifelong run can call it step after step with new goals.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+from qroute.layout import Layout
+
+
+def candidate_matrix(layout: Layout) -> np.ndarray:
+    """(N, 1 + max degree) int32: each location itself (a wait), then its moves' targets, -1 padding."""
+    n = layout.size
+    degrees = np.diff(layout.indptr)
+    width = 1 + int(degrees.max(initial=0))
+    cand = np.full((n, width), -1, dtype=np.int32)
+    cand[:, 0] = np.arange(n)
+    rows = np.repeat(np.arange(n), degrees)
+    slots = np.arange(layout.move_count) - np.repeat(layout.indptr[:-1], degrees) + 1
+    cand[rows, slots] = layout.targets
+    return cand
+
+
+class Pibt:
+    def __init__(self, layout: Layout, rng: np.random.Generator):
+        self.layout = layout
+        self.rng = rng
+        self.cand = candidate_matrix(layout)
+        self.occ_now = [-1] * layout.size
+        self.occ_next = [-1] * layout.size
+        sys.setrecursionlimit(max(sys.getrecursionlimit(), 20_000))
+
+    def sorted_candidates(self, q_from: np.ndarray, ranks: np.ndarray, columns: np.ndarray) -> list[list[int]]:
+        """Each robot's candidates, best first (ties at random), -1 entries at the end."""
+        c = self.cand[q_from]
+        keys = ranks[columns[:, None], np.maximum(c, 0)].astype(np.float64)
+        keys += self.rng.random(c.shape)
+        keys[c < 0] = np.inf
+        return np.take_along_axis(c, np.argsort(keys, axis=1), axis=1).tolist()
+
+    def step(self, positions: np.ndarray, ranks: np.ndarray, columns: np.ndarray, priorities: np.ndarray) -> np.ndarray:
+        """The next configuration from ``positions``, robots taken in decreasing ``priorities``."""
+        order = np.argsort(-priorities, kind="stable").tolist()
+        nxt = self.generate(positions, order, ranks, columns)
+        return np.asarray(nxt, dtype=positions.dtype)
+
+    def generate(self, q_from_np: np.ndarray, order: list[int], ranks: np.ndarray, columns: np.ndarray,
+                 constraints: list[tuple[int, int]] = ()) -> list[int] | None:
+        """The next configuration (a list, one location per robot), or None when the constraints fail."""
+        cands = self.sorted_candidates(q_from_np, ranks, columns)
+        q_from = q_from_np.tolist()
+        occ_now, occ_next = self.occ_now, self.occ_next
+        q_to = [-1] * len(q_from)
+        for i, v in enumerate(q_from):
+            occ_now[v] = i
+        failed = False
+        fixed = set()
+        try:
+            for i, v in constraints:
+                if occ_next[v] != -1:
+                    return None  # vertex conflict between constraints
+                j = occ_now[v]
+                if j != -1 and j != i and q_to[j] == q_from[i]:
+                    return None  # swap between constraints
+                q_to[i] = v
+                occ_next[v] = i
+                fixed.add(i)
+
+            def pibt(i: int) -> bool:
+                nonlocal failed
+                here = q_from[i]
+                for u in cands[i]:
+                    if u < 0:
+                        break
+                    if occ_next[u] != -1:
+                        continue
+                    k = occ_now[u]
+                    if k != -1 and q_to[k] == here:
+                        continue  # k is moving onto i's location: a swap
+                    occ_next[u] = i
+                    q_to[i] = u
+                    if k == -1 or k == i:
+                        return True
+                    if q_to[k] == -1 and not pibt(k):
+                        continue
+                    return True
+                if occ_next[here] in fixed:
+                    failed = True  # a constraint holds i's location: no valid step from here
+                # otherwise the location is free, or held by the robot that pushed i (which moves on)
+                occ_next[here] = i
+                q_to[i] = here
+                return False
+
+            for i in order:
+                if q_to[i] == -1 and not pibt(i):
+                    return None
+            return None if failed else q_to
+        finally:
+            for v in q_from:
+                occ_now[v] = -1
+            for v in q_to:
+                if v >= 0:
+                    occ_next[v] = -1

@@ -1,0 +1,59 @@
+"""Planning a fleet: the model's guidance, the exact lower bounds, and the LaCAM* search."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from qroute.fleet.guidance import Guidance
+from qroute.fleet.instance import Instance
+from qroute.fleet.lacam import Lacam, SearchResult
+from qroute.fleet.rules import Metrics, metrics
+
+SOLVER = "qroute-lacam*"
+
+
+@dataclass
+class FleetPlan:
+    instance: Instance
+    search: SearchResult
+    metrics: Metrics | None      # of the best plan, None without one
+    seed: int
+    time_limit: float
+    guidance_seconds: float      # reading the goals' rows from the model
+    total_seconds: float
+
+    @property
+    def plan(self) -> np.ndarray | None:
+        return self.search.plan
+
+    @property
+    def solved(self) -> bool:
+        return self.search.plan is not None
+
+
+def guidance_for(model, instance: Instance) -> tuple[Guidance, np.ndarray, np.ndarray]:
+    """The guidance, its stacked rank rows for the instance's goals, and each robot's row."""
+    guidance = Guidance(model)
+    ranks, columns = guidance.table(instance.goals)
+    return guidance, ranks, columns
+
+
+def plan_fleet(model, instance: Instance, time_limit: float, seed: int, on_plan=None,
+               guidance: tuple | None = None) -> FleetPlan:
+    """Plan ``instance`` (validated) with LaCAM* for at most ``time_limit`` seconds.
+    ``on_plan(search_result)`` hears of every better plan."""
+    started = time.perf_counter()
+    guide, ranks, columns = guidance if guidance is not None else guidance_for(model, instance)
+    steps = np.array([guide.steps(int(r.goal))[r.start] for r in instance.robots], dtype=np.int64)
+    guidance_seconds = time.perf_counter() - started
+    bound_goals, dist = instance.goal_distances
+    bounds = np.where(np.isfinite(dist), dist, 0).astype(np.int32)
+    bound_columns = np.searchsorted(bound_goals, instance.goals)
+    rng = np.random.default_rng(seed)
+    search = Lacam(instance.layout, instance.starts, instance.goals, ranks, columns, bounds, bound_columns, steps, rng)
+    result = search.search(started + time_limit, on_plan=on_plan)
+    found = metrics(result.plan, instance.goals) if result.plan is not None else None
+    return FleetPlan(instance, result, found, seed, time_limit, guidance_seconds, time.perf_counter() - started)
