@@ -1077,5 +1077,57 @@ def values_command(
     writer.rows((v.location, float(v.value)) for v in values)
 
 
+# ----------------------------------------------------------------------------------------------
+# fleet, check-fleet (issue 17): the bodies are in qroute.fleet.command
+
+
+class FleetFormat(str, Enum):
+    text = "text"
+    json = "json"
+    csv = "csv"
+    result = "result"
+
+
+class CheckFormat(str, Enum):
+    text = "text"
+    json = "json"
+
+
+@app.command("fleet", epilog=_examples('qroute fleet robots.txt', "printf 'L9 L1\\nL1 L9\\nL3 L7\\n' | qroute fleet -",
+                                       'qroute fleet --scenario random-32-32-10.scen --agents 100 --format result',
+                                       'qroute fleet robots.csv --time-limit 30 --seed 7 --format json --output plan.json'))
+def fleet_command(
+    robots: Optional[str] = typer.Argument(None, metavar="[ROBOTS]", help="START GOAL lines (csv/tsv with start, goal and an optional robot column; JSON lines); '-' for stdin.", show_default=False),
+    scenario: Optional[Path] = typer.Option(None, "--scenario", help="Instead: the robots of this MovingAI .scen file (its first --agents lines).", show_default=False),
+    agents: Optional[int] = typer.Option(None, "--agents", help="With --scenario: the first N lines are the robots. [default: every line]", show_default=False),
+    model: Optional[Path] = ModelOption,
+    fmt: FleetFormat = typer.Option(FleetFormat.text, "--format", help="Output: text, json, csv (robot,t,location) or result (the LaCAM/PIBT result file, grids)."),
+    time_limit: float = typer.Option(10.0, "--time-limit", help="Seconds to plan and improve, in (0, 3600]."),
+    seed: int = typer.Option(0, help="Seed of the planner's random generator; the same input and seed give the same plan."),
+    output: Optional[Path] = typer.Option(None, "--output", "-o", help="Write the plan to this file (atomically) instead of stdout.", show_default=False),
+    image: Optional[Path] = typer.Option(None, "--image", help="Draw the plan: .gif animates it (one frame per step), .png/.svg draws every path (needs the plot extra).", show_default=False),
+) -> None:
+    """Plan collision-free routes for a fleet of robots at once (LaCAM* with PIBT, guided by the model)."""
+    from qroute.fleet.command import fleet
+
+    fleet(Streams.current(), robots, scenario, agents, _model_path(model), fmt.value, time_limit, seed, output, image)
+
+
+@app.command("check-fleet", epilog=_examples('qroute check-fleet plan.json', 'qroute fleet robots.txt --format csv | qroute check-fleet - --robots robots.txt',
+                                             'qroute check-fleet other-solver.txt --scenario random-32-32-10.scen --agents 100'))
+def check_fleet_command(
+    plan: str = typer.Argument(..., metavar="PLAN", help="A plan: qroute's json or csv, or a LaCAM/PIBT result file; '-' for stdin."),
+    model: Optional[Path] = ModelOption,
+    scenario: Optional[Path] = typer.Option(None, "--scenario", help="The robots' starts and goals from this MovingAI .scen file.", show_default=False),
+    agents: Optional[int] = typer.Option(None, "--agents", help="With --scenario: its first N lines. [default: as many as the plan has robots]", show_default=False),
+    robots: Optional[str] = typer.Option(None, "--robots", help="The robots' starts and goals from this START GOAL file.", show_default=False),
+    fmt: CheckFormat = typer.Option(CheckFormat.text, "--format", help="Report: text or json."),
+) -> None:
+    """Check a fleet plan against the rules; name every violation; exit 1 if there is one."""
+    from qroute.fleet.command import check_fleet
+
+    check_fleet(Streams.current(), plan, _model_path(model), scenario, agents, robots, fmt.value)
+
+
 def main() -> None:
     app()

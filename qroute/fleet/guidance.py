@@ -66,41 +66,43 @@ class Guidance:
         values[goals, np.arange(k)] = np.inf  # the goal is where the robot wants to be, whatever its stored value
         best = layout.move_table.best_moves(q)
         targets = np.append(layout.targets, -1)
-        next_hops = targets[best]
+        next_hops = np.ascontiguousarray(targets[best].T)  # (k, N): one row per goal
         steps = greedy_steps(next_hops, goals)
-        vrank = dense_ranks(-values)
-        ranks = dense_ranks(vrank.astype(np.int64) * (n + 1) + np.minimum(steps, n)).astype(np.int32)
+        vrank = dense_ranks(np.ascontiguousarray(-values.T))
+        ranks = dense_ranks(vrank * (n + 1) + np.minimum(steps, n)).astype(np.int32)
         for i, g in enumerate(goals.tolist()):
-            self._ranks[g] = np.ascontiguousarray(ranks[:, i])
-            self._steps[g] = np.ascontiguousarray(steps[:, i])
+            self._ranks[g] = ranks[i]
+            self._steps[g] = steps[i]
 
 
 def dense_ranks(keys: np.ndarray) -> np.ndarray:
-    """Per column, 0 for the smallest key, equal keys equal ranks, 1 more for each larger key."""
-    order = np.argsort(keys, axis=0, kind="stable")
-    ordered = np.take_along_axis(keys, order, axis=0)
+    """Per row, 0 for the smallest key, equal keys equal ranks, 1 more for each larger key."""
+    order = np.argsort(keys, axis=1)
+    ordered = np.take_along_axis(keys, order, axis=1)
     new = np.ones(keys.shape, dtype=np.int64)
-    new[0] = 0
-    new[1:] = ordered[1:] != ordered[:-1]
+    new[:, 0] = 0
+    new[:, 1:] = ordered[:, 1:] != ordered[:, :-1]
     ranks = np.empty(keys.shape, dtype=np.int64)
-    np.put_along_axis(ranks, order, np.cumsum(new, axis=0), axis=0)
+    np.put_along_axis(ranks, order, np.cumsum(new, axis=1), axis=1)
     return ranks
 
 
 def greedy_steps(next_hops: np.ndarray, goals: np.ndarray) -> np.ndarray:
-    """(N, G) moves of the greedy walk from every location to each goal (``next_hops`` (N, G),
+    """(G, N) moves of the greedy walk from every location to each goal (``next_hops`` (G, N),
     -1 where stuck), UNREACHED where it never arrives (stuck or in a loop): pointer doubling."""
-    n, k = next_hops.shape
-    cols = np.arange(k)
-    jump = np.asarray(next_hops, dtype=np.int64).copy()
+    k, n = next_hops.shape
+    rows = np.arange(k)
+    jump = np.full((k, n + 1), n, dtype=np.int64)  # column n: a sink for stuck walks
+    jump[:, :n] = next_hops
     jump[jump < 0] = n
-    jump = np.concatenate([jump, np.full((1, k), n, dtype=np.int64)])  # row n: a sink for stuck walks
-    jump[goals, cols] = goals
-    cost = np.ones((n + 1, k), dtype=np.int64)
-    cost[goals, cols] = 0
-    cost[n] = 0
+    jump[rows, goals] = goals
+    cost = np.ones((k, n + 1), dtype=np.int64)
+    cost[rows, goals] = 0
+    cost[:, n] = 0
+    base = (rows * (n + 1))[:, None]
     for _ in range(max(1, int(n).bit_length() + 1)):
-        cost = cost + np.take_along_axis(cost, jump, axis=0)
-        jump = np.take_along_axis(jump, jump, axis=0)
+        flat = (jump + base).ravel()
+        cost = cost + cost.ravel()[flat].reshape(k, n + 1)
+        jump = jump.ravel()[flat].reshape(k, n + 1)
         np.minimum(cost, UNREACHED, out=cost)
-    return np.where(jump[:n] == goals[None, :], cost[:n], UNREACHED)
+    return np.where(jump[:, :n] == goals[:, None], cost[:, :n], UNREACHED)

@@ -113,13 +113,15 @@ def _location(layout: Layout, name: str, source: str, line: int, robot: str, wha
         raise InputError(f"{source}:{line}: robot {shown(robot)}: the {what}: {exc}") from None
 
 
-def robots_from_scenario(path: str | Path, layout: Layout, agents: int) -> Instance:
-    """The first ``agents`` lines of a MovingAI MAPF scenario, as robots robot1 .. robotN."""
+def robots_from_scenario(path: str | Path, layout: Layout, agents: int | None) -> Instance:
+    """The first ``agents`` lines (None: all) of a MovingAI MAPF scenario, as robots robot1 .. robotN."""
     from qroute.scenarios import read_scenario
 
     if layout.grid is None:
         raise InputError(f"{path}: scenario files are for grid maps, and layout {shown(layout.name)} lists its locations")
     scenario = read_scenario(path, layout)
+    if agents is None:
+        agents = len(scenario.problems)
     if agents > len(scenario.problems):
         raise InputError(f"{path}: --agents {agents:,} asks for more robots than the scenario's {len(scenario.problems):,} lines")
     problems = scenario.problems[:agents]

@@ -41,13 +41,20 @@ class Pibt:
         self.cand = candidate_matrix(layout)
         self.occ_now = [-1] * layout.size
         self.occ_next = [-1] * layout.size
+        self.occupied = np.zeros(layout.size, dtype=bool)
         sys.setrecursionlimit(max(sys.getrecursionlimit(), 20_000))
 
     def sorted_candidates(self, q_from: np.ndarray, ranks: np.ndarray, columns: np.ndarray) -> list[list[int]]:
         """Each robot's candidates, best first (ties at random), -1 entries at the end."""
         c = self.cand[q_from]
         keys = ranks[columns[:, None], np.maximum(c, 0)].astype(np.float64)
-        keys += self.rng.random(c.shape)
+        # ties: a location no other robot stands on first (fewer pushes), then at random
+        occupied = self.occupied
+        occupied[q_from] = True
+        taken = occupied[np.maximum(c, 0)]
+        taken[:, 0] = False
+        occupied[q_from] = False
+        keys += 0.5 * taken + 0.49 * self.rng.random(c.shape)
         keys[c < 0] = np.inf
         return np.take_along_axis(c, np.argsort(keys, axis=1), axis=1).tolist()
 
