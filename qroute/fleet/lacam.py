@@ -60,10 +60,12 @@ class SearchResult:
 
 class Lacam:
     def __init__(self, layout, starts: np.ndarray, goals: np.ndarray, ranks: np.ndarray, columns: np.ndarray,
-                 bounds: np.ndarray, bound_columns: np.ndarray, learned_steps: np.ndarray, rng: np.random.Generator):
+                 bounds: np.ndarray, bound_columns: np.ndarray, learned_steps: np.ndarray, rng: np.random.Generator,
+                 steps_table: np.ndarray | None = None):
         """``ranks``/``columns``: the guidance rows and each robot's row; ``bounds`` (N, G) exact hop
         distances with ``bound_columns`` (the lower bounds, for pruning only); ``learned_steps`` (R,)
-        the greedy walk's length from each start, for the initial priorities."""
+        the greedy walk's length from each start, for the initial priorities; ``steps_table`` (G, N)
+        the walk lengths from everywhere (rows as ``ranks``), for PIBT's swap operation."""
         self.layout = layout
         self.starts = np.asarray(starts, dtype=np.int32)
         self.goals = np.asarray(goals, dtype=np.int32)
@@ -72,6 +74,8 @@ class Lacam:
         self.bounds = bounds
         self.bound_columns = np.asarray(bound_columns, dtype=np.int64)
         self.rng = rng
+        self.steps_table = steps_table
+        self.goal_list = self.goals.tolist()
         self.pibt = Pibt(layout, rng)
         self.cand = self.pibt.cand
         self.robots = len(self.starts)
@@ -105,9 +109,10 @@ class Lacam:
 
     # ------------------------------------------------------------------------------------------
 
-    def search(self, deadline: float, on_plan=None, stop_at_first: bool = False) -> SearchResult:
+    def search(self, deadline: float, on_plan=None, stop_at_first: bool = False, nodes_after_first: int | None = None) -> SearchResult:
         """Search until ``deadline`` (perf_counter), the proof of optimality, or Ctrl-C.
-        ``on_plan(result)`` hears of every better plan."""
+        ``on_plan(result)`` hears of every better plan. ``nodes_after_first``: stop once so many
+        configurations more than at the first plan are known (the search is left unfinished)."""
         started = time.perf_counter()
         result = SearchResult(None)
         goals = self.goals
@@ -119,6 +124,7 @@ class Lacam:
         rng = self.rng
         cand = self.cand
         check_every = 0
+        stop_nodes = None
 
         def improved(node: Node) -> None:
             result.plan = self._plan(node)
@@ -156,10 +162,14 @@ class Lacam:
                     check_every = 0
                     if time.perf_counter() >= deadline:
                         break
+                    if stop_nodes is not None and len(explored) >= stop_nodes:
+                        break
                 node = stack[-1]
                 if goal_node is None and node.key == self.goal_key:
                     goal_node = node
                     improved(node)
+                    if nodes_after_first is not None:
+                        stop_nodes = len(explored) + nodes_after_first
                     if stop_at_first:
                         break
                 if goal_node is not None and node.f >= goal_node.g:
@@ -182,7 +192,8 @@ class Lacam:
                     constraints.append((low[1], low[2]))
                     low = low[0]
                 constraints.reverse()
-                nxt = self.pibt.generate(config, node.order.tolist(), self.ranks, self.columns, constraints)
+                nxt = self.pibt.generate(config, node.order.tolist(), self.ranks, self.columns, constraints,
+                                         self.steps_table, self.goal_list)
                 if nxt is None:
                     continue
                 new = np.asarray(nxt, dtype=np.int32)

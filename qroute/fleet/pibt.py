@@ -42,6 +42,9 @@ class Pibt:
         self.occ_now = [-1] * layout.size
         self.occ_next = [-1] * layout.size
         self.occupied = np.zeros(layout.size, dtype=bool)
+        self.neighbours = [[int(u) for u in row[1:] if u >= 0 and u != v] for v, row in enumerate(self.cand.tolist())]
+        forward = set(zip(layout.sources.tolist(), layout.targets.tolist()))
+        self.two_way = all((b, a) in forward for a, b in forward)  # the swap operation assumes two-way moves
         sys.setrecursionlimit(max(sys.getrecursionlimit(), 20_000))
 
     def sorted_candidates(self, q_from: np.ndarray, ranks: np.ndarray, columns: np.ndarray) -> list[list[int]]:
@@ -65,9 +68,72 @@ class Pibt:
         return np.asarray(nxt, dtype=positions.dtype)
 
     def generate(self, q_from_np: np.ndarray, order: list[int], ranks: np.ndarray, columns: np.ndarray,
-                 constraints: list[tuple[int, int]] = ()) -> list[int] | None:
-        """The next configuration (a list, one location per robot), or None when the constraints fail."""
+                 constraints: list[tuple[int, int]] = (), steps: np.ndarray | None = None,
+                 goals: list[int] | None = None) -> list[int] | None:
+        """The next configuration (a list, one location per robot), or None when the constraints fail.
+
+        With ``steps`` ((G, N) learned walk lengths, rows as ``ranks``) and ``goals``, on layouts
+        whose moves all go both ways, PIBT's swap operation (LaCAM3, Okumura 2024) lets two robots
+        that must pass each other in a corridor do so: the first backs off, pulling the other
+        along, until a side location lets them swap."""
         cands = self.sorted_candidates(q_from_np, ranks, columns)
+        swapping = steps is not None and self.two_way
+        if swapping:
+            nbrs, col = self.neighbours, columns.tolist()
+
+            def dist(a: int, v: int) -> int:
+                return steps[col[a], v]
+
+            def parked(u: int) -> bool:  # a dead end held by a robot at its goal: nothing pulls into it
+                a = occ_now[u]
+                return len(nbrs[u]) == 1 and a != -1 and goals[a] == u
+
+            def swap_required(pusher: int, puller: int, v_pusher: int, v_puller: int) -> bool:
+                while dist(pusher, v_puller) < dist(pusher, v_pusher):
+                    count, nxt = len(nbrs[v_puller]), -1
+                    for u in nbrs[v_puller]:
+                        if u == v_pusher or parked(u):
+                            count -= 1
+                        else:
+                            nxt = u
+                    if count >= 2:
+                        return False  # room to pass here
+                    if count <= 0:
+                        break
+                    v_pusher, v_puller = v_puller, nxt
+                return dist(puller, v_pusher) < dist(puller, v_puller) and \
+                    (dist(pusher, v_pusher) == 0 or dist(pusher, v_puller) < dist(pusher, v_pusher))
+
+            def swap_possible(v_pusher: int, v_puller: int) -> bool:
+                origin = v_pusher
+                while v_puller != origin:
+                    count, nxt = len(nbrs[v_puller]), -1
+                    for u in nbrs[v_puller]:
+                        if u == v_pusher or parked(u):
+                            count -= 1
+                        else:
+                            nxt = u
+                    if count >= 2:
+                        return True
+                    if count <= 0:
+                        return False
+                    v_pusher, v_puller = v_puller, nxt
+                return False
+
+            def swap_partner(i: int) -> int:
+                here, best = q_from[i], cands[i][0]
+                if best == here:
+                    return -1
+                j = occ_now[best]
+                if j != -1 and q_to[j] == -1 and swap_required(i, j, here, best) and swap_possible(best, here):
+                    return j
+                for u in nbrs[here]:
+                    k = occ_now[u]
+                    if k == -1 or u == best:
+                        continue
+                    if swap_required(k, i, here, best) and swap_possible(best, here):
+                        return k
+                return -1
         q_from = q_from_np.tolist()
         occ_now, occ_next = self.occ_now, self.occ_next
         q_to = [-1] * len(q_from)
@@ -89,7 +155,11 @@ class Pibt:
             def pibt(i: int) -> bool:
                 nonlocal failed
                 here = q_from[i]
-                for u in cands[i]:
+                options = cands[i]
+                partner = swap_partner(i) if swapping else -1
+                if partner != -1:
+                    options = [u for u in options if u >= 0][::-1]  # back off, pulling the partner along
+                for first, u in enumerate(options):
                     if u < 0:
                         break
                     if occ_next[u] != -1:
@@ -99,10 +169,11 @@ class Pibt:
                         continue  # k is moving onto i's location: a swap
                     occ_next[u] = i
                     q_to[i] = u
-                    if k == -1 or k == i:
-                        return True
-                    if q_to[k] == -1 and not pibt(k):
+                    if k != -1 and k != i and q_to[k] == -1 and not pibt(k):
                         continue
+                    if first == 0 and partner != -1 and q_to[partner] == -1 and occ_next[here] == -1:
+                        q_to[partner] = here  # the partner follows into i's location
+                        occ_next[here] = partner
                     return True
                 if occ_next[here] in fixed:
                     failed = True  # a constraint holds i's location: no valid step from here

@@ -13,6 +13,13 @@ from qroute.fleet.lacam import Lacam, SearchResult
 from qroute.fleet.rules import Metrics, metrics
 
 SOLVER = "qroute-lacam*"
+# After its first plan LaCAM* goes on for this many more configurations (small instances: to the
+# proof of optimality); then, if time is left, large neighbourhood search improves the plan.
+LACAM_WORK_AFTER_FIRST = 50_000  # configurations x robots
+
+
+def lacam_nodes_after_first(robots: int) -> int:
+    return max(200, LACAM_WORK_AFTER_FIRST // max(1, robots))
 
 
 @dataclass
@@ -34,6 +41,26 @@ class FleetPlan:
         return self.search.plan is not None
 
 
+def refine(instance: Instance, guide: Guidance, result: SearchResult, search: Lacam, deadline: float, started: float, on_plan) -> None:
+    """Improve ``result.plan`` in place (LNS) until ``deadline`` or Ctrl-C, noting each better plan."""
+    from qroute.fleet.refine import Refiner
+
+    steps = [guide.steps(int(g)) for g in instance.goals.tolist()]
+    refiner = Refiner(instance.layout, instance.goals, steps, search.rng, search.cand)
+
+    def better(plan: np.ndarray) -> None:
+        result.plan = plan
+        result.improvements.append((time.perf_counter() - started, metrics(plan, instance.goals).sum_of_loss))
+        if on_plan is not None:
+            on_plan(result)
+
+    try:
+        refiner.run(result.plan, deadline, on_better=better)
+    except KeyboardInterrupt:
+        result.interrupted = True
+    result.seconds = time.perf_counter() - started
+
+
 def guidance_for(model, instance: Instance) -> tuple[Guidance, np.ndarray, np.ndarray]:
     """The guidance, its stacked rank rows for the instance's goals, and each robot's row."""
     guidance = Guidance(model)
@@ -53,7 +80,12 @@ def plan_fleet(model, instance: Instance, time_limit: float, seed: int, on_plan=
     bounds = np.where(np.isfinite(dist), dist, 0).astype(np.int32)
     bound_columns = np.searchsorted(bound_goals, instance.goals)
     rng = np.random.default_rng(seed)
-    search = Lacam(instance.layout, instance.starts, instance.goals, ranks, columns, bounds, bound_columns, steps, rng)
-    result = search.search(started + time_limit, on_plan=on_plan)
+    distinct = np.unique(instance.goals)
+    steps_table = np.stack([np.minimum(guide.steps(int(g)), 1 << 30).astype(np.int32) for g in distinct.tolist()])
+    search = Lacam(instance.layout, instance.starts, instance.goals, ranks, columns, bounds, bound_columns, steps, rng, steps_table)
+    deadline = started + time_limit
+    result = search.search(deadline, on_plan=on_plan, nodes_after_first=lacam_nodes_after_first(len(instance.robots)))
+    if result.plan is not None and not (result.optimal or result.interrupted) and time.perf_counter() < deadline:
+        refine(instance, guide, result, search, deadline, started, on_plan)
     found = metrics(result.plan, instance.goals) if result.plan is not None else None
     return FleetPlan(instance, result, found, seed, time_limit, guidance_seconds, time.perf_counter() - started)
