@@ -56,6 +56,7 @@ class SearchResult:
     seconds: float = 0.0
     improvements: list = field(default_factory=list)  # (seconds, sum of loss) of each better plan
     best_attempt: int = 0               # robots at their goals in the best configuration seen
+    deadline: float | None = None       # the deadline once the first plan moved it closer (improve_seconds)
 
 
 class Lacam:
@@ -109,7 +110,8 @@ class Lacam:
 
     # ------------------------------------------------------------------------------------------
 
-    def search(self, deadline: float, on_plan=None, stop_at_first: bool = False, nodes_after_first: int | None = None) -> SearchResult:
+    def search(self, deadline: float, on_plan=None, stop_at_first: bool = False, nodes_after_first: int | None = None,
+               improve_seconds: float | None = None) -> SearchResult:
         """Search until ``deadline`` (perf_counter), the proof of optimality, or Ctrl-C.
         ``on_plan(result)`` hears of every better plan. ``nodes_after_first``: stop once so many
         configurations more than at the first plan are known (the search is left unfinished)."""
@@ -170,6 +172,9 @@ class Lacam:
                     improved(node)
                     if nodes_after_first is not None:
                         stop_nodes = len(explored) + nodes_after_first
+                    if improve_seconds is not None:
+                        deadline = min(deadline, time.perf_counter() + improve_seconds)
+                        result.deadline = deadline
                     if stop_at_first:
                         break
                 if goal_node is not None and node.f >= goal_node.g:

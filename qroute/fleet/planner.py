@@ -69,9 +69,10 @@ def guidance_for(model, instance: Instance) -> tuple[Guidance, np.ndarray, np.nd
 
 
 def plan_fleet(model, instance: Instance, time_limit: float, seed: int, on_plan=None,
-               guidance: tuple | None = None) -> FleetPlan:
+               guidance: tuple | None = None, improve_seconds: float | None = None) -> FleetPlan:
     """Plan ``instance`` (validated) with LaCAM* for at most ``time_limit`` seconds.
-    ``on_plan(search_result)`` hears of every better plan."""
+    ``on_plan(search_result)`` hears of every better plan; ``improve_seconds`` (benchmarks) ends the
+    improvement that long after the first plan, if the time limit has not ended it before."""
     started = time.perf_counter()
     guide, ranks, columns = guidance if guidance is not None else guidance_for(model, instance)
     steps = np.array([guide.steps(int(r.goal))[r.start] for r in instance.robots], dtype=np.int64)
@@ -84,7 +85,10 @@ def plan_fleet(model, instance: Instance, time_limit: float, seed: int, on_plan=
     steps_table = np.stack([np.minimum(guide.steps(int(g)), 1 << 30).astype(np.int32) for g in distinct.tolist()])
     search = Lacam(instance.layout, instance.starts, instance.goals, ranks, columns, bounds, bound_columns, steps, rng, steps_table)
     deadline = started + time_limit
-    result = search.search(deadline, on_plan=on_plan, nodes_after_first=lacam_nodes_after_first(len(instance.robots)))
+    result = search.search(deadline, on_plan=on_plan, nodes_after_first=lacam_nodes_after_first(len(instance.robots)),
+                           improve_seconds=improve_seconds)
+    if result.deadline is not None:
+        deadline = result.deadline
     if result.plan is not None and not (result.optimal or result.interrupted) and time.perf_counter() < deadline:
         refine(instance, guide, result, search, deadline, started, on_plan)
     found = metrics(result.plan, instance.goals) if result.plan is not None else None
