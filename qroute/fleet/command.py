@@ -197,6 +197,7 @@ def _ratio(value: int, bound: int) -> str:
 def summary(planned, record) -> str:
     search = planned.search
     state = ("proven optimal (sum of loss)" if search.optimal else "interrupted" if search.interrupted
+             else "improvement budget spent, not proven optimal" if search.finished
              else "time limit reached, not proven optimal")
     return (f"fleet: {len(record.names):,} robots, solved ({state}); soc {record.soc:,} (lower bound {record.soc_lb:,}, "
             f"{_ratio(record.soc, record.soc_lb)}), makespan {record.makespan:,} (lower bound {record.makespan_lb:,}, "

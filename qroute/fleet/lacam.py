@@ -57,6 +57,7 @@ class SearchResult:
     improvements: list = field(default_factory=list)  # (seconds, sum of loss) of each better plan
     best_attempt: int = 0               # robots at their goals in the best configuration seen
     deadline: float | None = None       # the deadline once the first plan moved it closer (improve_seconds)
+    finished: bool = False              # the improvement ended by itself (its budget spent), not by the clock
 
 
 class Lacam:

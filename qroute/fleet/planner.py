@@ -18,6 +18,9 @@ SOLVER = "qroute-lacam*"
 LACAM_WORK_AFTER_FIRST = 50_000  # configurations x robots
 
 
+LNS_ROUNDS_PER_ROBOT = 100  # the improvement's budget: the same seed gives the same plan when it is spent
+
+
 def lacam_nodes_after_first(robots: int) -> int:
     return max(200, LACAM_WORK_AFTER_FIRST // max(1, robots))
 
@@ -55,7 +58,8 @@ def refine(instance: Instance, guide: Guidance, result: SearchResult, search: La
             on_plan(result)
 
     try:
-        refiner.run(result.plan, deadline, on_better=better)
+        refiner.run(result.plan, deadline, on_better=better, rounds=LNS_ROUNDS_PER_ROBOT * len(instance.robots))
+        result.finished = refiner.finished
     except KeyboardInterrupt:
         result.interrupted = True
     result.seconds = time.perf_counter() - started

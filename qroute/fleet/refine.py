@@ -34,8 +34,9 @@ class Refiner:
         self.robots = len(self.goals)
         self._h: dict[int, list[int]] = {}
 
-    def run(self, plan: np.ndarray, deadline: float, on_better=None, group: int = 8) -> np.ndarray:
-        """Improve ``plan`` (T + 1, R) until ``deadline``; returns the best plan (same rules)."""
+    def run(self, plan: np.ndarray, deadline: float, on_better=None, group: int = 8, rounds: int | None = None) -> np.ndarray:
+        """Improve ``plan`` (T + 1, R) for ``rounds`` rounds (None: no end) or until ``deadline``;
+        returns the best plan (same rules). ``self.finished``: the rounds were all done."""
         n, robots = self.n, self.robots
         paths = [self._trim(plan[:, i].tolist(), self.goals[i]) for i in range(robots)]
         occ: dict[int, int] = {}
@@ -45,9 +46,18 @@ class Refiner:
         lower = [int(self.steps[i][paths[i][0]]) for i in range(robots)]
         rng = self.rng
         group = max(1, min(group, robots))
-        while time.perf_counter() < deadline:
+        self.finished = False
+        done = 0
+        while True:
+            if rounds is not None and done >= rounds:
+                self.finished = True
+                break
+            if time.perf_counter() >= deadline:
+                break
+            done += 1
             delays = np.array([len(paths[i]) - 1 - lower[i] for i in range(robots)], dtype=np.float64)
             if delays.sum() <= 0:
+                self.finished = True  # every robot on a shortest walk: nothing to gain
                 break
             chosen = self._neighbourhood(paths, delays, group)
             old = {i: paths[i] for i in chosen}
