@@ -42,6 +42,7 @@ class Pibt:
         self.occ_now = [-1] * layout.size
         self.occ_next = [-1] * layout.size
         self.occupied = np.zeros(layout.size, dtype=bool)
+        self._rows: dict = {}
         self.neighbours = [[int(u) for u in row[1:] if u >= 0 and u != v] for v, row in enumerate(self.cand.tolist())]
         forward = set(zip(layout.sources.tolist(), layout.targets.tolist()))
         self.two_way = all((b, a) in forward for a, b in forward)  # the swap operation assumes two-way moves
@@ -79,10 +80,15 @@ class Pibt:
         cands = self.sorted_candidates(q_from_np, ranks, columns)
         swapping = steps is not None and self.two_way
         if swapping:
-            nbrs, col = self.neighbours, columns.tolist()
+            nbrs = self.neighbours
+            rows = self._rows.get(id(steps))
+            if rows is None:  # one memoryview per goal row: quick scalar reads
+                rows = self._rows[id(steps)] = (steps, [memoryview(np.ascontiguousarray(r, dtype=np.int32)) for r in steps])
+            rows = rows[1]
+            by_robot = [rows[c] for c in columns.tolist()]
 
             def dist(a: int, v: int) -> int:
-                return steps[col[a], v]
+                return by_robot[a][v]
 
             def parked(u: int) -> bool:  # a dead end held by a robot at its goal: nothing pulls into it
                 a = occ_now[u]
