@@ -200,3 +200,19 @@ def test_ctrl_c_prints_the_best_plan_so_far(tmp_path):
     assert err.splitlines()[-1] == "error: interrupted: the plan above is the best found so far"
     assert "solved (interrupted)" in err
     assert "Traceback" not in err
+
+
+@pytest.mark.parametrize("suffix, magic", [(".png", b"\x89PNG"), (".gif", b"GIF8"), (".svg", b"<?xml")])
+def test_pictures_of_the_plan(run, trained_guitar, tmp_path, suffix, magic):
+    image = tmp_path / f"fleet{suffix}"
+    result = run(["fleet", "-", "--image", image], input=GUITAR_THREE)
+    assert result.exit_code == 0, result.stderr
+    assert result.stdout == GUITAR_PLAN
+    assert image.read_bytes().startswith(magic)
+    assert result.stderr.splitlines()[-1] == f"picture written to {image}"
+
+
+def test_a_picture_format_qroute_cannot_write_is_refused_before_planning(run, trained_guitar, tmp_path):
+    result = run(["fleet", "-", "--image", tmp_path / "fleet.bmp"], input=GUITAR_THREE)
+    assert result.exit_code == 2 and result.stdout == ""
+    assert result.stderr == f"error: --image '{tmp_path / 'fleet.bmp'}': the picture's format is told by its extension, .gif (animated), .png or .svg\n"
