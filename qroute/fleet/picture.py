@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from qroute.errors import OptionError, StorageError, shown
+from qroute.imagefiles import PATH_LIMIT
 
 MAX_FRAMES = 2_000
 SIZE = 720  # pixels of the longer side
@@ -24,12 +25,12 @@ def check_fleet_image(path: Path) -> Path:
 
     path = Path(path)
     if path.suffix.lower() not in (".gif", ".png", ".svg"):
-        raise OptionError(f"--image {shown(str(path))}: the picture's format is told by its extension, .gif (animated), .png or .svg")
+        raise OptionError(f"--image {shown(str(path), PATH_LIMIT)}: the picture's format is told by its extension, .gif (animated), .png or .svg")
     if path.suffix.lower() != ".gif":
         return check_image_path(path)
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
-        raise OptionError(f"--image {shown(str(path))}: there is no directory {shown(str(folder))} to write it in")
+        raise OptionError(f"--image {shown(str(path), PATH_LIMIT)}: there is no directory {shown(str(folder), PATH_LIMIT)} to write it in")
     need_matplotlib("--image needs matplotlib: pip install 'qroute[plot]'")
     try:
         import PIL  # noqa: F401
@@ -122,7 +123,7 @@ def draw_fleet(path: Path, record) -> Path:
         os.chmod(temp, kept_mode(path))
         os.replace(temp, path)
     except OSError as exc:
-        raise StorageError(f"cannot write the picture {shown(str(path))}: {exc.strerror or exc}") from None
+        raise StorageError(f"cannot write the picture {shown(str(path), PATH_LIMIT)}: {exc.strerror or exc}") from None
     finally:
         if os.path.exists(temp):
             os.unlink(temp)
