@@ -62,10 +62,14 @@ class Pibt:
         keys[c < 0] = np.inf
         return np.take_along_axis(c, np.argsort(keys, axis=1), axis=1).tolist()
 
-    def step(self, positions: np.ndarray, ranks: np.ndarray, columns: np.ndarray, priorities: np.ndarray) -> np.ndarray:
-        """The next configuration from ``positions``, robots taken in decreasing ``priorities``."""
+    def step(self, positions: np.ndarray, ranks: np.ndarray, columns: np.ndarray, priorities: np.ndarray,
+             steps: np.ndarray | None = None, goals: np.ndarray | None = None) -> np.ndarray:
+        """The next configuration from ``positions``, robots taken in decreasing ``priorities``;
+        ``ranks``/``columns`` (and ``steps``/``goals`` for the swap operation) say each robot's
+        current goal, so a lifelong run passes new rows as goals change. Never fails without
+        constraints: a robot that cannot move waits."""
         order = np.argsort(-priorities, kind="stable").tolist()
-        nxt = self.generate(positions, order, ranks, columns)
+        nxt = self.generate(positions, order, ranks, columns, (), steps, None if goals is None else np.asarray(goals).tolist())
         return np.asarray(nxt, dtype=positions.dtype)
 
     def generate(self, q_from_np: np.ndarray, order: list[int], ranks: np.ndarray, columns: np.ndarray,

@@ -216,3 +216,35 @@ def test_a_picture_format_qroute_cannot_write_is_refused_before_planning(run, tr
     result = run(["fleet", "-", "--image", tmp_path / "fleet.bmp"], input=GUITAR_THREE)
     assert result.exit_code == 2 and result.stdout == ""
     assert result.stderr == f"error: --image '{tmp_path / 'fleet.bmp'}': the picture's format is told by its extension, .gif (animated), .png or .svg\n"
+
+
+def test_pibt_steps_one_at_a_time_with_changing_goals(run, small_map, model_path):
+    """The step issue 20 reuses: goals change between steps; every step keeps the rules."""
+    from qroute.fleet.guidance import Guidance
+    from qroute.fleet.pibt import Pibt
+    from qroute.fleet.rules import Rules
+    from qroute.model import open_model
+
+    with open_model(model_path) as model:
+        layout = model.layout
+        guidance = Guidance(model)
+        pibt = Pibt(layout, np.random.default_rng(0))
+        rules = Rules(layout)
+        rng = np.random.default_rng(1)
+        positions = np.array([layout.index(n) for n in ("r0c0", "r4c7", "r2c3")])
+        goals = np.array([layout.index(n) for n in ("r4c7", "r0c0", "r0c3")])
+        priorities = np.zeros(3)
+        finished = 0
+        history = [positions]
+        for _ in range(120):
+            ranks, columns = guidance.table(goals)
+            steps = np.stack([guidance.steps(int(g)) for g in np.unique(goals)]).astype(np.int32)
+            positions = pibt.step(positions, ranks, columns, priorities, steps, goals)
+            history.append(positions)
+            priorities = np.where(positions == goals, 0.0, priorities + 1)
+            for i in np.flatnonzero(positions == goals).tolist():  # a new task: a free cell no other robot wants
+                taken = set(goals.tolist()) | set(positions.tolist())
+                goals[i] = int(rng.choice([v for v in range(layout.size) if v not in taken]))
+                finished += 1
+        assert rules.check(np.array(history), None, None) == []
+        assert finished >= 6
