@@ -44,6 +44,9 @@ class Pibt:
         self.occupied = np.zeros(layout.size, dtype=bool)
         self._rows: dict = {}
         self.neighbours = [[int(u) for u in row[1:] if u >= 0 and u != v] for v, row in enumerate(self.cand.tolist())]
+        # locations with 3 or more neighbours, none a dead end: two robots can always pass there
+        degree = [len(n) for n in self.neighbours]
+        self.roomy = [len(n) >= 3 and all(degree[u] > 1 for u in n) for n in self.neighbours]
         forward = set(zip(layout.sources.tolist(), layout.targets.tolist()))
         self.two_way = all((b, a) in forward for a, b in forward)  # the swap operation assumes two-way moves
         sys.setrecursionlimit(max(sys.getrecursionlimit(), 20_000))
@@ -90,6 +93,7 @@ class Pibt:
                 rows = self._rows[id(steps)] = (steps, [memoryview(np.ascontiguousarray(r, dtype=np.int32)) for r in steps])
             rows = rows[1]
             by_robot = [rows[c] for c in columns.tolist()]
+            roomy = self.roomy
 
             def dist(a: int, v: int) -> int:
                 return by_robot[a][v]
@@ -99,7 +103,10 @@ class Pibt:
                 return len(nbrs[u]) == 1 and a != -1 and goals[a] == u
 
             def swap_required(pusher: int, puller: int, v_pusher: int, v_puller: int) -> bool:
-                while dist(pusher, v_puller) < dist(pusher, v_pusher):
+                d_pusher = by_robot[pusher]
+                if roomy[v_puller] and d_pusher[v_puller] < d_pusher[v_pusher]:
+                    return False  # room to pass right there (the first round of the loop below)
+                while d_pusher[v_puller] < d_pusher[v_pusher]:
                     count, nxt = len(nbrs[v_puller]), -1
                     for u in nbrs[v_puller]:
                         if u == v_pusher or parked(u):
@@ -111,8 +118,9 @@ class Pibt:
                     if count <= 0:
                         break
                     v_pusher, v_puller = v_puller, nxt
-                return dist(puller, v_pusher) < dist(puller, v_puller) and \
-                    (dist(pusher, v_pusher) == 0 or dist(pusher, v_puller) < dist(pusher, v_pusher))
+                d_puller = by_robot[puller]
+                return d_puller[v_pusher] < d_puller[v_puller] and \
+                    (d_pusher[v_pusher] == 0 or d_pusher[v_puller] < d_pusher[v_pusher])
 
             def swap_possible(v_pusher: int, v_puller: int) -> bool:
                 origin = v_pusher
