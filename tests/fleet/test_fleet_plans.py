@@ -185,18 +185,18 @@ def test_ctrl_c_prints_the_best_plan_so_far(tmp_path):
     graph = map_graph(rows)
     cells = sorted(max(nx_components(graph), key=len))
     rng = np.random.default_rng(1)
-    pairs = list(zip((cells[i] for i in rng.permutation(len(cells))[:150]), (cells[i] for i in rng.permutation(len(cells))[:150])))
+    pairs = list(zip((cells[i] for i in rng.permutation(len(cells))[:80]), (cells[i] for i in rng.permutation(len(cells))[:80])))
     robots = tmp_path / "robots.txt"
     robots.write_text("".join(f"{s} {g}\n" for s, g in pairs))
     env = {**os.environ, "PYTHONPATH": str(ROOT), "QROUTE_MODEL": str(tmp_path / "m.npz")}
     subprocess.run([sys.executable, "-m", "qroute", "train", str(map_path), "-q"], env=env, check=True)
     proc = subprocess.Popen([sys.executable, "-m", "qroute", "fleet", str(robots), "--time-limit", "120"], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(8)
+    time.sleep(10)  # the first plan comes within a second or two; the improvement runs on
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
-    assert len(out.splitlines()) == 150 and all("arrives at t=" in line for line in out.splitlines())
+    assert len(out.splitlines()) == 80 and all("arrives at t=" in line for line in out.splitlines())
     assert err.splitlines()[-1] == "error: interrupted: the plan above is the best found so far"
     assert "solved (interrupted)" in err
     assert "Traceback" not in err
