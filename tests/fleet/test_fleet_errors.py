@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import assert_clean_error
-from tests.fleet.test_fleet_plans import GUITAR_THREE, SMALL_MAP, write_map, write_scen
+from conftest import assert_clean_error
+from test_fleet_plans import GUITAR_THREE, SMALL_MAP, write_map, write_scen
 
 TWO_ROOMS = ["...@...", "...@...", "...@..."]
 

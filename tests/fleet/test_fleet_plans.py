@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from tests.conftest import GUITAR, ROOT
-from tests.fleet.fleetcheck import guitar_graph, json_robots, map_graph, parse_result, validate
+from conftest import GUITAR, ROOT
+from fleetcheck import guitar_graph, json_robots, map_graph, parse_result, validate
 
 GUITAR_THREE = "L9 L1\nL1 L9\nL3 L7\n"
 
