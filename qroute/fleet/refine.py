@@ -20,7 +20,7 @@ import time
 import numpy as np
 
 
-MAX_POPS = 200_000  # a replanned robot's A* gives up after this many states (the round is undone)
+MAX_POPS = 20_000  # a replanned robot's A* gives up after this many states (the round is undone)
 
 
 class Refiner:
@@ -152,7 +152,8 @@ class Refiner:
         for key in range(goal, reserved * n + goal, n):
             if key in occ:
                 last = key // n
-        queue = [(h[start], 0, start)]
+        floor = last + 1  # no arrival before the goal is free for good
+        queue = [(max(h[start], floor), 0, start)]
         parent = {start: None}  # key t*n + v -> previous key
         seen = {start}
         pops = 0
@@ -193,5 +194,5 @@ class Refiner:
                     continue
                 seen.add(key)
                 parent[key] = here
-                heapq.heappush(queue, (nt + hu, -nt, u))
+                heapq.heappush(queue, (max(nt + hu, floor), -nt, u))
         return None
