@@ -3,6 +3,7 @@ soc/lb at the time limit, peak memory.
 
     python benchmarks/bench_fleet.py                  # every map, prints the markdown table
     python benchmarks/bench_fleet.py --quick          # 32x32 maps only, N = 50 and 100
+    python benchmarks/bench_fleet.py --maps random-32-32-10 den312d
 
 Maps: the MovingAI MAPF benchmark's random-32-32-10, random-32-32-20, warehouse-10-20-10-2-1 and
 maze-128-128-10 from ../shared/maps/mapf when there (else generated of the same kind: random
@@ -159,6 +160,7 @@ def main() -> None:
     parser.add_argument("--limit", type=float, default=60.0, help="seconds for the first plan")
     parser.add_argument("--improve", type=float, default=10.0, help="seconds of improvement after the first plan")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--maps", nargs="*", help="only these maps (names as in the table)")
     parser.add_argument("--run", nargs=4, metavar=("MAP", "SCEN", "MODEL", "N"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.run:
@@ -170,6 +172,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         for name, map_path, sizes in maps(tmp, args.quick):
+            if args.maps and name not in args.maps:
+                continue
             scen = tmp / f"{name}.scen"
             write_scenario(map_path, max(sizes), 1, scen)
             model = tmp / f"{name}.npz"
