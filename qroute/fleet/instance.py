@@ -153,7 +153,7 @@ def validate(instance: Instance) -> Instance:
     for robot in robots:
         other = named.get(robot.name)
         if other is not None:
-            raise InputError(f"{instance.where(robot)}: the name is already robot {shown(other.name)}'s (line {other.line})")
+            raise InputError(f"{instance.where(robot)}: two robots have this name (the first on line {other.line})")
         named[robot.name] = robot
     goals, column = np.unique(instance.goals, return_inverse=True)
     dist = shortest_distances(instance.layout, goals, hops=True)  # (N, G) float32: the lower bounds only

@@ -29,7 +29,7 @@ def robots_file(tmp_path):
     ("L9 L1\nL10 L7\n", "robots.txt:2: robot 'robot2': the start: unknown location 'L10' in layout 'guitar-factory'; did you mean L1?"),
     ("L9\n", "robots.txt:1: expected 'START<TAB>GOAL', got 'L9'"),
     ("# nothing\n", "robots.txt: no robots (expected START GOAL lines, csv/tsv with start and goal columns, or JSON lines)"),
-    ("robot,start,goal\nA,L9,L1\nA,L1,L9\n", "robots.txt:3: robot 'A': the name is already robot 'A''s (line 2)"),
+    ("robot,start,goal\nA,L9,L1\nA,L1,L9\n", "robots.txt:3: robot 'A': two robots have this name (the first on line 2)"),
 ])
 def test_bad_robots_are_refused_naming_the_line(run, trained_guitar, robots_file, text, message):
     path = robots_file(text)
