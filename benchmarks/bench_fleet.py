@@ -118,7 +118,7 @@ def run_one(map_path: str, scenario: str, model_path: str, agents: int, limit: f
     from qroute.fleet.rules import Rules, metrics
     from qroute.model import open_model
 
-    started = time.perf_counter()
+    started, cpu_started = time.perf_counter(), time.process_time()
     model = open_model(model_path)
     instance = validate(robots_from_scenario(scenario, model.layout, agents))
     plan_started = time.perf_counter()
@@ -129,6 +129,7 @@ def run_one(map_path: str, scenario: str, model_path: str, agents: int, limit: f
             first["soc"] = metrics(result.plan, instance.goals).soc
             first["makespan"] = metrics(result.plan, instance.goals).makespan
             first["seconds"] = time.perf_counter() - started
+            first["cpu"] = time.process_time() - cpu_started
 
     planned = plan_fleet(model, instance, limit, seed, on_plan=heard, improve_seconds=improve)
     out = {"agents": agents, "solved": planned.solved, "nodes": planned.search.nodes, "soc_lb": instance.soc_lb,
@@ -136,7 +137,7 @@ def run_one(map_path: str, scenario: str, model_path: str, agents: int, limit: f
            "best_attempt": planned.search.best_attempt}
     if planned.solved:
         final = planned.metrics
-        out.update(first_soc=first["soc"], first_makespan=first["makespan"], first_seconds=first["seconds"],
+        out.update(first_soc=first["soc"], first_makespan=first["makespan"], first_seconds=first["seconds"], first_cpu=first["cpu"],
                    soc=final.soc, makespan=final.makespan, optimal=planned.search.optimal,
                    violations=len(Rules(model.layout).check(planned.plan, instance.starts, instance.goals)))
     out["peak_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
@@ -202,15 +203,15 @@ def table(rows: list[dict], args, load) -> str:
     lines = [f"Machine: {platform.machine()} {cpu}, {os.cpu_count()} cores (shared), load average at start "
              f"{load[0]:.2f} / {load[1]:.2f} / {load[2]:.2f}; Python {platform.python_version()}. "
              f"Limit {args.limit:g} s for the first plan, then {args.improve:g} s of improvement; seed {args.seed}.", "",
-             "| map | robots | solved | first plan (s) | soc/lb first | makespan/lb first | soc/lb at limit | makespan/lb at limit | nodes | peak memory (MiB) |",
-             "| --- | ---: | :---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+             "| map | robots | solved | first plan (s) | its CPU (s) | soc/lb first | makespan/lb first | soc/lb at limit | makespan/lb at limit | nodes | peak memory (MiB) |",
+             "| --- | ---: | :---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for r in rows:
         if r["solved"]:
-            lines.append(f"| {r['map']} | {r['agents']:,} | yes | {r['first_seconds']:.2f} | {r['first_soc'] / r['soc_lb']:.3f} | "
+            lines.append(f"| {r['map']} | {r['agents']:,} | yes | {r['first_seconds']:.2f} | {r.get('first_cpu', float('nan')):.2f} | {r['first_soc'] / r['soc_lb']:.3f} | "
                          f"{r['first_makespan'] / r['makespan_lb']:.3f} | {r['soc'] / r['soc_lb']:.3f} | {r['makespan'] / r['makespan_lb']:.3f} | "
                          f"{r['nodes']:,} | {r['peak_mib']:.0f} |")
         else:
-            lines.append(f"| {r['map']} | {r['agents']:,} | no ({r['best_attempt']:,} at goals) | - | - | - | - | - | {r['nodes']:,} | {r['peak_mib']:.0f} |")
+            lines.append(f"| {r['map']} | {r['agents']:,} | no ({r['best_attempt']:,} at goals) | - | - | - | - | - | - | {r['nodes']:,} | {r['peak_mib']:.0f} |")
     return "\n".join(lines)
 
 
