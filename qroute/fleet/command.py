@@ -155,6 +155,8 @@ def fleet(streams: Streams, robots: str | None, scenario: Path | None, agents: i
             raise Interrupted(f"interrupted before a plan was found: {best}")
         if search.unsolvable:
             raise NoPlan(f"no plan exists: the search tried every configuration it could reach ({search.nodes:,}); {best}")
+        if search.out_of_memory:
+            raise NoPlan(f"no plan within the search's memory budget ({search.nodes:,} configurations): {best}")
         raise NoPlan(f"no plan within the time limit of {time_limit:g} s: {best}")
     record = plan_record(planned)
     if output is not None:

@@ -27,7 +27,8 @@ import numpy as np
 
 from qroute.fleet.pibt import Pibt
 
-RESTART_RATE = 0.001  # LaCAM*'s random restarts from the initial node, after a known configuration
+RESTART_RATE = 0.001
+MEMORY_BUDGET = 1 << 30  # bytes of configurations kept (about 10 per robot per node): the search stops there  # LaCAM*'s random restarts from the initial node, after a known configuration
 
 
 class Node:
@@ -58,6 +59,7 @@ class SearchResult:
     best_attempt: int = 0               # robots at their goals in the best configuration seen
     deadline: float | None = None       # the deadline once the first plan moved it closer (improve_seconds)
     finished: bool = False              # the improvement ended by itself (its budget spent), not by the clock
+    out_of_memory: bool = False         # the search stopped at MEMORY_BUDGET
 
 
 class Lacam:
@@ -128,6 +130,7 @@ class Lacam:
         cand = self.cand
         check_every = 0
         stop_nodes = None
+        max_nodes = max(1000, MEMORY_BUDGET // (10 * self.robots + 400))
 
         def improved(node: Node) -> None:
             result.plan = self._plan(node)
@@ -166,6 +169,9 @@ class Lacam:
                     if time.perf_counter() >= deadline:
                         break
                     if stop_nodes is not None and len(explored) >= stop_nodes:
+                        break
+                    if len(explored) >= max_nodes:
+                        result.out_of_memory = True
                         break
                 node = stack[-1]
                 if goal_node is None and node.key == self.goal_key:
