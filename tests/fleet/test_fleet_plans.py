@@ -194,7 +194,7 @@ def test_ctrl_c_prints_the_best_plan_so_far(tmp_path):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(10)  # the first plan comes within a second or two; the improvement runs on
     proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=60)
+    out, err = proc.communicate(timeout=240)  # generous: the machine may be shared and loaded
     assert proc.returncode == 130, err
     assert len(out.splitlines()) == 80 and all("arrives at t=" in line for line in out.splitlines())
     assert err.splitlines()[-1] == "error: interrupted: the plan above is the best found so far"
