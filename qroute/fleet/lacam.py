@@ -18,7 +18,6 @@ The search stops at ``deadline`` (perf_counter seconds) or on Ctrl-C, keeping th
 
 from __future__ import annotations
 
-import heapq  # noqa: F401 (kept for callers that order nodes)
 import time
 from collections import deque
 from dataclasses import dataclass, field

@@ -20,7 +20,7 @@ from typing import IO
 
 import numpy as np
 
-from qroute.errors import InputError, OptionError, shown
+from qroute.errors import InputError, OptionError, QrouteError, shown
 from qroute.formats import TableWriter, write_json
 
 FORMATS = ("text", "json", "csv", "result")
@@ -165,7 +165,7 @@ def read_plan(text: str, source: str, layout) -> ReadPlan:
 def _location(layout, name: str, plan: ReadPlan, t: int, i: int) -> int:
     try:
         return layout.index(name)
-    except Exception:  # unknown or blocked: the checker reports it
+    except QrouteError:  # unknown or blocked: the checker reports it
         plan.unknown[(t, i)] = name
         return -1
 
@@ -198,7 +198,7 @@ def _read_json(text: str, source: str, layout) -> ReadPlan:
 def _named(layout, name: str, source: str, what: str) -> int:
     try:
         return layout.index(name)
-    except Exception as exc:
+    except QrouteError as exc:
         raise InputError(f"{source}: a robot's {what}: {exc}") from None
 
 

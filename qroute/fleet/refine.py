@@ -19,7 +19,6 @@ import time
 
 import numpy as np
 
-
 MAX_POPS = 20_000  # a replanned robot's A* gives up after this many states (the round is undone)
 
 
@@ -37,7 +36,7 @@ class Refiner:
     def run(self, plan: np.ndarray, deadline: float, on_better=None, group: int = 8, rounds: int | None = None) -> np.ndarray:
         """Improve ``plan`` (T + 1, R) for ``rounds`` rounds (None: no end) or until ``deadline``;
         returns the best plan (same rules). ``self.finished``: the rounds were all done."""
-        n, robots = self.n, self.robots
+        robots = self.robots
         paths = [self._trim(plan[:, i].tolist(), self.goals[i]) for i in range(robots)]
         occ: dict[int, int] = {}
         for i, p in enumerate(paths):

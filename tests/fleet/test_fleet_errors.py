@@ -7,7 +7,6 @@ import json
 from pathlib import Path
 
 import pytest
-
 from conftest import assert_clean_error
 from test_fleet_plans import GUITAR_THREE, SMALL_MAP, write_map, write_scen
 

@@ -13,10 +13,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
-
 from conftest import GUITAR, ROOT
 from fleetcheck import guitar_graph, json_robots, map_graph, parse_result, validate
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 GUITAR_THREE = "L9 L1\nL1 L9\nL3 L7\n"
 
@@ -190,11 +190,14 @@ def test_ctrl_c_prints_the_best_plan_so_far(tmp_path):
     robots.write_text("".join(f"{s} {g}\n" for s, g in pairs))
     env = {**os.environ, "PYTHONPATH": str(ROOT), "QROUTE_MODEL": str(tmp_path / "m.npz")}
     subprocess.run([sys.executable, "-m", "qroute", "train", str(map_path), "-q"], env=env, check=True)
+    # a run started in the background by a non-interactive shell inherits SIGINT ignored; Python
+    # then installs no Ctrl-C handler, so the child gets the default disposition back first
     proc = subprocess.Popen([sys.executable, "-m", "qroute", "fleet", str(robots), "--time-limit", "120"], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     time.sleep(10)  # the first plan comes within a second or two; the improvement runs on
     proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=240)  # generous: the machine may be shared and loaded
+    out, err = proc.communicate(timeout=120)  # generous: the machine may be shared and loaded
     assert proc.returncode == 130, err
     assert len(out.splitlines()) == 80 and all("arrives at t=" in line for line in out.splitlines())
     assert err.splitlines()[-1] == "error: interrupted: the plan above is the best found so far"
