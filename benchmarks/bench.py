@@ -37,7 +37,6 @@ ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 from warehouses import write_layout  # noqa: E402
 
-
 # ----------------------------------------------------------------------------------------------
 # Workers: each runs in its own process and prints one JSON line.
 
@@ -75,9 +74,9 @@ def _policy_share(layout, next_of, dist):
 
 
 def work_qroute(path: str, goals: int | None) -> dict:
+    from qroute.checking.optimality import check_model
     from qroute.learning.plan import TrainingOptions, plan_training
     from qroute.learning.training import train
-    from qroute.checking.optimality import check_model
 
     layout = _load(path)
     names = None
@@ -89,8 +88,15 @@ def work_qroute(path: str, goals: int | None) -> dict:
     model = train(plan)
     seconds = time.perf_counter() - start
     quality = check_model(model)
-    return {"seconds": seconds, "share": quality.optimal_fraction, "goals": len(plan.goals), "episodes": model.training["episodes"],
-            "cells": layout.size, "moves": layout.move_count, "rewards": plan.rewards.scheme}
+    return {
+        "seconds": seconds,
+        "share": quality.optimal_fraction,
+        "goals": len(plan.goals),
+        "episodes": model.training["episodes"],
+        "cells": layout.size,
+        "moves": layout.move_count,
+        "rewards": plan.rewards.scheme,
+    }
 
 
 def work_seed(path: str, goals: int, cap_seconds: float, literal: bool) -> dict:
@@ -139,8 +145,13 @@ def work_seed(path: str, goals: int, cap_seconds: float, literal: bool) -> dict:
         per_goal.append(time.perf_counter() - start)
         shares.append(share)
         iterations.append(it)
-    return {"seconds_per_goal": statistics.mean(per_goal), "share": statistics.mean(shares), "goals_run": goals,
-            "iterations_per_goal": statistics.mean(iterations), "capped": any(s < 1.0 for s in shares)}
+    return {
+        "seconds_per_goal": statistics.mean(per_goal),
+        "share": statistics.mean(shares),
+        "goals_run": goals,
+        "iterations_per_goal": statistics.mean(iterations),
+        "capped": any(s < 1.0 for s in shares),
+    }
 
 
 def _mdp_arrays(layout, goal: int, sparse: bool):
@@ -200,8 +211,13 @@ def work_mdp(path: str, goals: int, kind: str, cap_seconds: float) -> dict:
             iterations.append(n_iter)
         per_goal.append(time.perf_counter() - start)
         shares.append(share)
-    return {"seconds_per_goal": statistics.mean(per_goal), "share": statistics.mean(shares), "goals_run": goals,
-            "iterations_per_goal": statistics.mean(iterations), "capped": any(s < 1.0 for s in shares)}
+    return {
+        "seconds_per_goal": statistics.mean(per_goal),
+        "share": statistics.mean(shares),
+        "goals_run": goals,
+        "iterations_per_goal": statistics.mean(iterations),
+        "capped": any(s < 1.0 for s in shares),
+    }
 
 
 def work_bfs(path: str, goals: int | None) -> dict:
@@ -226,8 +242,9 @@ def worker(argv: list[str]) -> None:
 
 
 def run_worker(worker_name: str, path: str, **args) -> dict:
-    out = subprocess.run([sys.executable, __file__, "--worker", worker_name, path, json.dumps(args)],
-                         capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, __file__, "--worker", worker_name, path, json.dumps(args)], capture_output=True, text=True, check=True
+    )
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -275,17 +292,26 @@ def batch_routes(path: str, count: int) -> dict:
             cmd += ["--goal", g]
         subprocess.run(cmd, capture_output=True, check=True)
         lines = "".join(f"{layout.names[rng.integers(layout.size)]}\t{goals[rng.integers(len(goals))]}\n" for _ in range(count))
-        check = subprocess.run([sys.executable, "-m", "qroute", "route", "--pairs", "-", "--model", model],
-                               input=lines, capture_output=True, text=True)
+        check = subprocess.run(
+            [sys.executable, "-m", "qroute", "route", "--pairs", "-", "--model", model], input=lines, capture_output=True, text=True
+        )
         assert check.returncode == 0 and len(check.stdout.splitlines()) == count, check.stderr
         results = {}
         for fmt in ("text", "json"):
-            runs = [_timed([sys.executable, "-m", "qroute", "route", "--pairs", "-", "--model", model, "--format", fmt], lines)[0] for _ in range(3)]
+            runs = [
+                _timed([sys.executable, "-m", "qroute", "route", "--pairs", "-", "--model", model, "--format", fmt], lines)[0]
+                for _ in range(3)
+            ]
             results[fmt] = statistics.median(runs)
         startup = statistics.median(_timed([sys.executable, "-m", "qroute", "route", "L1", "--model", os.devnull])[0] for _ in range(3))
-    return {"routes": count, "seconds": results["text"], "per_second": count / results["text"],
-            "json_per_second": count / results["json"], "startup": startup,
-            "beyond_startup": count / max(results["text"] - startup, 1e-9)}
+    return {
+        "routes": count,
+        "seconds": results["text"],
+        "per_second": count / results["text"],
+        "json_per_second": count / results["json"],
+        "startup": startup,
+        "beyond_startup": count / max(results["text"] - startup, 1e-9),
+    }
 
 
 # ----------------------------------------------------------------------------------------------
@@ -319,9 +345,11 @@ def main() -> None:
     parser.add_argument("--out", default=str(HERE / "results.md"))
     args = parser.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="qroute-bench-"))
-    cases = [("guitar (shipped)", str(ROOT / "layouts/guitar.yaml"), None),
-             ("small-warehouse (shipped)", str(ROOT / "layouts/small-warehouse.yaml"), None),
-             ("cross-dock.map (shipped)", str(ROOT / "layouts/cross-dock.map"), None)]
+    cases = [
+        ("guitar (shipped)", str(ROOT / "layouts/guitar.yaml"), None),
+        ("small-warehouse (shipped)", str(ROOT / "layouts/small-warehouse.yaml"), None),
+        ("cross-dock.map (shipped)", str(ROOT / "layouts/cross-dock.map"), None),
+    ]
     sizes = (100, 600) if args.quick else (100, 600, 2500, 10000)
     for cells in sizes:
         path = tmp / f"warehouse-{cells}.yaml"
@@ -352,18 +380,33 @@ def main() -> None:
         if n <= 800:
             peers["mdp-q"] = run_worker("mdp", path, goals=min(g, 2 if n > 100 else 3), kind="q", cap_seconds=60.0)
         rows.append((label, n, layout.move_count, g, q, proc, bfs, peers))
-        print(f"  qroute {q['seconds']:.3f} s share {q['share']:.4f}; process {proc['seconds']:.3f} s; "
-              + ", ".join(f"{k} {v['seconds_per_goal']:.3g} s/goal share {v['share']:.3f}" for k, v in peers.items()), file=sys.stderr, flush=True)
+        print(
+            f"  qroute {q['seconds']:.3f} s share {q['share']:.4f}; process {proc['seconds']:.3f} s; "
+            + ", ".join(f"{k} {v['seconds_per_goal']:.3g} s/goal share {v['share']:.3f}" for k, v in peers.items()),
+            file=sys.stderr,
+            flush=True,
+        )
 
     batch = batch_routes(str(ROOT / "layouts/large-warehouse.yaml"), 20_000 if not args.quick else 5_000)
 
-    lines = ["# qroute benchmark", "", f"Machine: {machine()}.", f"Run: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, `python benchmarks/bench.py{' --quick' if args.quick else ''}`.", ""]
-    lines += ["Wall time to 100% shortest routes for all goals listed (share reached when a peer never got there), "
-              "peak memory of the process, and each peer's time as a multiple of qroute's trainer. "
-              "`qroute train` is the whole command: Python start-up, imports, loading, training, the check, saving. "
-              "Peers marked * ran on a few goals and are extrapolated per goal to all of them.", ""]
-    lines += ["| layout | cells | moves | goals | qroute trainer | qroute train (process) | seed loop (tutorial code) | seed loop (numpy rows) | pymdptoolbox QLearning | pymdptoolbox ValueIteration | BFS (scipy) |",
-              "| --- | ---: | ---: | ---: | --- | --- | --- | --- | --- | --- | --- |"]
+    lines = [
+        "# qroute benchmark",
+        "",
+        f"Machine: {machine()}.",
+        f"Run: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, `python benchmarks/bench.py{' --quick' if args.quick else ''}`.",
+        "",
+    ]
+    lines += [
+        "Wall time to 100% shortest routes for all goals listed (share reached when a peer never got there), "
+        "peak memory of the process, and each peer's time as a multiple of qroute's trainer. "
+        "`qroute train` is the whole command: Python start-up, imports, loading, training, the check, saving. "
+        "Peers marked * ran on a few goals and are extrapolated per goal to all of them.",
+        "",
+    ]
+    lines += [
+        "| layout | cells | moves | goals | qroute trainer | qroute train (process) | seed loop (tutorial code) | seed loop (numpy rows) | pymdptoolbox QLearning | pymdptoolbox ValueIteration | BFS (scipy) |",
+        "| --- | ---: | ---: | ---: | --- | --- | --- | --- | --- | --- | --- |",
+    ]
     for label, n, m, g, q, proc, bfs, peers in rows:
         base = q["seconds"]
 
@@ -381,22 +424,28 @@ def main() -> None:
             f"| {fmt_seconds(proc['seconds'])}, {proc['peak_mb']:.0f} MB | {peer('seed')} | {peer('seed-numpy')} | {peer('mdp-q')} | {peer('mdp-vi')} "
             f"| {fmt_seconds(bfs['seconds'])} ({bfs['seconds'] / base:.2g}x), {bfs['peak_mb']:.0f} MB |"
         )
-    lines += ["", f"Batch routing, large-warehouse (20 trained goals): {batch['routes']:,} random pairs through `qroute route --pairs -` "
-              f"in {batch['seconds']:.2f} s: {batch['per_second']:,.0f} routes/s for the whole command (text), "
-              f"{batch['json_per_second']:,.0f} routes/s with `--format json`; the command's start-up and model load "
-              f"(a failing `qroute route` on no model) takes {batch['startup']:.2f} s, so {batch['beyond_startup']:,.0f} routes/s beyond it.", ""]
-    lines += ["Notes:",
-              "- seed loop: the tutorial's algorithm (dense N x N matrices, 999 on the goal's diagonal, alpha 0.9, gamma 0.75, "
-              "each iteration a random location and a random allowed move, routes read by argmax over all locations), "
-              "checked every 2,000 iterations, capped per goal; it needs one training per goal, so its total is per-goal time x goals. "
-              "'tutorial code' is written as the tutorial writes it (a Python loop over the reward row for the playable moves, "
-              "np.random.choice); 'numpy rows' is the same algorithm with numpy doing each row at once.",
-              "- pymdptoolbox: one MDP per goal (action j = the location's j-th move, -1 per step, goal absorbing, discount 0.99). "
-              "QLearning is run with 10,000 iterations, then 4x more until its policy is all shortest or the cap; "
-              "ValueIteration to epsilon 1e-6 on sparse matrices.",
-              "- Peers not run at a size: the seed's dense matrices and pymdptoolbox's QLearning, whose every step scans a dense row, "
-              "grow with cells squared per goal; their per-goal times at the sizes run show the trend.",
-              ""]
+    lines += [
+        "",
+        f"Batch routing, large-warehouse (20 trained goals): {batch['routes']:,} random pairs through `qroute route --pairs -` "
+        f"in {batch['seconds']:.2f} s: {batch['per_second']:,.0f} routes/s for the whole command (text), "
+        f"{batch['json_per_second']:,.0f} routes/s with `--format json`; the command's start-up and model load "
+        f"(a failing `qroute route` on no model) takes {batch['startup']:.2f} s, so {batch['beyond_startup']:,.0f} routes/s beyond it.",
+        "",
+    ]
+    lines += [
+        "Notes:",
+        "- seed loop: the tutorial's algorithm (dense N x N matrices, 999 on the goal's diagonal, alpha 0.9, gamma 0.75, "
+        "each iteration a random location and a random allowed move, routes read by argmax over all locations), "
+        "checked every 2,000 iterations, capped per goal; it needs one training per goal, so its total is per-goal time x goals. "
+        "'tutorial code' is written as the tutorial writes it (a Python loop over the reward row for the playable moves, "
+        "np.random.choice); 'numpy rows' is the same algorithm with numpy doing each row at once.",
+        "- pymdptoolbox: one MDP per goal (action j = the location's j-th move, -1 per step, goal absorbing, discount 0.99). "
+        "QLearning is run with 10,000 iterations, then 4x more until its policy is all shortest or the cap; "
+        "ValueIteration to epsilon 1e-6 on sparse matrices.",
+        "- Peers not run at a size: the seed's dense matrices and pymdptoolbox's QLearning, whose every step scans a dense row, "
+        "grow with cells squared per goal; their per-goal times at the sizes run show the trend.",
+        "",
+    ]
     text = "\n".join(lines)
     Path(args.out).write_text(text)
     print(text)

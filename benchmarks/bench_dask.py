@@ -30,16 +30,18 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from warehouses import write_layout  # noqa: E402
 
 from qroute.layouts.layout import load_layout  # noqa: E402
+from qroute.learning.cluster import SHARD_MEMORY_SHARE  # noqa: E402
 from qroute.learning.plan import default_episodes, estimate_bytes  # noqa: E402
 from qroute.model.trained import open_model  # noqa: E402
-from qroute.learning.cluster import SHARD_MEMORY_SHARE  # noqa: E402
 
 
 def run(args: list[str]) -> tuple[float, int, int]:
     """Wall seconds, the client's peak RSS and the workers' largest peak RSS (bytes) of ``qroute ARGS``."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     started = time.perf_counter()
-    child = subprocess.Popen([sys.executable, "-m", "qroute", *args], cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    child = subprocess.Popen(
+        [sys.executable, "-m", "qroute", *args], cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
     client = psutil.Process(child.pid)
     client_peak = worker_peak = 0
     while child.poll() is None:
@@ -68,34 +70,48 @@ def main() -> None:
         with open_model(one) as a, open_model(two) as b:
             same = bool(np.array_equal(a.goals, b.goals)) and all(
                 np.array_equal(a.q_columns(np.arange(i, min(i + 256, len(a.goals)))), b.q_columns(np.arange(i, min(i + 256, len(b.goals)))))
-                for i in range(0, len(a.goals), 256))
+                for i in range(0, len(a.goals), 256)
+            )
             training = a.training
             shards = b.training.get("shards", [])
         goals = len(a.goals)
         updates = training["episodes"] * layout.move_count * goals
         cost = training["seconds"] / updates
-        print(f"machine: {os.cpu_count()} cores, {psutil.virtual_memory().total / 1e9:.0f} GB; generated warehouse, {floor:,} cells, "
-              f"{layout.move_count:,} moves, all {goals:,} goals, {training['episodes']} episodes")
+        print(
+            f"machine: {os.cpu_count()} cores, {psutil.virtual_memory().total / 1e9:.0f} GB; generated warehouse, {floor:,} cells, "
+            f"{layout.move_count:,} moves, all {goals:,} goals, {training['episodes']} episodes"
+        )
         print("| run | whole process | client peak RSS | worker peak RSS |")
         print("| --- | --- | --- | --- |")
         print(f"| one process | {t1:.1f} s | {rss1 / 1e6:,.0f} MB | - |")
         print(f"| --workers 2 ({len(shards)} shards) | {t2:.1f} s | {rss2 / 1e6:,.0f} MB | {worker_rss / 1e6:,.0f} MB |")
         print(f"speed-up {t1 / t2:.2f}x (target >= 1.6x); same Q-values: {same}")
         shard_cost = sum(s["seconds"] for s in shards) / updates
-        print(f"training cost: {cost * 1e9:.2f} ns per Q-value update in one process ({updates:,} updates in {training['seconds']:.1f} s); "
-              f"{shard_cost * 1e9:.2f} ns in the shards (their seconds summed, training and check)")
+        print(
+            f"training cost: {cost * 1e9:.2f} ns per Q-value update in one process ({updates:,} updates in {training['seconds']:.1f} s); "
+            f"{shard_cost * 1e9:.2f} ns in the shards (their seconds summed, training and check)"
+        )
         print()
-        print_sizing(shard_cost, training["episodes"], layout.size, layout.move_count / layout.size,
-                     training["longest_route"] / math.sqrt(layout.size))
+        print_sizing(
+            shard_cost,
+            training["episodes"],
+            layout.size,
+            layout.move_count / layout.size,
+            training["longest_route"] / math.sqrt(layout.size),
+        )
 
 
 def print_sizing(cost: float, episodes: int, cells: int, moves_per_cell: float, longest_per_root: float) -> None:
     """The sizing table for 10^4, 10^5 and 10^6 cells from a measured cost per Q-value update."""
-    print(f"Sizing from {cost * 1e9:.2f} ns per update (the shards', measured here at {cells:,} cells; it grows with the layout, "
-          f"so the times below are lower bounds), {episodes} episodes as measured here, and 8 GB workers, a shard in half of one:")
+    print(
+        f"Sizing from {cost * 1e9:.2f} ns per update (the shards', measured here at {cells:,} cells; it grows with the layout, "
+        f"so the times below are lower bounds), {episodes} episodes as measured here, and 8 GB workers, a shard in half of one:"
+    )
     print()
-    print("| cells | moves | memory per goal | goals per 8 GB worker | workers for all goals at once | model file, all goals "
-          "| training on them | on 16 workers | on 16 workers, the whole episode budget |")
+    print(
+        "| cells | moves | memory per goal | goals per 8 GB worker | workers for all goals at once | model file, all goals "
+        "| training on them | on 16 workers | on 16 workers, the whole episode budget |"
+    )
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for n in (10**4, 10**5, 10**6):
         m = int(n * moves_per_cell)
@@ -106,8 +122,10 @@ def print_sizing(cost: float, episodes: int, cells: int, moves_per_cell: float, 
         workers = math.ceil(n / max(1, fits))
         budget = default_episodes(int(longest_per_root * math.sqrt(n)), 0.9, 1.0, 0.0)
         work = cost * m * n  # seconds of one episode, all goals, one worker
-        print(f"| {n:,} | {m:,} | {per_goal / 1e6:.2f} MB | {fits:,} | {workers:,} | {_bytes(4 * m * n)} | {_duration(work * episodes / workers)} "
-              f"| {_duration(work * episodes / 16)} | {_duration(work * budget / 16)} ({budget:,} episodes) |")
+        print(
+            f"| {n:,} | {m:,} | {per_goal / 1e6:.2f} MB | {fits:,} | {workers:,} | {_bytes(4 * m * n)} | {_duration(work * episodes / workers)} "
+            f"| {_duration(work * episodes / 16)} | {_duration(work * budget / 16)} ({budget:,} episodes) |"
+        )
 
 
 def _bytes(n: float) -> str:

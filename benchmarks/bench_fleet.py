@@ -65,8 +65,11 @@ def write_map(path: Path, rows: list[str]) -> None:
 def maps(tmp: Path, quick: bool) -> list[tuple[str, Path, tuple[int, ...]]]:
     mapf = SHARED / "mapf"
     out = []
-    for name, make in (("random-32-32-10", lambda: random_map(32, 32, 0.10, 1)), ("random-32-32-20", lambda: random_map(32, 32, 0.20, 2)),
-                       ("warehouse-10-20-10-2-1", warehouse_map)):
+    for name, make in (
+        ("random-32-32-10", lambda: random_map(32, 32, 0.10, 1)),
+        ("random-32-32-20", lambda: random_map(32, 32, 0.20, 2)),
+        ("warehouse-10-20-10-2-1", warehouse_map),
+    ):
         path = mapf / f"{name}.map"
         if not path.exists():
             path = tmp / f"{name}.map"
@@ -88,8 +91,8 @@ def write_scenario(map_path: Path, agents: int, seed: int, out: Path) -> None:
     import numpy as np
 
     sys.path.insert(0, str(ROOT))
-    from qroute.mdp.exact import shortest_distances
     from qroute.layouts.layout import load_layout
+    from qroute.mdp.exact import shortest_distances
 
     layout = load_layout(map_path)
     rng = np.random.default_rng(seed)
@@ -132,14 +135,27 @@ def run_one(map_path: str, scenario: str, model_path: str, agents: int, limit: f
             first["cpu"] = time.process_time() - cpu_started
 
     planned = plan_fleet(model, instance, limit, seed, on_plan=heard, improve_seconds=improve)
-    out = {"agents": agents, "solved": planned.solved, "nodes": planned.search.nodes, "soc_lb": instance.soc_lb,
-           "makespan_lb": instance.makespan_lb, "plan_seconds": time.perf_counter() - plan_started,
-           "best_attempt": planned.search.best_attempt}
+    out = {
+        "agents": agents,
+        "solved": planned.solved,
+        "nodes": planned.search.nodes,
+        "soc_lb": instance.soc_lb,
+        "makespan_lb": instance.makespan_lb,
+        "plan_seconds": time.perf_counter() - plan_started,
+        "best_attempt": planned.search.best_attempt,
+    }
     if planned.solved:
         final = planned.metrics
-        out.update(first_soc=first["soc"], first_makespan=first["makespan"], first_seconds=first["seconds"], first_cpu=first["cpu"],
-                   soc=final.soc, makespan=final.makespan, optimal=planned.search.optimal,
-                   violations=len(Rules(model.layout).check(planned.plan, instance.starts, instance.goals)))
+        out.update(
+            first_soc=first["soc"],
+            first_makespan=first["makespan"],
+            first_seconds=first["seconds"],
+            first_cpu=first["cpu"],
+            soc=final.soc,
+            makespan=final.makespan,
+            optimal=planned.search.optimal,
+            violations=len(Rules(model.layout).check(planned.plan, instance.starts, instance.goals)),
+        )
     out["peak_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return out
 
@@ -150,8 +166,13 @@ def train(map_path: Path, scenario: Path, model: Path) -> float:
 
     method = ["--method", "value-iteration"] if load_layout(map_path).size > 2000 else []
     started = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "qroute", "train", str(map_path), "--scenarios", str(scenario), "--model", str(model), "-q", *method],
-                   check=True, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, stderr=subprocess.DEVNULL)
+    subprocess.run(
+        [sys.executable, "-m", "qroute", "train", str(map_path), "--scenarios", str(scenario), "--model", str(model), "-q", *method],
+        check=True,
+        cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        stderr=subprocess.DEVNULL,
+    )
     return time.perf_counter() - started
 
 
@@ -181,9 +202,26 @@ def main() -> None:
             trained = train(map_path, scen, model)
             print(f"{name}: trained {max(sizes)} goals in {trained:.1f} s", file=sys.stderr, flush=True)
             for n in sizes:
-                done = subprocess.run([sys.executable, __file__, "--run", str(map_path), str(scen), str(model), str(n),
-                                       "--limit", str(args.limit), "--improve", str(args.improve), "--seed", str(args.seed)],
-                                      capture_output=True, text=True, cwd=ROOT)
+                done = subprocess.run(
+                    [
+                        sys.executable,
+                        __file__,
+                        "--run",
+                        str(map_path),
+                        str(scen),
+                        str(model),
+                        str(n),
+                        "--limit",
+                        str(args.limit),
+                        "--improve",
+                        str(args.improve),
+                        "--seed",
+                        str(args.seed),
+                    ],
+                    capture_output=True,
+                    text=True,
+                    cwd=ROOT,
+                )
                 if done.returncode != 0:
                     print(done.stderr, file=sys.stderr)
                     continue
@@ -200,18 +238,25 @@ def table(rows: list[dict], args, load) -> str:
         cpu = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name"))
     except (OSError, StopIteration):
         pass
-    lines = [f"Machine: {platform.machine()} {cpu}, {os.cpu_count()} cores (shared), load average at start "
-             f"{load[0]:.2f} / {load[1]:.2f} / {load[2]:.2f}; Python {platform.python_version()}. "
-             f"Limit {args.limit:g} s for the first plan, then {args.improve:g} s of improvement; seed {args.seed}.", "",
-             "| map | robots | solved | first plan (s) | its CPU (s) | soc/lb first | makespan/lb first | soc/lb at limit | makespan/lb at limit | nodes | peak memory (MiB) |",
-             "| --- | ---: | :---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    lines = [
+        f"Machine: {platform.machine()} {cpu}, {os.cpu_count()} cores (shared), load average at start "
+        f"{load[0]:.2f} / {load[1]:.2f} / {load[2]:.2f}; Python {platform.python_version()}. "
+        f"Limit {args.limit:g} s for the first plan, then {args.improve:g} s of improvement; seed {args.seed}.",
+        "",
+        "| map | robots | solved | first plan (s) | its CPU (s) | soc/lb first | makespan/lb first | soc/lb at limit | makespan/lb at limit | nodes | peak memory (MiB) |",
+        "| --- | ---: | :---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
     for r in rows:
         if r["solved"]:
-            lines.append(f"| {r['map']} | {r['agents']:,} | yes | {r['first_seconds']:.2f} | {r.get('first_cpu', float('nan')):.2f} | {r['first_soc'] / r['soc_lb']:.3f} | "
-                         f"{r['first_makespan'] / r['makespan_lb']:.3f} | {r['soc'] / r['soc_lb']:.3f} | {r['makespan'] / r['makespan_lb']:.3f} | "
-                         f"{r['nodes']:,} | {r['peak_mib']:.0f} |")
+            lines.append(
+                f"| {r['map']} | {r['agents']:,} | yes | {r['first_seconds']:.2f} | {r.get('first_cpu', float('nan')):.2f} | {r['first_soc'] / r['soc_lb']:.3f} | "
+                f"{r['first_makespan'] / r['makespan_lb']:.3f} | {r['soc'] / r['soc_lb']:.3f} | {r['makespan'] / r['makespan_lb']:.3f} | "
+                f"{r['nodes']:,} | {r['peak_mib']:.0f} |"
+            )
         else:
-            lines.append(f"| {r['map']} | {r['agents']:,} | no ({r['best_attempt']:,} at goals) | - | - | - | - | - | - | {r['nodes']:,} | {r['peak_mib']:.0f} |")
+            lines.append(
+                f"| {r['map']} | {r['agents']:,} | no ({r['best_attempt']:,} at goals) | - | - | - | - | - | - | {r['nodes']:,} | {r['peak_mib']:.0f} |"
+            )
     return "\n".join(lines)
 
 

@@ -67,8 +67,15 @@ def run_worker(code_dir: Path, kind: str, arg: str, limit_gb: float | None = Non
             size = int(limit_gb * (1 << 30))
             resource.setrlimit(resource.RLIMIT_AS, (size, size))
 
-    proc = subprocess.run([sys.executable, "-c", WORKER, kind, arg], capture_output=True, text=True, preexec_fn=limit, cwd=str(code_dir),
-                          env=dict(os.environ, PYTHONPATH=str(code_dir)), timeout=timeout)
+    proc = subprocess.run(
+        [sys.executable, "-c", WORKER, kind, arg],
+        capture_output=True,
+        text=True,
+        preexec_fn=limit,
+        cwd=str(code_dir),
+        env=dict(os.environ, PYTHONPATH=str(code_dir)),
+        timeout=timeout,
+    )
     if proc.returncode != 0 or not proc.stdout.strip():
         return {"error": (proc.stderr.strip().splitlines() or ["exit code " + str(proc.returncode)])[-1][:160]}
     return json.loads(proc.stdout.strip().splitlines()[-1])
@@ -101,8 +108,9 @@ def write_inputs(folder: Path) -> dict[str, Path]:
         paths[f"spec-{label}"], paths[f"yaml-{label}"] = spec, yaml_path
     n = 200_000
     chain = folder / "chain.yaml"
-    chain.write_text("locations: [" + ", ".join(f"L{i}" for i in range(n)) + "]\nadjacency:\n"
-                     + "".join(f"  L{i}: [L{i + 1}]\n" for i in range(n - 1)))
+    chain.write_text(
+        "locations: [" + ", ".join(f"L{i}" for i in range(n)) + "]\nadjacency:\n" + "".join(f"  L{i}: [L{i + 1}]\n" for i in range(n - 1))
+    )
     paths["chain"] = chain
     bomb = ["a0: &a0 [x, x, x, x, x, x, x, x, x]"] + [f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 9)}]" for i in range(1, 9)]
     paths["bomb"] = folder / "bomb.yaml"
@@ -121,8 +129,10 @@ def main() -> None:
     parser.add_argument("--base", default=None, help="the commit of the old code [default: git merge-base HEAD main]")
     parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args()
-    base = args.base or subprocess.run(["git", "-C", str(ROOT), "merge-base", "HEAD", "main"], capture_output=True,
-                                       text=True, check=True).stdout.strip()
+    base = (
+        args.base
+        or subprocess.run(["git", "-C", str(ROOT), "merge-base", "HEAD", "main"], capture_output=True, text=True, check=True).stdout.strip()
+    )
     with tempfile.TemporaryDirectory() as tmp:
         tmp_path = Path(tmp)
         (tmp_path / "old").mkdir()
@@ -135,12 +145,17 @@ def main() -> None:
         def row(case: str, before: dict, now: dict) -> None:
             def cell(r):
                 return r["error"][:22] if "error" in r else f"{r['seconds']:.3f} s {r['peak_mb']:6.0f} MB"
+
             ratio = f"{before['seconds'] / now['seconds']:.1f}x" if "error" not in before and "error" not in now else ""
             print(f"{case:44} {cell(before):>22} {cell(now):>22} {ratio:>8}")
 
         for label in ("1e5", "1e6"):
             results = {v: median_of(d, "build", str(inputs[f"spec-{label}"]), args.repeat) for v, d in versions.items()}
-            row(f"build_layout, grid spec of {label} cells ({results['now'].get('locations', 0):,} floor)", results["before"], results["now"])
+            row(
+                f"build_layout, grid spec of {label} cells ({results['now'].get('locations', 0):,} floor)",
+                results["before"],
+                results["now"],
+            )
         for label in ("1e5", "1e6"):
             results = {v: median_of(d, "load", str(inputs[f"yaml-{label}"]), args.repeat) for v, d in versions.items()}
             row(f"load_layout, YAML grid of {label} cells", results["before"], results["now"])
@@ -148,7 +163,9 @@ def main() -> None:
         row("load_layout, 200,000-location chain (YAML)", results["before"], results["now"])
         results = {v: median_of(d, "import", "-", args.repeat) for v, d in versions.items()}
         row("import qroute.model.trained", results["before"], results["now"])
-        print(f"  yaml imported by a model load: before {results['before'].get('yaml_imported')}, now {results['now'].get('yaml_imported')}")
+        print(
+            f"  yaml imported by a model load: before {results['before'].get('yaml_imported')}, now {results['now'].get('yaml_imported')}"
+        )
         print("hostile inputs (before: under a 2 GiB address-space limit and a 60 s timeout):")
         for case in ("bomb", "giant"):
             try:

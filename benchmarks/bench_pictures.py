@@ -28,8 +28,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from benchmarks.warehouses import warehouse_grid  # noqa: E402
-from qroute.output.pictures import draw as pictures  # noqa: E402
 from qroute.layouts.layout import build_layout  # noqa: E402
+from qroute.output.pictures import draw as pictures  # noqa: E402
 
 
 def import_seconds(statement: str, runs: int) -> float:
@@ -67,9 +67,11 @@ def main() -> None:
     floor = import_seconds("import numpy", 5)
     with_pictures = import_seconds("import qroute.output.pictures.draw, qroute.output.pictures.graphlayout, qroute.output.palette", 5)
     with_matplotlib = import_seconds("import numpy, matplotlib.figure, matplotlib.backends.backend_agg", 5)
-    print(f"import numpy: {floor * 1000:.0f} ms; import qroute.output.pictures.draw, graphdraw, palette: {with_pictures * 1000:.0f} ms "
-          f"(+{(with_pictures - floor) * 1000:.0f} ms); numpy + matplotlib's Figure and Agg: {with_matplotlib * 1000:.0f} ms "
-          f"(+{(with_matplotlib - floor) * 1000:.0f} ms, paid by the first picture only)")
+    print(
+        f"import numpy: {floor * 1000:.0f} ms; import qroute.output.pictures.draw, graphdraw, palette: {with_pictures * 1000:.0f} ms "
+        f"(+{(with_pictures - floor) * 1000:.0f} ms); numpy + matplotlib's Figure and Agg: {with_matplotlib * 1000:.0f} ms "
+        f"(+{(with_matplotlib - floor) * 1000:.0f} ms, paid by the first picture only)"
+    )
     print()
     print("| map | floor cells | picture | block | image (pixels) | PNG time | PNG size | SVG time | SVG size |")
     print("| --- | ---: | --- | ---: | --- | ---: | ---: | ---: | ---: |")
@@ -86,7 +88,11 @@ def main() -> None:
                         picture = pictures.grid_image(path, layout, **kwargs)
                         times.append(time.perf_counter() - started)
                     row += [f"{statistics.median(times):.2f} s", f"{path.stat().st_size / 1000:.0f} KB"]
-                print(f"| {side} x {side} | {layout.size:,} | {name} | {picture.block} | {picture.width} x {picture.height} | " + " | ".join(row) + " |")
+                print(
+                    f"| {side} x {side} | {layout.size:,} | {name} | {picture.block} | {picture.width} x {picture.height} | "
+                    + " | ".join(row)
+                    + " |"
+                )
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print()
     print(f"peak memory of this process: {peak:.0f} MB")

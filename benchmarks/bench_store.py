@@ -84,7 +84,9 @@ def route_latency(runs: int, work: Path, roots: dict[str, Path]) -> list[dict]:
     for label, root in roots.items():
         cases[f"{label}: route L9 L1 (guitar)"] = (qroute("route", "L9", "L1", "--model", work / f"{label}-guitar.npz"), root)
         cases[f"{label}: route r1c1 r50c60 (large-warehouse, all goals)"] = (
-            qroute("route", "r1c1", "r50c60", "--model", work / f"{label}-large.npz"), root)
+            qroute("route", "r1c1", "r50c60", "--model", work / f"{label}-large.npz"),
+            root,
+        )
     samples = {name: ([], []) for name in cases}
     for _ in range(runs):
         for name, (cmd, root) in cases.items():
@@ -105,13 +107,26 @@ def pairs_throughput(runs: int, work: Path, roots: dict[str, Path], count: int =
             seconds, peak, _ = timed(qroute("route", "--pairs", pairs, "--model", work / f"{label}-large.npz"), root)
             samples[label].append((seconds, peak))
     # the same routes? compared by their hop counts, which do not depend on how a version names stops
-    hops = {label: [row.split(",")[3] for row in timed(qroute("route", "--pairs", pairs, "--model", work / f"{label}-large.npz",
-                                                               "--format", "csv"), root)[2].splitlines()[1:]]
-            for label, root in roots.items()}
+    hops = {
+        label: [
+            row.split(",")[3]
+            for row in timed(qroute("route", "--pairs", pairs, "--model", work / f"{label}-large.npz", "--format", "csv"), root)[
+                2
+            ].splitlines()[1:]
+        ]
+        for label, root in roots.items()
+    }
     same = len({tuple(h) for h in hops.values()}) == 1
-    return [{"case": f"{label}: route --pairs ({count:,} random pairs)", "seconds": median([s for s, _ in v]),
-             "routes_per_s": count / median([s for s, _ in v]), "peak_mb": max(p for _, p in v), "same_output": same}
-            for label, v in samples.items()]
+    return [
+        {
+            "case": f"{label}: route --pairs ({count:,} random pairs)",
+            "seconds": median([s for s, _ in v]),
+            "routes_per_s": count / median([s for s, _ in v]),
+            "peak_mb": max(p for _, p in v),
+            "same_output": same,
+        }
+        for label, v in samples.items()
+    ]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -120,8 +135,13 @@ def pairs_throughput(runs: int, work: Path, roots: dict[str, Path], count: int =
 def in_worker(name: str, *args):
     """Run ``work_<name>(*args)`` in a fresh process (this one stays small: a child's peak memory
     as wait4 reports it starts at its parent's, since it is forked from it) and return its result."""
-    out = subprocess.run([sys.executable, __file__, "--worker", name], input=json.dumps(args), capture_output=True, text=True,
-                         env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    out = subprocess.run(
+        [sys.executable, __file__, "--worker", name],
+        input=json.dumps(args),
+        capture_output=True,
+        text=True,
+        env=dict(os.environ, PYTHONPATH=str(ROOT)),
+    )
     if out.returncode:
         raise RuntimeError(out.stderr[-3000:])
     return json.loads(out.stdout.splitlines()[-1])
@@ -137,6 +157,7 @@ def work_names(model: str) -> list[str]:
 def synthetic_grid(min_cells: int) -> list[str]:
     sys.path.insert(0, str(HERE))
     from warehouses import floor_cells, warehouse_grid
+
     height = 300
     while True:
         rows = warehouse_grid(height, 2 * height)
@@ -151,8 +172,8 @@ def work_synthetic(path: str, cells: int, goal_count: int) -> dict:
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import shortest_path
 
-    from qroute.mdp.environment import Rewards
     from qroute.layouts.layout import build_layout
+    from qroute.mdp.environment import Rewards
     from qroute.model.store import ModelWriter, model_metadata
 
     started = time.perf_counter()
@@ -177,21 +198,36 @@ def work_synthetic(path: str, cells: int, goal_count: int) -> dict:
     write_seconds = time.perf_counter() - started
     far = (int(goals[0]), int(goals[-1]))
     hops = int(shortest_path(reversed_moves, method="D", unweighted=True, indices=[far[1]])[0, far[0]])
-    return {"cells": layout.size, "moves": layout.move_count, "goals": len(goals), "bytes": os.path.getsize(path),
-            "seconds": write_seconds, "bfs_seconds": bfs_seconds, "start": layout.names[far[0]], "goal": layout.names[far[1]],
-            "hops": hops, "spec": layout.spec}
+    return {
+        "cells": layout.size,
+        "moves": layout.move_count,
+        "goals": len(goals),
+        "bytes": os.path.getsize(path),
+        "seconds": write_seconds,
+        "bfs_seconds": bfs_seconds,
+        "start": layout.names[far[0]],
+        "goal": layout.names[far[1]],
+        "hops": hops,
+        "spec": layout.spec,
+    }
 
 
 def synthetic_route(runs: int, work: Path, synthetic: dict) -> dict:
     times, peaks = [], []
     for _ in range(runs):
-        seconds, peak, out = timed(qroute("route", synthetic["start"], synthetic["goal"], "--model", work / "synthetic.npz",
-                                          "--format", "csv"), ROOT)
+        seconds, peak, out = timed(
+            qroute("route", synthetic["start"], synthetic["goal"], "--model", work / "synthetic.npz", "--format", "csv"), ROOT
+        )
         times.append(seconds)
         peaks.append(peak)
     hops = int(out.splitlines()[1].split(",")[3])
-    return {"case": f"route {synthetic['start']} {synthetic['goal']} (synthetic)", "seconds": median(times),
-            "peak_mb": max(peaks), "hops": hops, "bfs_hops": synthetic["hops"]}
+    return {
+        "case": f"route {synthetic['start']} {synthetic['goal']} (synthetic)",
+        "seconds": median(times),
+        "peak_mb": max(peaks),
+        "hops": hops,
+        "bfs_hops": synthetic["hops"],
+    }
 
 
 def work_rebuild(models: dict[str, str], synthetic_spec: dict, repeats: int = 5) -> list[dict]:
@@ -211,8 +247,8 @@ def work_rebuild(models: dict[str, str], synthetic_spec: dict, repeats: int = 5)
 
 
 def work_save(work: str, repeats: int = 3) -> dict:
-    from qroute.model.trained import load_model, save_model
     from qroute.model.store import ModelFile
+    from qroute.model.trained import load_model, save_model
 
     work = Path(work)
     model = load_model(work / "new-large.npz")
@@ -249,9 +285,13 @@ def main() -> None:
     work.mkdir(parents=True, exist_ok=True)
     roots = {"new": ROOT} | ({"baseline": args.baseline.resolve()} if args.baseline else {})
 
-    numpy_version = subprocess.run([sys.executable, "-c", "import numpy; print(numpy.__version__)"], capture_output=True, text=True).stdout.strip()
-    print(f"# bench_store: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
-          f"numpy {numpy_version}, {time.strftime('%Y-%m-%d %H:%M')}, load average {os.getloadavg()[0]:.2f}, {args.runs} runs each\n")
+    numpy_version = subprocess.run(
+        [sys.executable, "-c", "import numpy; print(numpy.__version__)"], capture_output=True, text=True
+    ).stdout.strip()
+    print(
+        f"# bench_store: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+        f"numpy {numpy_version}, {time.strftime('%Y-%m-%d %H:%M')}, load average {os.getloadavg()[0]:.2f}, {args.runs} runs each\n"
+    )
     for label, root in roots.items():
         train(root, LAYOUTS / "guitar.yaml", work / f"{label}-guitar.npz")
         seconds = train(root, LAYOUTS / "large-warehouse.yaml", work / f"{label}-large.npz")
@@ -265,14 +305,18 @@ def main() -> None:
         print(f"| {row['case']} | {row['seconds']:.3f} | {row['peak_mb']:.0f} |")
     by_case = {row["case"]: row for row in latency}
     ratio = by_case["new: route r1c1 r50c60 (large-warehouse, all goals)"]["seconds"] / by_case["new: route L9 L1 (guitar)"]["seconds"]
-    print(f"\nlarge-warehouse / guitar: {ratio:.2f}x (target <= 1.25x); "
-          f"large-warehouse peak {by_case['new: route r1c1 r50c60 (large-warehouse, all goals)']['peak_mb']:.0f} MB (target < 100 MB)")
+    print(
+        f"\nlarge-warehouse / guitar: {ratio:.2f}x (target <= 1.25x); "
+        f"large-warehouse peak {by_case['new: route r1c1 r50c60 (large-warehouse, all goals)']['peak_mb']:.0f} MB (target < 100 MB)"
+    )
 
     print("\n## 2. route --pairs: only the goals the pairs name are read\n")
     print("| command | median s | routes/s | peak MB |\n| --- | ---: | ---: | ---: |")
     for row in pairs_throughput(args.runs, work, roots):
         print(f"| {row['case']} | {row['seconds']:.3f} | {row['routes_per_s']:,.0f} | {row['peak_mb']:.0f} |")
-    print(f"\n(target: at least 22,770 routes/s, 0.1's figure on a quiet machine; every pair's route as long in every version: {row['same_output']})")
+    print(
+        f"\n(target: at least 22,770 routes/s, 0.1's figure on a quiet machine; every pair's route as long in every version: {row['same_output']})"
+    )
 
     print("\n## 3. A synthetic model of >= 10^5 cells x 10^3 goals\n")
     facts = work / "synthetic.json"  # with --work, a synthetic model written before is reused
@@ -281,8 +325,10 @@ def main() -> None:
     else:
         synthetic = in_worker("synthetic", str(work / "synthetic.npz"), args.synthetic_cells, args.synthetic_goals)
         facts.write_text(json.dumps(synthetic))
-    print(f"{synthetic['cells']:,} cells, {synthetic['moves']:,} moves, {synthetic['goals']:,} goals: a {synthetic['bytes'] / 1e9:.2f} GB file, "
-          f"written in {synthetic['seconds']:.1f} s ({synthetic['bfs_seconds']:.1f} s of it breadth-first search)\n")
+    print(
+        f"{synthetic['cells']:,} cells, {synthetic['moves']:,} moves, {synthetic['goals']:,} goals: a {synthetic['bytes'] / 1e9:.2f} GB file, "
+        f"written in {synthetic['seconds']:.1f} s ({synthetic['bfs_seconds']:.1f} s of it breadth-first search)\n"
+    )
     row = synthetic_route(args.runs, work, synthetic)
     print("| command | median s | peak MB | hops | BFS hops |\n| --- | ---: | ---: | ---: | ---: |")
     print(f"| {row['case']} | {row['seconds']:.3f} | {row['peak_mb']:.0f} | {row['hops']} | {row['bfs_hops']} |")
@@ -296,8 +342,10 @@ def main() -> None:
 
     print("\n## 5. Saving large-warehouse (in this process)\n")
     saved = in_worker("save", str(work))
-    print(f"save_model of a {saved['bytes'] / 1e6:.0f} MB model: {saved['save_seconds']:.2f} s, of which reading it back to check "
-          f"every row takes about {saved['check_seconds']:.2f} s")
+    print(
+        f"save_model of a {saved['bytes'] / 1e6:.0f} MB model: {saved['save_seconds']:.2f} s, of which reading it back to check "
+        f"every row takes about {saved['check_seconds']:.2f} s"
+    )
     if not args.work:
         for name in os.listdir(work):
             os.unlink(work / name)

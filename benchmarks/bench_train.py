@@ -43,10 +43,10 @@ BASELINE = "f52cfb9"  # main before the scipy yardsticks and long-corridor learn
 
 
 def work_phases(path: str, goals: list[str]) -> dict:
+    from qroute.checking.optimality import check_model
     from qroute.layouts.layout import load_layout
     from qroute.learning.plan import TrainingOptions, plan_training
     from qroute.learning.training import train
-    from qroute.checking.optimality import check_model
 
     layout = load_layout(path)
     started = time.perf_counter()
@@ -56,8 +56,14 @@ def work_phases(path: str, goals: list[str]) -> dict:
     trained = time.perf_counter()
     report = check_model(model, hops=plan.hops)
     checked = time.perf_counter()
-    return {"planning": planned - started, "training": trained - planned, "check": checked - trained,
-            "episodes": model.training["episodes"], "optimal": report.optimal_fraction, "pairs": report.pairs}
+    return {
+        "planning": planned - started,
+        "training": trained - planned,
+        "check": checked - trained,
+        "episodes": model.training["episodes"],
+        "optimal": report.optimal_fraction,
+        "pairs": report.pairs,
+    }
 
 
 def work_plan(path: str, goals: list[str]) -> dict:
@@ -72,8 +78,8 @@ def work_plan(path: str, goals: list[str]) -> dict:
 
 
 def work_judge(path: str, model_path: str) -> dict:
-    from qroute.model.trained import load_model
     from qroute.checking.optimality import check_model
+    from qroute.model.trained import load_model
 
     report = check_model(load_model(model_path))
     return {"optimal": report.optimal_fraction, "pairs": report.pairs, "episodes": load_model(model_path).training["episodes"]}
@@ -104,8 +110,13 @@ def measured(args: list[str], tree: Path, timeout: float | None = None) -> dict:
         time.sleep(0.02)
     seconds = time.perf_counter() - started
     out.seek(0)
-    return {"seconds": seconds, "rss_mb": usage.ru_maxrss / 1024, "code": os.waitstatus_to_exitcode(status),
-            "stdout": out.read().decode(), "timeout": False}
+    return {
+        "seconds": seconds,
+        "rss_mb": usage.ru_maxrss / 1024,
+        "code": os.waitstatus_to_exitcode(status),
+        "stdout": out.read().decode(),
+        "timeout": False,
+    }
 
 
 def worker(kind: str, tree: Path, *args: str, timeout: float | None = None) -> dict:
@@ -162,36 +173,52 @@ def main() -> None:
 
 
 def report(args, new: Path, old: Path, tmp: Path) -> None:
-    lines = [f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
-             f"{platform.system()} {platform.machine()}. Run: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, "
-             f"`python benchmarks/bench_train.py`, before = `{args.old_rev}`.", ""]
+    lines = [
+        f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+        f"{platform.system()} {platform.machine()}. Run: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, "
+        f"`python benchmarks/bench_train.py`, before = `{args.old_rev}`.",
+        "",
+    ]
 
     # large-warehouse: phases in-process, and the whole command
     large = ROOT / "layouts" / "large-warehouse.yaml"
-    lines += ["| large-warehouse, all 3,410 goals | planning | training | check | planning + check | whole `qroute train` | episodes | peak RSS |",
-              "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    lines += [
+        "| large-warehouse, all 3,410 goals | planning | training | check | planning + check | whole `qroute train` | episodes | peak RSS |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
     for name, tree in (("before", old), ("after", new)):
         phases = worker("phases", tree, str(large))
         whole = train_process(tree, large, [], tmp / f"large-{name}.npz")
         share = (phases["planning"] + phases["check"]) / whole["seconds"]
-        lines.append(f"| {name} | {phases['planning']:.2f} s | {phases['training']:.2f} s | {phases['check']:.2f} s | "
-                     f"{phases['planning'] + phases['check']:.2f} s ({share:.0%} of the whole) | {whole['seconds']:.2f} s | "
-                     f"{phases['episodes']} | {whole['rss_mb']:.0f} MB |")
+        lines.append(
+            f"| {name} | {phases['planning']:.2f} s | {phases['training']:.2f} s | {phases['check']:.2f} s | "
+            f"{phases['planning'] + phases['check']:.2f} s ({share:.0%} of the whole) | {whole['seconds']:.2f} s | "
+            f"{phases['episodes']} | {whole['rss_mb']:.0f} MB |"
+        )
         assert phases["optimal"] == 1.0
     lines.append("")
 
     # the ~600-cell generated warehouse, all goals
     small = tmp / "warehouse-600.yaml"
     cells = write_layout(small, 600)
-    runs = {name: [train_process(tree, small, [], tmp / f"w600-{name}.npz") for _ in range(3)] for name, tree in (("before", old), ("after", new))}
-    lines += [f"Generated warehouse, {cells} cells, all goals, whole `qroute train` process (median of 3): " + ", ".join(
-        f"{name} {sorted(r['seconds'] for r in rs)[1]:.2f} s" for name, rs in runs.items()) + ".", ""]
+    runs = {
+        name: [train_process(tree, small, [], tmp / f"w600-{name}.npz") for _ in range(3)]
+        for name, tree in (("before", old), ("after", new))
+    }
+    lines += [
+        f"Generated warehouse, {cells} cells, all goals, whole `qroute train` process (median of 3): "
+        + ", ".join(f"{name} {sorted(r['seconds'] for r in rs)[1]:.2f} s" for name, rs in runs.items())
+        + ".",
+        "",
+    ]
 
     # the 512 x 512 maze
     maze = tmp / "maze-512.yaml"
     cells, goals = write_maze(maze, 256, goals=5, seed=0)
-    lines += [f"| 512 x 512 maze, {cells:,} floor cells, 5 goals far apart | whole `qroute train` | episodes | peak RSS | shortest routes |",
-              "| --- | ---: | ---: | ---: | ---: |"]
+    lines += [
+        f"| 512 x 512 maze, {cells:,} floor cells, 5 goals far apart | whole `qroute train` | episodes | peak RSS | shortest routes |",
+        "| --- | ---: | ---: | ---: | ---: |",
+    ]
     for name, tree in (("before", old), ("after", new)):
         if name == "before" and not args.old_maze:
             lines.append("| before | (not run; --old-maze) | | | |")
@@ -199,8 +226,10 @@ def report(args, new: Path, old: Path, tmp: Path) -> None:
         model = tmp / f"maze-{name}.npz"
         whole = train_process(tree, maze, goals, model, timeout=None if name == "after" else 3600)
         judged = worker("judge", new, str(maze), str(model))
-        lines.append(f"| {name} | {seconds(whole)} | {judged['episodes']:,} | {whole['rss_mb']:.0f} MB | "
-                     f"{judged['optimal']:.1%} of {judged['pairs']:,} pairs |")
+        lines.append(
+            f"| {name} | {seconds(whole)} | {judged['episodes']:,} | {whole['rss_mb']:.0f} MB | "
+            f"{judged['optimal']:.1%} of {judged['pairs']:,} pairs |"
+        )
     lines.append("")
 
     # planning a 200,000-location chain with one goal

@@ -30,16 +30,16 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from qroute.output import render  # noqa: E402
-from qroute.output.pictures import draw as pictures  # noqa: E402
-from qroute.layouts.layout import load_layout  # noqa: E402
-from qroute.learning.plan import TrainingOptions, plan_training  # noqa: E402
-from qroute.learning.training import train  # noqa: E402
-from qroute.checking.montecarlo import run_trips as simulate  # noqa: E402
-from qroute.model.trained import location_values  # noqa: E402
-from qroute.output.pictures.data import policy_next_hops  # noqa: E402
-from qroute.routing.routes import plan_route  # noqa: E402
-from qroute.output.terminal import ARROWS  # noqa: E402
+from qroute.checking.montecarlo import run_trips as simulate
+from qroute.layouts.layout import load_layout
+from qroute.learning.plan import TrainingOptions, plan_training
+from qroute.learning.training import train
+from qroute.model.trained import location_values
+from qroute.output import render
+from qroute.output.pictures import draw as pictures
+from qroute.output.pictures.data import policy_next_hops
+from qroute.output.terminal import ARROWS
+from qroute.routing.routes import plan_route
 
 DOCS = ROOT / "docs"
 LAYOUTS = ROOT / "layouts"
@@ -88,10 +88,8 @@ def terminal_heatmap(layout, model, goal: int, path: Path) -> pictures.Picture:
 
     console = Console(record=True, width=60, force_terminal=True, color_system="truecolor", file=io.StringIO())
     marks = render.policy_marks(layout, policy_next_hops(model, goal), goal, ARROWS)
-    console.print(render.value_heatmap(layout, location_values(model, goal), goal=goal, marks=marks,
-                                       label="value for Packing"), end="")
-    console.print(render.value_heatmap(layout, location_values(model, goal), goal=goal, numbers=True,
-                                       label="value for Packing"), end="")
+    console.print(render.value_heatmap(layout, location_values(model, goal), goal=goal, marks=marks, label="value for Packing"), end="")
+    console.print(render.value_heatmap(layout, location_values(model, goal), goal=goal, numbers=True, label="value for Packing"), end="")
     svg = console.export_svg(title="qroute show-policy --goal Packing / show-values --numbers")
     path.write_text(svg, encoding="utf-8")
     return pictures.Picture(path, 0, 0)

@@ -28,32 +28,69 @@ def _interrupted_at_start(signum, frame):  # see qroute.cli.startup
 
 # First thing, when the qroute script or python -m qroute (argv[0] "-m" meanwhile) imports the package:
 # a Ctrl-C before cli.main takes over is one line, exit 130, not a traceback from inside an import.
-if _os.path.basename(_sys.argv[0] if _sys.argv else "") in ("qroute", "-m") and _signal.getsignal(_signal.SIGINT) is _signal.default_int_handler:
+if (
+    _os.path.basename(_sys.argv[0] if _sys.argv else "") in ("qroute", "-m")
+    and _signal.getsignal(_signal.SIGINT) is _signal.default_int_handler
+):
     try:
         _signal.signal(_signal.SIGINT, _interrupted_at_start)
     except ValueError:  # not the main thread
         pass
 
-from typing import TYPE_CHECKING, Any  # noqa: E402
+from typing import TYPE_CHECKING, Any
 
-from qroute.version import __version__  # noqa: E402
+from qroute.version import __version__
 
 __all__ = [
-    "CheckReport", "Layout", "LocationValues", "Model", "QTable", "Route", "TripStats", "__version__",
-    "check", "load_layout", "open_model", "route", "simulate", "train",
-    "QrouteError", "LayoutError", "OptionError", "UnknownLocationError", "ModelError", "InputError", "RouteError",
-    "StorageError", "ResourceError", "Interrupted",
+    "CheckReport",
+    "InputError",
+    "Interrupted",
+    "Layout",
+    "LayoutError",
+    "LocationValues",
+    "Model",
+    "ModelError",
+    "OptionError",
+    "QTable",
+    "QrouteError",
+    "ResourceError",
+    "Route",
+    "RouteError",
+    "StorageError",
+    "TripStats",
+    "UnknownLocationError",
+    "__version__",
+    "check",
+    "load_layout",
+    "open_model",
+    "route",
+    "simulate",
+    "train",
 ]
 
 _HOMES = {
-    "check": "qroute.api", "load_layout": "qroute.api", "open_model": "qroute.api", "route": "qroute.api",
-    "simulate": "qroute.api", "train": "qroute.api", "Route": "qroute.api",
-    "CheckReport": "qroute.checking.optimality", "TripStats": "qroute.checking.montecarlo",
-    "Layout": "qroute.layouts.layout", "Model": "qroute.model.trained",
-    "LocationValues": "qroute.model.values", "QTable": "qroute.model.values",
-    "QrouteError": "qroute.errors", "LayoutError": "qroute.errors", "OptionError": "qroute.errors",
-    "UnknownLocationError": "qroute.errors", "ModelError": "qroute.errors", "InputError": "qroute.errors",
-    "RouteError": "qroute.errors", "StorageError": "qroute.errors", "ResourceError": "qroute.errors",
+    "check": "qroute.api",
+    "load_layout": "qroute.api",
+    "open_model": "qroute.api",
+    "route": "qroute.api",
+    "simulate": "qroute.api",
+    "train": "qroute.api",
+    "Route": "qroute.api",
+    "CheckReport": "qroute.checking.optimality",
+    "TripStats": "qroute.checking.montecarlo",
+    "Layout": "qroute.layouts.layout",
+    "Model": "qroute.model.trained",
+    "LocationValues": "qroute.model.values",
+    "QTable": "qroute.model.values",
+    "QrouteError": "qroute.errors",
+    "LayoutError": "qroute.errors",
+    "OptionError": "qroute.errors",
+    "UnknownLocationError": "qroute.errors",
+    "ModelError": "qroute.errors",
+    "InputError": "qroute.errors",
+    "RouteError": "qroute.errors",
+    "StorageError": "qroute.errors",
+    "ResourceError": "qroute.errors",
     "Interrupted": "qroute.errors",
 }
 
@@ -61,8 +98,18 @@ if TYPE_CHECKING:
     from qroute.api import Route, check, load_layout, open_model, route, simulate, train
     from qroute.checking.montecarlo import TripStats
     from qroute.checking.optimality import CheckReport
-    from qroute.errors import (InputError, Interrupted, LayoutError, ModelError, OptionError, QrouteError, ResourceError, RouteError,
-                               StorageError, UnknownLocationError)
+    from qroute.errors import (
+        InputError,
+        Interrupted,
+        LayoutError,
+        ModelError,
+        OptionError,
+        QrouteError,
+        ResourceError,
+        RouteError,
+        StorageError,
+        UnknownLocationError,
+    )
     from qroute.layouts.layout import Layout
     from qroute.model.trained import Model
     from qroute.model.values import LocationValues, QTable

@@ -14,28 +14,31 @@ messages that do not assume a command line.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Callable, Sequence
 
 import numpy as np
 
 from qroute.checking.montecarlo import TripStats, run_trips
 from qroute.checking.optimality import CheckReport, check_model
 from qroute.errors import OptionError
-from qroute.layouts.layout import Layout, load_layout as _load_layout
+from qroute.layouts.layout import Layout
+from qroute.layouts.layout import load_layout as _load_layout
 from qroute.learning import training
 from qroute.learning.pipeline import ClusterSpec, train_and_save
 from qroute.learning.plan import TrainingOptions, plan_training
 from qroute.model.store import model_target
-from qroute.model.trained import Model, open_model as _open_model
+from qroute.model.trained import Model
+from qroute.model.trained import open_model as _open_model
 from qroute.progress import ProgressReport
 from qroute.routing.routes import plan_route
 
 __all__ = ["Route", "check", "load_layout", "open_model", "route", "simulate", "train"]
 
 
-def load_layout(path: str | os.PathLike, *, moves: int | None = None, slip_to: str | None = None,
-                passable: str = "", blocked: str = "") -> Layout:
+def load_layout(
+    path: str | os.PathLike, *, moves: int | None = None, slip_to: str | None = None, passable: str = "", blocked: str = ""
+) -> Layout:
     """A YAML layout (graph or grid) or a MovingAI ``.map`` file, validated. ``moves``: 4 or 8 per
     grid cell; ``slip_to``: ``"sides"`` or ``"others"``; ``passable``/``blocked``: map characters
     read as floor or blocked (as the CLI's options of the same names)."""
@@ -51,21 +54,47 @@ def open_model(path: str | os.PathLike) -> Model:
     return _open_model(path)
 
 
-def train(layout: Layout, *, method: str = "q-learning", alpha: float | None = None, gamma: float | None = None,
-          episodes: int | None = None, epsilon: float | None = None, explore: str = "epsilon", temperature: float = 1.0,
-          decay: float | None = None, seed: int = 0, goals: Sequence[str] | None = None, rewards: str | None = None,
-          slip: float | None = None, save_to: str | os.PathLike | None = None, workers: int | None = None,
-          scheduler: str | None = None, shard_goals: int | None = None,
-          progress: Callable[[ProgressReport], None] | None = None) -> Model:
+def train(
+    layout: Layout,
+    *,
+    method: str = "q-learning",
+    alpha: float | None = None,
+    gamma: float | None = None,
+    episodes: int | None = None,
+    epsilon: float | None = None,
+    explore: str = "epsilon",
+    temperature: float = 1.0,
+    decay: float | None = None,
+    seed: int = 0,
+    goals: Sequence[str] | None = None,
+    rewards: str | None = None,
+    slip: float | None = None,
+    save_to: str | os.PathLike | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    shard_goals: int | None = None,
+    progress: Callable[[ProgressReport], None] | None = None,
+) -> Model:
     """Train a model on ``layout`` with the options of ``qroute train`` (None: the same defaults),
     check it against the exact optimum (``model.training["check"]``) and return it.
 
     ``save_to`` also saves it there, as ``qroute train --model`` does; training on a Dask cluster
     (``workers`` or ``scheduler``, the ``dask`` extra) needs ``save_to``, since the shards are
     written straight into that file."""
-    options = TrainingOptions(method=method, alpha=alpha, gamma=gamma, episodes=episodes, epsilon=epsilon, explore=explore,
-                              temperature=temperature, decay=decay, seed=seed, rewards=rewards, slip=slip,
-                              goals=tuple(goals) if goals is not None else None)
+    options = TrainingOptions(
+        method=method,
+        alpha=alpha,
+        gamma=gamma,
+        episodes=episodes,
+        epsilon=epsilon,
+        explore=explore,
+        temperature=temperature,
+        decay=decay,
+        seed=seed,
+        rewards=rewards,
+        slip=slip,
+        goals=tuple(goals) if goals is not None else None,
+    )
     on_cluster = workers is not None or scheduler is not None
     if on_cluster or save_to is not None:
         if save_to is None:
@@ -121,5 +150,3 @@ def simulate(model: Model, start: str, goal: str, *, trips: int = 1000, seed: in
     origin, target = layout.index(start), layout.index(goal)
     cap = max_steps or max(1000, 20 * layout.size)
     return run_trips(model, origin, target, trips, np.random.default_rng(seed), cap).stats
-
-

@@ -9,10 +9,10 @@ from enum import IntEnum
 
 class ExitCode(IntEnum):
     OK = 0
-    FAILED = 1        # the work itself failed: no route, a check below its bar, disk full
-    BAD_INPUT = 2     # a broken layout, an unknown name, a bad option, a corrupt model
+    FAILED = 1  # the work itself failed: no route, a check below its bar, disk full
+    BAD_INPUT = 2  # a broken layout, an unknown name, a bad option, a corrupt model
     INTERRUPTED = 130  # Ctrl-C (SIGINT)
-    TERMINATED = 143   # SIGTERM
+    TERMINATED = 143  # SIGTERM
 
 
 class QrouteError(Exception):

@@ -43,10 +43,10 @@ class Chunk:
 
     first: int
     last: int
-    td_error: float          # the largest |TD error| measured (every 4th episode and the chunk's last)
-    policy_changed: float    # share of (location, goal) greedy moves that changed in the chunk
+    td_error: float  # the largest |TD error| measured (every 4th episode and the chunk's last)
+    policy_changed: float  # share of (location, goal) greedy moves that changed in the chunk
     optimal_share: float | None = None  # share of trained pairs already on a shortest route (small
-                                        # deterministic trainings only, see OPTIMAL_SHARE_PAIRS)
+    # deterministic trainings only, see OPTIMAL_SHARE_PAIRS)
 
 
 @dataclass

@@ -17,14 +17,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import GUITAR
 
 from qroute.layouts.layout import load_layout
 from qroute.learning.plan import TrainingOptions, plan_training
 from qroute.learning.training import train
-from qroute.model.trained import save_model
 from qroute.model.store import content_hash
-
-from helpers import GUITAR
+from qroute.model.trained import save_model
 
 
 @pytest.fixture(scope="module")

@@ -50,7 +50,6 @@ def invoke(args: list[str] | str, input: str | None = None) -> RunResult:
     return RunResult(result.exit_code, result.stdout, stderr, exc)
 
 
-
 # Assertions shared by the CLI tests
 
 

@@ -8,28 +8,40 @@ import re
 import shutil
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import GUITAR, LAYOUTS, ROOT, invoke
 
 import qroute
-from helpers import GUITAR, LAYOUTS, ROOT, invoke
 
 
 def readme_example() -> str:
     text = (ROOT / "README.md").read_text()
-    section = text[text.index("## Use from Python"):]
+    section = text[text.index("## Use from Python") :]
     return re.search(r"```python\n(.*?)```", section, re.S).group(1)
 
 
 def test_the_readme_example_runs_as_written(tmp_path):
     shutil.copytree(LAYOUTS, tmp_path / "layouts")  # as in a clone, without writing into it
-    proc = subprocess.run([sys.executable, "-c", readme_example()], capture_output=True, text=True, cwd=tmp_path, timeout=120,
-                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+    proc = subprocess.run(
+        [sys.executable, "-c", readme_example()],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=120,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.splitlines() == [
-        "L9 -> L8 -> L5 -> L2 -> L1", "['L9', 'L8', 'L5', 'L2', 'L3', 'L2', 'L1']", "(9, 9)", "1266.7", "1.0", "1.0", "4"]
+        "L9 -> L8 -> L5 -> L2 -> L1",
+        "['L9', 'L8', 'L5', 'L2', 'L3', 'L2', 'L1']",
+        "(9, 9)",
+        "1266.7",
+        "1.0",
+        "1.0",
+        "4",
+    ]
 
 
 @pytest.fixture(autouse=True)

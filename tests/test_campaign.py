@@ -18,10 +18,9 @@ from pathlib import Path
 
 import networkx as nx
 import pytest
+from helpers import GUITAR, LAYOUTS, ROOT, invoke
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-from helpers import GUITAR, LAYOUTS, ROOT, invoke
 
 SMALL = LAYOUTS / "small-warehouse.yaml"
 PROFILE = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
@@ -41,8 +40,36 @@ def assert_refused_or_accepted(result, model: Path, before: bytes | None) -> Non
 # mutated layouts
 
 
-FRAGMENTS = ["&a [*a]", "!!int 'abc'", "!!float .5.5", "!foo bar", "1e309", "9" * 401, ": :", "- - -", "{", "[", "\t",
-             "\x00", "\ufeff", "'", '"', "#", "*x", "&y", "? ", "|", ">", "%YAML 1.1", "---", "...", "1_000", "-1", "nan", ".inf"]
+FRAGMENTS = [
+    "&a [*a]",
+    "!!int 'abc'",
+    "!!float .5.5",
+    "!foo bar",
+    "1e309",
+    "9" * 401,
+    ": :",
+    "- - -",
+    "{",
+    "[",
+    "\t",
+    "\x00",
+    "\ufeff",
+    "'",
+    '"',
+    "#",
+    "*x",
+    "&y",
+    "? ",
+    "|",
+    ">",
+    "%YAML 1.1",
+    "---",
+    "...",
+    "1_000",
+    "-1",
+    "nan",
+    ".inf",
+]
 
 
 @st.composite
@@ -52,7 +79,7 @@ def mutated_text(draw, text: str) -> str:
         lines = text.split("\n")
         if kind == "delete" and text:
             a = draw(st.integers(0, len(text) - 1))
-            text = text[:a] + text[a + draw(st.integers(1, 12)):]
+            text = text[:a] + text[a + draw(st.integers(1, 12)) :]
         elif kind == "insert":
             a = draw(st.integers(0, len(text)))
             text = text[:a] + draw(st.text(st.characters(codec="utf-8"), max_size=6)) + text[a:]
@@ -61,7 +88,7 @@ def mutated_text(draw, text: str) -> str:
             text = text[:a] + draw(st.sampled_from(FRAGMENTS)) + text[a:]
         elif kind == "duplicate-line" and lines:
             i = draw(st.integers(0, len(lines) - 1))
-            text = "\n".join(lines[: i + 1] + [lines[i]] + lines[i + 1:])
+            text = "\n".join(lines[: i + 1] + [lines[i]] + lines[i + 1 :])
         elif kind == "swap-lines" and len(lines) > 1:
             i = draw(st.integers(0, len(lines) - 2))
             lines[i], lines[i + 1] = lines[i + 1], lines[i]
@@ -97,9 +124,17 @@ def test_mutated_layouts_are_refused_or_train(tmp_path, model_path, good_model, 
 
 @PROFILE
 @given(data=st.data())
-@pytest.mark.parametrize("command", [["route", "L9", "L1"], ["show-qtable", "--goal", "L2", "--format", "csv"], ["check"],
-                                     ["show-policy", "--goal", "L1"], ["simulate", "L9", "L1", "--trips", "5"]],
-                         ids=["route", "show-qtable", "check", "show-policy", "simulate"])
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["route", "L9", "L1"],
+        ["show-qtable", "--goal", "L2", "--format", "csv"],
+        ["check"],
+        ["show-policy", "--goal", "L1"],
+        ["simulate", "L9", "L1", "--trips", "5"],
+    ],
+    ids=["route", "show-qtable", "check", "show-policy", "simulate"],
+)
 def test_mutated_model_files_are_refused_or_read(model_path, good_model, command, data):
     blob = bytearray(good_model)
     kind = data.draw(st.sampled_from(["flip", "truncate", "zero-range", "insert"]))
@@ -109,7 +144,7 @@ def test_mutated_model_files_are_refused_or_read(model_path, good_model, command
     elif kind == "truncate":
         del blob[at:]
     elif kind == "zero-range":
-        blob[at:at + data.draw(st.integers(1, 64))] = bytes(min(64, len(blob) - at))[: len(blob[at:at + 64])]
+        blob[at : at + data.draw(st.integers(1, 64))] = bytes(min(64, len(blob) - at))[: len(blob[at : at + 64])]
     else:
         blob[at:at] = data.draw(st.binary(min_size=1, max_size=16))
     model_path.write_bytes(bytes(blob))
@@ -192,13 +227,23 @@ def test_random_graph_layouts_train_to_shortest_routes(tmp_path, model_path, gra
 LIMIT = 3 << 30  # 3 GiB of address space: numpy, typer and a small model fit easily
 
 
-def run_limited(args: list[str], tmp_path: Path, stdin: str | None = None, timeout: float = 120, limit_bytes: int = LIMIT) -> subprocess.CompletedProcess:
+def run_limited(
+    args: list[str], tmp_path: Path, stdin: str | None = None, timeout: float = 120, limit_bytes: int = LIMIT
+) -> subprocess.CompletedProcess:
     def limit() -> None:
         resource.setrlimit(resource.RLIMIT_AS, (limit_bytes, limit_bytes))
 
     env = {**os.environ, "PYTHONPATH": str(ROOT), "QROUTE_MODEL": str(tmp_path / "model.npz")}
-    return subprocess.run([sys.executable, "-m", "qroute", *map(str, args)], capture_output=True, text=True, input=stdin,
-                          env=env, cwd=tmp_path, preexec_fn=limit, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "qroute", *map(str, args)],
+        capture_output=True,
+        text=True,
+        input=stdin,
+        env=env,
+        cwd=tmp_path,
+        preexec_fn=limit,
+        timeout=timeout,
+    )
 
 
 def assert_clean_refusal(proc: subprocess.CompletedProcess, exit_codes=(1, 2)) -> None:
@@ -228,7 +273,13 @@ def test_many_trips_run_in_bounded_memory_and_too_many_are_refused(tmp_path):
     # all at once, 10^8 trips would need some 6 GB; a batch at a time they fit in 1 GiB of address space
     many = run_limited(["simulate", "L9", "L1", "--trips", "100000000", "--format", "json"], tmp_path, timeout=300, limit_bytes=1 << 30)
     assert many.returncode == 0, many.stderr[-2000:]
-    assert json.loads(many.stdout) == {"trips": 100000000, "success_rate": 1.0, "mean_steps": 4.0, "p95_steps": 4.0, "mean_return": 2.734375}
+    assert json.loads(many.stdout) == {
+        "trips": 100000000,
+        "success_rate": 1.0,
+        "mean_steps": 4.0,
+        "p95_steps": 4.0,
+        "mean_return": 2.734375,
+    }
     proc = run_limited(["simulate", "L9", "L1", "--trips", "1000000000000"], tmp_path)
     assert_clean_refusal(proc, exit_codes=(2,))
     assert proc.stderr == "error: --trips must be at most 1,000,000,000, got 1,000,000,000,000\n"

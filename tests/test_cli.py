@@ -11,11 +11,10 @@ import sys
 
 import numpy as np
 import pytest
+from helpers import GUITAR, ROOT, assert_clean_error
 
 from qroute.layouts.layout import load_layout
 from qroute.model.trained import load_model
-
-from helpers import GUITAR, ROOT, assert_clean_error
 
 ISLANDS = """
     name: islands
@@ -26,8 +25,22 @@ ISLANDS = """
 """
 
 GUITAR_MOVES = [
-    ("L1", "L2"), ("L2", "L1"), ("L2", "L3"), ("L2", "L5"), ("L3", "L2"), ("L3", "L6"), ("L4", "L7"), ("L5", "L2"),
-    ("L5", "L8"), ("L6", "L3"), ("L7", "L4"), ("L7", "L8"), ("L8", "L5"), ("L8", "L7"), ("L8", "L9"), ("L9", "L8"),
+    ("L1", "L2"),
+    ("L2", "L1"),
+    ("L2", "L3"),
+    ("L2", "L5"),
+    ("L3", "L2"),
+    ("L3", "L6"),
+    ("L4", "L7"),
+    ("L5", "L2"),
+    ("L5", "L8"),
+    ("L6", "L3"),
+    ("L7", "L4"),
+    ("L7", "L8"),
+    ("L8", "L5"),
+    ("L8", "L7"),
+    ("L8", "L9"),
+    ("L9", "L8"),
 ]
 
 
@@ -48,7 +61,9 @@ def test_train_summary_goes_to_stderr(run, model_path):
     result = run(["train", GUITAR])
     assert result.exit_code == 0
     assert result.stdout == ""
-    assert result.stderr.startswith("training 'guitar-factory': 9 locations, 9 goals, q-learning, destination-bonus rewards, alpha 0.9, gamma 0.75")
+    assert result.stderr.startswith(
+        "training 'guitar-factory': 9 locations, 9 goals, q-learning, destination-bonus rewards, alpha 0.9, gamma 0.75"
+    )
     assert "shortest routes: 72 of 72 trained pairs (100.0%) follow a shortest route (hops)" in result.stderr
     assert result.stderr.endswith(f"model saved to {model_path}\n")
     assert "\x1b" not in result.stderr
@@ -75,7 +90,9 @@ def test_train_islands_prints_no_python_warning(write_layout, tmp_path):
     path = write_layout(ISLANDS, name="islands.yaml")
     env = {k: v for k, v in os.environ.items() if k != "PYTHONWARNINGS"}
     env["QROUTE_MODEL"] = str(tmp_path / "sub.npz")
-    proc = subprocess.run([sys.executable, "-m", "qroute", "train", str(path)], capture_output=True, text=True, env=env, cwd=tmp_path, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "qroute", "train", str(path)], capture_output=True, text=True, env=env, cwd=tmp_path, timeout=120
+    )
     assert proc.returncode == 0, proc.stderr
     assert "8 pairs have no route at all" in proc.stderr
     assert "Warning" not in proc.stderr
@@ -140,8 +157,9 @@ def test_train_layout_without_any_move_is_refused(run, write_layout, tmp_path):
         locations: [A, B]
     """)
     result = run(["train", path, "--model", tmp_path / "empty.npz"])
-    assert_clean_error(result, 2, f"{path}: no location has a move to another ('adjacency' and 'one_way' list none): "
-                                  "there is nothing to learn")
+    assert_clean_error(
+        result, 2, f"{path}: no location has a move to another ('adjacency' and 'one_way' list none): there is nothing to learn"
+    )
     assert not (tmp_path / "empty.npz").exists()
 
 
@@ -155,8 +173,12 @@ def test_train_layout_with_an_isolated_location(run, write_layout, tmp_path):
     result = run(["train", path, "--model", model])
     assert result.exit_code == 0, result.stderr
     assert "4 pairs have no route at all" in result.stderr
-    assert_clean_error(run(["route", "LONELY", "A", "--model", model]), 1, "no route from LONELY to A: A cannot be reached from LONELY in this layout")
-    assert_clean_error(run(["route", "A", "LONELY", "--model", model]), 1, "no route from A to LONELY: LONELY cannot be reached from A in this layout")
+    assert_clean_error(
+        run(["route", "LONELY", "A", "--model", model]), 1, "no route from LONELY to A: A cannot be reached from LONELY in this layout"
+    )
+    assert_clean_error(
+        run(["route", "A", "LONELY", "--model", model]), 1, "no route from A to LONELY: LONELY cannot be reached from A in this layout"
+    )
     assert run(["route", "LONELY", "LONELY", "--model", model]).stdout == "LONELY\n"
 
 
@@ -261,7 +283,8 @@ def test_route_unknown_goal_and_via(run, trained_guitar):
 
 def test_route_unknown_location_without_close_match_lists_known(run, trained_guitar):
     assert_clean_error(
-        run(["route", "ZZZ", "L1"]), 2,
+        run(["route", "ZZZ", "L1"]),
+        2,
         "unknown location 'ZZZ' in layout 'guitar-factory'; known locations: L1, L2, L3, L4, L5, L6, L7, L8, L9",
     )
 
@@ -282,8 +305,11 @@ def test_route_for_untrained_goal(run):
     assert run(["train", GUITAR, "--goal", "L1"]).exit_code == 0
     assert run(["route", "L9", "L1"]).stdout == "L9 → L8 → L5 → L2 → L1\n"
     # issue 8: the advice keeps the trained goals (following "--goal L6" alone would drop L1)
-    assert_clean_error(run(["route", "L9", "L6"]), 1, f"the model was not trained for goal 'L6' (trained: L1); to keep those and add it: "
-                                                      f"qroute train {GUITAR} --goal L1 --goal L6")
+    assert_clean_error(
+        run(["route", "L9", "L6"]),
+        1,
+        f"the model was not trained for goal 'L6' (trained: L1); to keep those and add it: qroute train {GUITAR} --goal L1 --goal L6",
+    )
 
 
 def test_route_missing_start(run, trained_guitar):
@@ -352,11 +378,7 @@ def test_pairs_from_a_file(run, trained_guitar, tmp_path):
 def test_pairs_with_via(run, trained_guitar):
     result = run(["route", "--pairs", "-", "--via", "L3", "--format", "csv"], input="L9 L1\nL1 L6\n")
     assert result.exit_code == 0
-    assert result.stdout == (
-        "start,goal,via,hops,distance,route,error\n"
-        "L9,L1,L3,6,6,L9>L8>L5>L2>L3>L2>L1,\n"
-        "L1,L6,L3,3,3,L1>L2>L3>L6,\n"
-    )
+    assert result.stdout == ("start,goal,via,hops,distance,route,error\nL9,L1,L3,6,6,L9>L8>L5>L2>L3>L2>L1,\nL1,L6,L3,3,3,L1>L2>L3>L6,\n")
 
 
 def test_pairs_empty_input_gives_only_the_header(run, trained_guitar):
@@ -424,7 +446,11 @@ def test_show_qtable_one_goal_csv(run, trained_guitar):
     model = load_model(trained_guitar)
     layout = model.layout
     column = model.column(layout.index("L1"))
-    expected = {(layout.names[s], layout.names[int(layout.targets[m])]): model.q[m, column] for s in range(layout.size) for m in layout.moves_from(s)}
+    expected = {
+        (layout.names[s], layout.names[int(layout.targets[m])]): model.q[m, column]
+        for s in range(layout.size)
+        for m in layout.moves_from(s)
+    }
     expected[("L1", "L1")] = model.q_stay[column]
     for _, a, b, q in body:
         assert np.float32(q) == expected[(a, b)]
@@ -454,7 +480,9 @@ def test_show_qtable_json_lines(run, trained_guitar):
     assert len(lines) == 9 * 17
     objects = [json.loads(line) for line in lines]
     assert all(set(o) == {"goal", "from", "to", "q"} and isinstance(o["q"], (int, float)) for o in objects)
-    assert {(o["goal"], o["from"], o["to"]) for o in objects} == {(g, a, b) for g in (f"L{i}" for i in range(1, 10)) for a, b in GUITAR_MOVES + [(g, g)]}
+    assert {(o["goal"], o["from"], o["to"]) for o in objects} == {
+        (g, a, b) for g in (f"L{i}" for i in range(1, 10)) for a, b in GUITAR_MOVES + [(g, g)]
+    }
 
 
 def test_show_qtable_json_one_goal(run, trained_guitar):
@@ -465,8 +493,9 @@ def test_show_qtable_json_one_goal(run, trained_guitar):
 
 
 def test_show_qtable_unknown_goal(run, trained_guitar):
-    assert_clean_error(run(["show-qtable", "--goal", "L99", "--format", "csv"]), 2,
-                       "unknown location 'L99' in layout 'guitar-factory'; did you mean L9?")
+    assert_clean_error(
+        run(["show-qtable", "--goal", "L99", "--format", "csv"]), 2, "unknown location 'L99' in layout 'guitar-factory'; did you mean L9?"
+    )
 
 
 def test_show_qtable_without_model(run, model_path):
@@ -580,8 +609,16 @@ def test_errors_go_to_stderr_without_traceback_or_ansi(run, trained_guitar, args
 
 def test_no_ansi_anywhere_in_a_session(run, islands):
     outputs = []
-    for args in (["train", GUITAR], ["route", "L9", "L1"], ["route", "L9", "--format", "json"], ["show-qtable", "--format", "table"],
-                 ["show-rewards", "--format", "table"], ["show-policy"], ["route", "A", "C", "--model", islands], ["route", "L0"]):
+    for args in (
+        ["train", GUITAR],
+        ["route", "L9", "L1"],
+        ["route", "L9", "--format", "json"],
+        ["show-qtable", "--format", "table"],
+        ["show-rewards", "--format", "table"],
+        ["show-policy"],
+        ["route", "A", "C", "--model", islands],
+        ["route", "L0"],
+    ):
         result = run(args)
         outputs.append(result.stdout + result.stderr)
         assert "Traceback" not in result.stderr
@@ -630,7 +667,9 @@ def test_subprocess_session_matches(tmp_path):
     """One real process end to end: the installed entry point behaves like the in-process runner."""
     env = dict(os.environ, QROUTE_MODEL=str(tmp_path / "sub.npz"))
     env.pop("NO_COLOR", None)
-    train = subprocess.run([sys.executable, "-m", "qroute", "train", str(GUITAR)], capture_output=True, text=True, env=env, cwd=ROOT, timeout=120)
+    train = subprocess.run(
+        [sys.executable, "-m", "qroute", "train", str(GUITAR)], capture_output=True, text=True, env=env, cwd=ROOT, timeout=120
+    )
     assert train.returncode == 0, train.stderr
     assert train.stdout == ""
     route = subprocess.run([sys.executable, "-m", "qroute", "route", "L9", "L1"], capture_output=True, env=env, cwd=ROOT, timeout=120)

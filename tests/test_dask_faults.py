@@ -17,10 +17,10 @@ import pytest
 
 pytest.importorskip("distributed")
 
+from helpers import GUITAR, ROOT, invoke  # noqa: E402
+
 import qroute.learning.training.peers  # noqa: E402
 from qroute.learning.cluster import max_workers  # noqa: E402
-
-from helpers import GUITAR, ROOT, invoke  # noqa: E402
 
 
 class FakePeer:
@@ -83,8 +83,10 @@ def test_a_peer_that_never_answers_is_one_line_within_the_handshake_timeout(peer
     started = time.monotonic()
     result = invoke(["train", GUITAR, "--model", old_model, "--scheduler", peer.address])
     assert time.monotonic() - started < 10
-    assert (result.exit_code, result.stderr) == (2, f"error: the Dask scheduler at '{peer.address}' accepted the connection but "
-                                                    "sent no Dask handshake within 2 s\n")
+    assert (result.exit_code, result.stderr) == (
+        2,
+        f"error: the Dask scheduler at '{peer.address}' accepted the connection but sent no Dask handshake within 2 s\n",
+    )
     assert old_model.read_bytes() == before
 
 
@@ -94,9 +96,12 @@ def test_a_peer_announcing_a_huge_message_is_one_line(peer, old_model):
     started = time.monotonic()
     result = invoke(["train", GUITAR, "--model", old_model, "--scheduler", peer.address])
     assert time.monotonic() - started < 10
-    assert (result.exit_code, result.stderr) == (2, f"error: the Dask scheduler at '{peer.address}' announced a first message of "
-                                                    "1,152,921,504,606,846,976 bytes, more than the 1,048,576 a Dask handshake may have: "
-                                                    "it is not a Dask scheduler, or not one qroute can talk to\n")
+    assert (result.exit_code, result.stderr) == (
+        2,
+        f"error: the Dask scheduler at '{peer.address}' announced a first message of "
+        "1,152,921,504,606,846,976 bytes, more than the 1,048,576 a Dask handshake may have: "
+        "it is not a Dask scheduler, or not one qroute can talk to\n",
+    )
     assert old_model.read_bytes() == before
 
 
@@ -104,7 +109,10 @@ def test_a_peer_announcing_a_huge_message_is_one_line(peer, old_model):
 def test_a_peer_answering_garbage_is_one_line(peer, old_model):
     before = old_model.read_bytes()
     result = invoke(["train", GUITAR, "--model", old_model, "--scheduler", peer.address])
-    assert (result.exit_code, result.stderr) == (2, f"error: the Dask scheduler at '{peer.address}' answered with something that is not a Dask handshake\n")
+    assert (result.exit_code, result.stderr) == (
+        2,
+        f"error: the Dask scheduler at '{peer.address}' answered with something that is not a Dask handshake\n",
+    )
     assert old_model.read_bytes() == before
 
 
@@ -112,8 +120,10 @@ def test_a_peer_answering_garbage_is_one_line(peer, old_model):
 def test_a_peer_that_stops_mid_handshake_is_one_line(peer, old_model, monkeypatch):
     monkeypatch.setattr(qroute.learning.training.peers, "HANDSHAKE_SECONDS", 1.0)
     result = invoke(["train", GUITAR, "--model", old_model, "--scheduler", peer.address])
-    assert (result.exit_code, result.stderr) == (2, f"error: the Dask scheduler at '{peer.address}' accepted the connection but "
-                                                    "sent no Dask handshake within 1 s\n")
+    assert (result.exit_code, result.stderr) == (
+        2,
+        f"error: the Dask scheduler at '{peer.address}' accepted the connection but sent no Dask handshake within 1 s\n",
+    )
 
 
 def test_a_real_scheduler_passes_the_probe():
@@ -128,8 +138,10 @@ def test_workers_beyond_what_the_machine_can_start_are_refused(workers, got, old
     before = old_model.read_bytes()
     result = invoke(["train", GUITAR, "--model", old_model, "--workers", workers])
     bound = max_workers()
-    assert (result.exit_code, result.stderr) == (2, f"error: --workers must be at most {bound:,} on this machine (4 per CPU, "
-                                                    f"268 MB of available memory each), got {got}\n")
+    assert (result.exit_code, result.stderr) == (
+        2,
+        f"error: --workers must be at most {bound:,} on this machine (4 per CPU, 268 MB of available memory each), got {got}\n",
+    )
     assert old_model.read_bytes() == before
 
 
@@ -146,8 +158,10 @@ def test_the_workers_bound_follows_the_cpus_and_memory(monkeypatch):
 def test_an_empty_scheduler_is_refused_not_trained_locally(old_model):
     before = old_model.read_bytes()
     result = invoke(["train", GUITAR, "--model", old_model, "--scheduler", ""])
-    assert (result.exit_code, result.stderr) == (2, "error: --scheduler needs the address of a running Dask scheduler "
-                                                    "(such as tcp://10.0.0.5:8786), got an empty one\n")
+    assert (result.exit_code, result.stderr) == (
+        2,
+        "error: --scheduler needs the address of a running Dask scheduler (such as tcp://10.0.0.5:8786), got an empty one\n",
+    )
     assert old_model.read_bytes() == before
 
 
@@ -158,8 +172,14 @@ def test_a_run_whose_local_workers_all_die_ends_in_one_line(tmp_path, old_model)
 
     layout, options = slow_layout(tmp_path)
     before = old_model.read_bytes()
-    child = subprocess.Popen([sys.executable, "-m", "qroute", "train", layout, "--model", old_model, "--workers", "2", *options],
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    child = subprocess.Popen(
+        [sys.executable, "-m", "qroute", "train", layout, "--model", old_model, "--workers", "2", *options],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+        env=dict(os.environ, PYTHONPATH=str(ROOT)),
+    )
     try:
         victims = busy_worker_processes(child.pid)
         deadline = time.monotonic() + 60

@@ -13,8 +13,8 @@ import subprocess
 import sys
 
 import pytest
-
 from helpers import ROOT
+
 from qroute.output.formats import TableWriter
 
 EVIL = "\x1b]0;owned\x07\x1b[2J"
@@ -68,13 +68,16 @@ def test_json_keeps_the_exact_names_in_escapes(run, evil_model):
     _clean(result)
 
 
-@pytest.mark.parametrize("args", [
-    ["show-qtable", "--format", "table", "--goal", "B"],
-    ["show-rewards", "--format", "table", "--goal", "B"],
-    ["show-values", "--format", "table", "--goal", "B"],
-    ["check"],
-    ["info"],
-])
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["show-qtable", "--format", "table", "--goal", "B"],
+        ["show-rewards", "--format", "table", "--goal", "B"],
+        ["show-values", "--format", "table", "--goal", "B"],
+        ["check"],
+        ["info"],
+    ],
+)
 def test_people_s_outputs_escape_every_model_string(run, evil_model, args):
     result = run(args)
     assert result.exit_code == 0, result.stderr
@@ -124,8 +127,13 @@ def test_table_writer_escapes_for_a_terminal_only():
 def test_csv_to_a_real_terminal_is_escaped(evil_model):
     main, child = pty.openpty()
     try:
-        done = subprocess.run([sys.executable, "-m", "qroute", "route", EVIL, C1, "--format", "csv", "--model", str(evil_model)],
-                              stdout=child, stderr=subprocess.PIPE, env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=120)
+        done = subprocess.run(
+            [sys.executable, "-m", "qroute", "route", EVIL, C1, "--format", "csv", "--model", str(evil_model)],
+            stdout=child,
+            stderr=subprocess.PIPE,
+            env={**os.environ, "PYTHONPATH": str(ROOT)},
+            timeout=120,
+        )
         os.close(child)
         child = -1
         out = b""

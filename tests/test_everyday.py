@@ -10,7 +10,6 @@ import subprocess
 import sys
 
 import pytest
-
 from helpers import GUITAR, ROOT, assert_clean_error
 
 NAMES = ["A>1", "B,2", 'C"3', "D\t4", "E\r5", "F\n6", "G\\7", "H\u20288", "I\f9"]
@@ -30,8 +29,9 @@ def odd_names(run, write_layout, tmp_path):
 
 def _qroute(*args, input=None, env=None, cwd=None):
     full_env = {**os.environ, "PYTHONPATH": str(ROOT), **(env or {})}
-    return subprocess.run([sys.executable, "-m", "qroute", *map(str, args)], capture_output=True, text=True,
-                          input=input, env=full_env, cwd=cwd, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "qroute", *map(str, args)], capture_output=True, text=True, input=input, env=full_env, cwd=cwd, timeout=120
+    )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -48,8 +48,8 @@ def test_short_help_and_version(run):
 @pytest.mark.parametrize("command", ["train", "route", "show-qtable", "show-rewards", "show-policy", "check", "simulate", "values"])
 def test_every_command_help_ends_with_examples(run, command):
     text = run([command, "--help"]).stdout
-    examples = text[text.index("Examples:"):].splitlines()[1:]
-    assert examples and all(line.startswith(f"    qroute ") or line == "" for line in examples), examples
+    examples = text[text.index("Examples:") :].splitlines()[1:]
+    assert examples and all(line.startswith("    qroute ") or line == "" for line in examples), examples
     assert "\x1b" not in text
 
 
@@ -65,8 +65,12 @@ def test_help_shows_defaults_choices_and_the_model_path(run, model_path):
 
 
 def test_choice_errors_read_the_same_for_every_choice_option(run, trained_guitar):
-    for args, option in ((["train", GUITAR, "--method", "deep-q"], "--method"), (["train", GUITAR, "--rewards", "x"], "--rewards"),
-                         (["train", GUITAR, "--explore", "x"], "--explore"), (["route", "L9", "L1", "--format", "x"], "--format")):
+    for args, option in (
+        (["train", GUITAR, "--method", "deep-q"], "--method"),
+        (["train", GUITAR, "--rewards", "x"], "--rewards"),
+        (["train", GUITAR, "--explore", "x"], "--explore"),
+        (["route", "L9", "L1", "--format", "x"], "--format"),
+    ):
         result = run(args)
         assert_clean_error(result, 2, startswith=f"Invalid value for '{option}': ")
 
@@ -84,14 +88,26 @@ def test_location_names_complete_from_the_model(trained_guitar):
 
 
 def test_closed_pipe_exits_zero_quietly(trained_guitar):
-    proc = subprocess.run(f"'{sys.executable}' -m qroute show-qtable | head -1", shell=True, capture_output=True, text=True,
-                          env={**os.environ, "PYTHONPATH": str(ROOT), "QROUTE_MODEL": str(trained_guitar)},
-                          executable="/bin/bash", timeout=120)
+    proc = subprocess.run(
+        f"'{sys.executable}' -m qroute show-qtable | head -1",
+        shell=True,
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(ROOT), "QROUTE_MODEL": str(trained_guitar)},
+        executable="/bin/bash",
+        timeout=120,
+    )
     assert proc.stdout == "goal,from,to,q\n"
     assert proc.stderr == ""
-    status = subprocess.run(f"'{sys.executable}' -m qroute show-qtable | head -1 >/dev/null; echo ${{PIPESTATUS[0]}}", shell=True,
-                            capture_output=True, text=True, executable="/bin/bash", timeout=120,
-                            env={**os.environ, "PYTHONPATH": str(ROOT), "QROUTE_MODEL": str(trained_guitar)})
+    status = subprocess.run(
+        f"'{sys.executable}' -m qroute show-qtable | head -1 >/dev/null; echo ${{PIPESTATUS[0]}}",
+        shell=True,
+        capture_output=True,
+        text=True,
+        executable="/bin/bash",
+        timeout=120,
+        env={**os.environ, "PYTHONPATH": str(ROOT), "QROUTE_MODEL": str(trained_guitar)},
+    )
     assert status.stdout.strip() == "0"
 
 
@@ -127,8 +143,10 @@ def test_too_few_episodes_warns_but_succeeds(run):
     warning = [line for line in result.stderr.splitlines() if line.startswith("warning:")]
     assert len(warning) == 1
     assert warning[0].startswith("warning: only ")
-    assert warning[0].endswith("% of the trained pairs follow a shortest route after 1 episodes; train with more --episodes "
-                               "(or leave it out to size the training from the layout)")
+    assert warning[0].endswith(
+        "% of the trained pairs follow a shortest route after 1 episodes; train with more --episodes "
+        "(or leave it out to size the training from the layout)"
+    )
 
 
 def test_enough_episodes_give_no_warning(run):
@@ -186,14 +204,17 @@ def test_pairs_format_can_be_forced(run, trained_guitar):
     assert_clean_error(result, 2, "stdin:1: the header must name 'start' and 'goal' columns; it lacks 'start', 'goal'")
 
 
-@pytest.mark.parametrize("text, message", [
-    ("start,goal\nL9,L1,L3\n", "stdin:2: expected 2 fields as in the header, got 3"),
-    ("start,goal\nL9,L10\n", "stdin:2: unknown location 'L10' in layout 'guitar-factory'; did you mean L1?"),
-    ('{"start": "L9"}\n', "stdin:1: 'start' and 'goal' must be location names (strings)"),
-    ('{"start": "L9", "goal": "L1", "via": "L3"}\n', "stdin:1: 'via' must be a list of location names"),
-    ('{"start": "L9", "goal": "L1"}\n{oops\n', "stdin:2: not a JSON object: '{oops'"),
-    ("start,goal\n\"L9,L1\n", "stdin:2: not valid CSV: unexpected end of data"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("start,goal\nL9,L1,L3\n", "stdin:2: expected 2 fields as in the header, got 3"),
+        ("start,goal\nL9,L10\n", "stdin:2: unknown location 'L10' in layout 'guitar-factory'; did you mean L1?"),
+        ('{"start": "L9"}\n', "stdin:1: 'start' and 'goal' must be location names (strings)"),
+        ('{"start": "L9", "goal": "L1", "via": "L3"}\n', "stdin:1: 'via' must be a list of location names"),
+        ('{"start": "L9", "goal": "L1"}\n{oops\n', "stdin:2: not a JSON object: '{oops'"),
+        ('start,goal\n"L9,L1\n', "stdin:2: not valid CSV: unexpected end of data"),
+    ],
+)
 def test_malformed_pairs_name_their_line(run, trained_guitar, text, message):
     assert_clean_error(run(["route", "--pairs", "-"], input=text), 2, message)
 
@@ -255,7 +276,9 @@ def test_values_json_never_writes_nan_or_infinity(run):
     result = run(["values", "-", "--format", "json"], input=log)
     assert result.exit_code == 0
     assert result.stdout == '{"location": "A", "value": null}\n{"location": "B", "value": 1e+308}\n'
-    assert result.stderr == "warning: the returns of 1 locations (first: 'A') overflow a float64; they are written as empty (null in JSON)\n"
+    assert (
+        result.stderr == "warning: the returns of 1 locations (first: 'A') overflow a float64; they are written as empty (null in JSON)\n"
+    )
 
 
 def test_values_error_quotes_a_long_line_shortly(run):
@@ -293,7 +316,17 @@ def test_info_text_says_what_the_model_is(run, model_path):
     result = run(["info"])
     assert result.exit_code == 0 and result.stderr == ""
     lines = result.stdout.splitlines()
-    assert [line.split()[0] for line in lines] == ["model", "layout", "locations", "goals", "trained", "rewards", "slip", "options", "routes"]
+    assert [line.split()[0] for line in lines] == [
+        "model",
+        "layout",
+        "locations",
+        "goals",
+        "trained",
+        "rewards",
+        "slip",
+        "options",
+        "routes",
+    ]
     size = model_path.stat().st_size
     assert lines[0] == f"model      {model_path} ({size / 1e3:.1f} kB, format 2, written by qroute 0.2.0)"
     assert lines[1].startswith(f"layout     small-warehouse from {SMALL}, sha256 ")
@@ -322,16 +355,21 @@ def test_replacing_a_model_of_another_layout_says_so(run, model_path):
     assert run(["train", GUITAR, "-q"]).exit_code == 0
     result = run(["train", SMALL, "-q"])
     assert result.exit_code == 0
-    assert result.stderr == (f"warning: the model replaced at {model_path} was trained on another layout, 'guitar-factory' "
-                             f"('{GUITAR}'); its routes are gone\n")
+    assert result.stderr == (
+        f"warning: the model replaced at {model_path} was trained on another layout, 'guitar-factory' ('{GUITAR}'); its routes are gone\n"
+    )
     assert run(["train", SMALL, "-q", "--seed", "1"]).stderr == ""  # the same layout again: nothing to say
 
 
 def test_untrained_station_goal_advice_keeps_the_trained_goals(run):
     assert run(["train", SMALL, "--goal", "Dock", "--goal", "Packing"]).exit_code == 0
     result = run(["route", "Charger", "r0c3"])
-    assert_clean_error(result, 1, "the model was not trained for goal 'r0c3' (trained: Dock, Packing); to keep those and add it: "
-                                  f"qroute train {SMALL} --goal Dock --goal Packing --goal r0c3")
+    assert_clean_error(
+        result,
+        1,
+        "the model was not trained for goal 'r0c3' (trained: Dock, Packing); to keep those and add it: "
+        f"qroute train {SMALL} --goal Dock --goal Packing --goal r0c3",
+    )
     assert run(["route", "r0c0", "Charger"]).stderr.endswith("--goal Dock --goal Packing --goal Charger\n")
 
 

@@ -9,19 +9,18 @@ import sys
 import networkx as nx
 import numpy as np
 import pytest
+from helpers import GUITAR, LAYOUTS, ROOT
+from test_optimality import oracle_graph, random_layout_yaml
 
-import qroute.mdp.exact
 import qroute.learning.training
+import qroute.mdp.exact
 import qroute.progress
-from qroute.mdp.exact import bellman_values, breadth_first_bands, shortest_distances
+from qroute.checking.optimality import check_model
 from qroute.layouts.layout import load_layout
 from qroute.learning.plan import TrainingOptions, plan_training
 from qroute.learning.training import train
+from qroute.mdp.exact import bellman_values, breadth_first_bands, shortest_distances
 from qroute.model.trained import Model
-from qroute.checking.optimality import check_model
-
-from helpers import GUITAR, LAYOUTS, ROOT
-from test_optimality import oracle_graph, random_layout_yaml
 
 
 def islands_yaml(seed: int, weighted: bool) -> str:
@@ -31,7 +30,7 @@ def islands_yaml(seed: int, weighted: bool) -> str:
 
     def part(text: str, prefix: str) -> tuple[list[str], list[str], list[str]]:
         lines = text.splitlines()
-        names = lines[1][len("locations: ["):-1].split(", ")
+        names = lines[1][len("locations: [") : -1].split(", ")
         rename = {n: prefix + n for n in names}
         body = {"adjacency": [], "one_way": []}
         section = None
@@ -213,7 +212,12 @@ def test_check_of_a_trained_model_finds_every_pair_optimal_and_none_worst(write_
     layout = load_layout(write_layout(islands_yaml(9, weighted=True)))
     model = train(plan_training(layout, TrainingOptions()))
     report = check_model(model)
-    assert (report.pairs, report.optimal, report.worst_gap, report.worst_pairs) == (walked_report(model)[0], walked_report(model)[0], 0.0, [])
+    assert (report.pairs, report.optimal, report.worst_gap, report.worst_pairs) == (
+        walked_report(model)[0],
+        walked_report(model)[0],
+        0.0,
+        [],
+    )
 
 
 # ----------------------------------------------------------------------------------------------

@@ -4,15 +4,14 @@ that names the limit, and the model on disk is left as it was."""
 from __future__ import annotations
 
 import pytest
+from helpers import GUITAR, LAYOUTS, assert_clean_error
 
-from qroute.errors import shown_number as number
-from qroute.mdp.environment import Rewards, readable_hops
 from qroute.errors import LayoutError, OptionError
+from qroute.errors import shown_number as number
 from qroute.layouts.layout import load_layout, parse_layout_yaml
 from qroute.learning.plan import TrainingOptions, plan_training
 from qroute.learning.training import train
-
-from helpers import GUITAR, LAYOUTS, assert_clean_error
+from qroute.mdp.environment import Rewards, readable_hops
 
 LARGE = LAYOUTS / "large-warehouse.yaml"
 
@@ -27,7 +26,10 @@ def previous_model(run, model_path):
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["--alpha", "1e-320"], "--alpha must be at least 1.19e-07 (float32's precision: a smaller step cannot move a Q-value), got 1e-320"),
+        (
+            ["--alpha", "1e-320"],
+            "--alpha must be at least 1.19e-07 (float32's precision: a smaller step cannot move a Q-value), got 1e-320",
+        ),
         (["--alpha", "1e-8"], "--alpha must be at least 1.19e-07 (float32's precision: a smaller step cannot move a Q-value), got 1e-08"),
         (["--gamma", "1e-320"], "--gamma must be 0 or at least 1.18e-38 (float32's smallest normal number), got 1e-320"),
         (["--gamma", "0.99999999"], "--gamma 0.99999999 is 1 in float32, the Q-values' precision; use 1, or at most 0.99999994"),
@@ -45,9 +47,16 @@ def test_denormal_and_extreme_option_values_are_refused(run, previous_model, mod
     assert model_path.read_bytes() == previous_model
 
 
-@pytest.mark.parametrize("args", [["--alpha", "1.2e-07", "--episodes", "2"], ["--gamma", "0.99999994", "--rewards", "living-penalty"],
-                                  ["--epsilon", "1.2e-38", "--episodes", "2"], ["--temperature", "1e-06", "--explore", "softmax", "--episodes", "2"],
-                                  ["--slip", "1.2e-38", "--episodes", "2"]])
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--alpha", "1.2e-07", "--episodes", "2"],
+        ["--gamma", "0.99999994", "--rewards", "living-penalty"],
+        ["--epsilon", "1.2e-38", "--episodes", "2"],
+        ["--temperature", "1e-06", "--explore", "softmax", "--episodes", "2"],
+        ["--slip", "1.2e-38", "--episodes", "2"],
+    ],
+)
 def test_the_smallest_accepted_values_train(run, args):
     result = run(["train", GUITAR, *args])
     assert result.exit_code == 0, result.stderr
@@ -56,14 +65,26 @@ def test_the_smallest_accepted_values_train(run, args):
 @pytest.mark.parametrize(
     "distance, message",
     [
-        ("1.0e+39", "the moves' costs (their distances, 2e+39 in all, times the living penalty 1) and the goal rewards (1998) "
-                    "add up to 2e+39, more than float32 Q-values can hold: at most 3.40282e+35"),
-        ("1.0e+300", "the moves' costs (their distances, 2e+300 in all, times the living penalty 1) and the goal rewards (1998) "
-                     "add up to 2e+300, more than float32 Q-values can hold: at most 3.40282e+35"),
-        ("1.0e-45", "the move 'A' -> 'B' is 1e-45 long, so at the living penalty 1 it costs 1e-45: too little for float32 to tell "
-                    "routes apart next to the goal reward 999; a move must cost more than 0.00391 (64 float32 steps at 999)"),
-        ("1.0e-300", "the move 'A' -> 'B' is 1e-300 long, so at the living penalty 1 it costs 1e-300: too little for float32 to "
-                     "tell routes apart next to the goal reward 999; a move must cost more than 0.00391 (64 float32 steps at 999)"),
+        (
+            "1.0e+39",
+            "the moves' costs (their distances, 2e+39 in all, times the living penalty 1) and the goal rewards (1998) "
+            "add up to 2e+39, more than float32 Q-values can hold: at most 3.40282e+35",
+        ),
+        (
+            "1.0e+300",
+            "the moves' costs (their distances, 2e+300 in all, times the living penalty 1) and the goal rewards (1998) "
+            "add up to 2e+300, more than float32 Q-values can hold: at most 3.40282e+35",
+        ),
+        (
+            "1.0e-45",
+            "the move 'A' -> 'B' is 1e-45 long, so at the living penalty 1 it costs 1e-45: too little for float32 to tell "
+            "routes apart next to the goal reward 999; a move must cost more than 0.00391 (64 float32 steps at 999)",
+        ),
+        (
+            "1.0e-300",
+            "the move 'A' -> 'B' is 1e-300 long, so at the living penalty 1 it costs 1e-300: too little for float32 to "
+            "tell routes apart next to the goal reward 999; a move must cost more than 0.00391 (64 float32 steps at 999)",
+        ),
     ],
 )
 def test_distances_float32_cannot_hold_are_refused_before_training(run, write_layout, previous_model, model_path, distance, message):
@@ -91,8 +112,10 @@ def test_a_tiny_living_penalty_names_the_penalty(write_layout):
     assert plan.rewards.scheme == "destination-bonus"
     with pytest.raises(LayoutError) as err:
         plan_training(layout, TrainingOptions(rewards="living-penalty"))
-    assert str(err.value) == (f"{path}: every move costs the living penalty, 1e-45: too little for float32 to tell routes apart next "
-                              "to the goal reward 999; a move must cost more than 0.00391 (64 float32 steps at 999)")
+    assert str(err.value) == (
+        f"{path}: every move costs the living penalty, 1e-45: too little for float32 to tell routes apart next "
+        "to the goal reward 999; a move must cost more than 0.00391 (64 float32 steps at 999)"
+    )
     assert "--gamma" not in str(err.value)
 
 
@@ -100,16 +123,20 @@ def test_a_goal_reward_too_large_for_its_moves_is_named(write_layout):
     path = write_layout("locations: [A, B, C]\nadjacency: {A: [B], B: [C]}\npriorities: {C: 1000000}\n")
     with pytest.raises(LayoutError) as err:
         plan_training(load_layout(path), TrainingOptions(rewards="living-penalty"))
-    assert str(err.value) == (f"{path}: every move costs the living penalty, 1: too little for float32 to tell routes apart next to "
-                              "the goal reward 1000000; a move must cost more than 4 (64 float32 steps at 1000000)")
+    assert str(err.value) == (
+        f"{path}: every move costs the living penalty, 1: too little for float32 to tell routes apart next to "
+        "the goal reward 1000000; a move must cost more than 4 (64 float32 steps at 1000000)"
+    )
 
 
 def test_destination_bonus_values_beyond_float32_are_refused(write_layout):
     path = write_layout("locations: [A, B, C]\nadjacency: {A: [B], B: [C]}\npriorities: {C: 1.0e+38}\n")
     with pytest.raises(LayoutError) as err:
         plan_training(load_layout(path), TrainingOptions(rewards="destination-bonus"))
-    assert str(err.value) == (f"{path}: rewards of 1 per move and 1e+38 at the goal reach Q-values of 4e+38 with gamma 0.75, beyond "
-                              "float32's range (3.4e+38); use smaller rewards or --rewards living-penalty")
+    assert str(err.value) == (
+        f"{path}: rewards of 1 per move and 1e+38 at the goal reach Q-values of 4e+38 with gamma 0.75, beyond "
+        "float32's range (3.4e+38); use smaller rewards or --rewards living-penalty"
+    )
 
 
 def test_routes_too_long_for_float32_name_the_longest_route_that_works():
@@ -119,8 +146,10 @@ def test_routes_too_long_for_float32_name_the_longest_route_that_works():
     row = parse_layout_yaml("grid: |\n  " + "." * (limit + 2) + "\n", "row.yaml")
     with pytest.raises(LayoutError) as err:
         plan_training(row, TrainingOptions(goals=("r0c0",)))
-    assert str(err.value) == ("row.yaml: this layout's longest route is 132,070 hops, too long for float32 Q-values to tell it from a "
-                              "route one hop longer: routes may be at most about 132,069 hops")
+    assert str(err.value) == (
+        "row.yaml: this layout's longest route is 132,070 hops, too long for float32 Q-values to tell it from a "
+        "route one hop longer: routes may be at most about 132,069 hops"
+    )
     fits = parse_layout_yaml("grid: |\n  " + "." * (limit + 1) + "\n", "fits.yaml")
     model = train(plan_training(fits, TrainingOptions(goals=("r0c0",))))
     assert model.training["converged"] is True and model.training["episodes"] <= 4
@@ -130,9 +159,11 @@ def test_weighted_routes_too_long_for_float32(write_layout):
     path = write_layout("locations: [A, B, C]\nadjacency: {A: {B: 1}, B: {C: 200000}}\n")
     with pytest.raises(LayoutError) as err:
         plan_training(load_layout(path), TrainingOptions())
-    assert str(err.value) == (f"{path}: route values reach 399002 (the longest route is 200001 long, the longest move 200000), too large "
-                              "for float32 Q-values to tell routes apart by the shortest move (1 long): the longest route plus the "
-                              "longest move may be at most about 132071")
+    assert str(err.value) == (
+        f"{path}: route values reach 399002 (the longest route is 200001 long, the longest move 200000), too large "
+        "for float32 Q-values to tell routes apart by the shortest move (1 long): the longest route plus the "
+        "longest move may be at most about 132071"
+    )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -143,8 +174,10 @@ def test_gamma_is_shown_as_given_not_rounded():
     layout = load_layout(LARGE)
     with pytest.raises(OptionError) as err:
         plan_training(layout, TrainingOptions(gamma=0.3333333, rewards="destination-bonus", goals=("Dock1",)))
-    assert str(err.value) == ("gamma 0.3333333 with destination-bonus rewards cannot tell routes apart beyond 17 hops in float32, and "
-                              "this layout's longest route is 125 hops; use --gamma 0.9 or more, or --rewards living-penalty")
+    assert str(err.value) == (
+        "gamma 0.3333333 with destination-bonus rewards cannot tell routes apart beyond 17 hops in float32, and "
+        "this layout's longest route is 125 hops; use --gamma 0.9 or more, or --rewards living-penalty"
+    )
     assert number(0.9999999) == "0.9999999" and number(1.0) == "1" and number(1e-320) == "1e-320"
 
 
@@ -152,13 +185,17 @@ def test_no_advice_to_use_the_gamma_already_in_use():
     layout = load_layout(LARGE)
     with pytest.raises(OptionError) as err:
         plan_training(layout, TrainingOptions(gamma=0.3, rewards="living-penalty", goals=("Dock1",)))
-    assert str(err.value) == ("gamma 0.3 with living-penalty rewards cannot tell routes apart beyond 16 hops in float32, and this "
-                              "layout's longest route is 125 hops; use --gamma 1 (the default for living-penalty rewards)")
+    assert str(err.value) == (
+        "gamma 0.3 with living-penalty rewards cannot tell routes apart beyond 16 hops in float32, and this "
+        "layout's longest route is 125 hops; use --gamma 1 (the default for living-penalty rewards)"
+    )
 
 
 def test_no_negative_hop_counts_when_even_the_shortest_routes_look_alike():
     with pytest.raises(OptionError) as err:
         plan_training(load_layout(GUITAR), TrainingOptions(gamma=0.99999994, rewards="destination-bonus"))
-    assert str(err.value) == ("gamma 0.99999994 with destination-bonus rewards cannot tell even the shortest routes apart in float32, "
-                              "and this layout's longest route is 6 hops; use --rewards living-penalty")
+    assert str(err.value) == (
+        "gamma 0.99999994 with destination-bonus rewards cannot tell even the shortest routes apart in float32, "
+        "and this layout's longest route is 6 hops; use --rewards living-penalty"
+    )
     assert "-1" not in str(err.value)

@@ -16,12 +16,11 @@ import sys
 import networkx as nx
 import pytest
 import yaml
+from helpers import GUITAR, LAYOUTS, ROOT, assert_clean_error, assert_layout_refused, assert_routes_are_shortest
 
 from qroute.errors import LayoutError, ResourceError, UnknownLocationError
 from qroute.layouts.layout import load_layout
 from qroute.learning.plan import TrainingOptions, plan_training
-
-from helpers import GUITAR, LAYOUTS, ROOT, assert_clean_error, assert_layout_refused, assert_routes_are_shortest
 
 ARROW_STEP = {"^": (-1, 0), ">": (0, 1), "v": (1, 0), "<": (0, -1)}
 FOUR_STEPS = ((-1, 0), (0, 1), (1, 0), (0, -1))
@@ -47,7 +46,7 @@ def grid_graph(rows: list[str], floor: str = ".<>^v") -> nx.DiGraph:
         for c, char in enumerate(row):
             if char not in floor:
                 continue
-            for dr, dc in ([ARROW_STEP[char]] if char in ARROW_STEP else FOUR_STEPS):
+            for dr, dc in [ARROW_STEP[char]] if char in ARROW_STEP else FOUR_STEPS:
                 rr, cc = r + dr, c + dc
                 if 0 <= rr < height and 0 <= cc < len(rows[rr]) and rows[rr][cc] in floor:
                     graph.add_edge(f"r{r}c{c}", f"r{rr}c{cc}")
@@ -94,16 +93,23 @@ ARROWS_LIST = """
 # Worked out by hand from the README: 4-neighbour moves between floor cells, '#' and '@' blocked,
 # an arrow cell left only in the arrow's direction (entering it is unrestricted).
 ARROWS_MOVES = {
-    ("r0c0", "r0c1"), ("r0c0", "r1c0"),
-    ("r0c1", "r0c2"),                                   # '>' leaves east only
-    ("r0c2", "r0c1"), ("r0c2", "r1c2"),                 # r0c3 is '@'
-    ("r1c0", "r0c0"),                                   # '^' leaves north only
-    ("r1c2", "r2c2"),                                   # 'v' leaves south only
-    ("r1c3", "r1c2"), ("r1c3", "r2c3"),
-    ("r2c0", "r1c0"), ("r2c0", "r2c1"),
-    ("r2c1", "r2c0"),                                   # '<' leaves west only
-    ("r2c2", "r1c2"), ("r2c2", "r2c1"), ("r2c2", "r2c3"),
-    ("r2c3", "r1c3"), ("r2c3", "r2c2"),
+    ("r0c0", "r0c1"),
+    ("r0c0", "r1c0"),
+    ("r0c1", "r0c2"),  # '>' leaves east only
+    ("r0c2", "r0c1"),
+    ("r0c2", "r1c2"),  # r0c3 is '@'
+    ("r1c0", "r0c0"),  # '^' leaves north only
+    ("r1c2", "r2c2"),  # 'v' leaves south only
+    ("r1c3", "r1c2"),
+    ("r1c3", "r2c3"),
+    ("r2c0", "r1c0"),
+    ("r2c0", "r2c1"),
+    ("r2c1", "r2c0"),  # '<' leaves west only
+    ("r2c2", "r1c2"),
+    ("r2c2", "r2c1"),
+    ("r2c2", "r2c3"),
+    ("r2c3", "r1c3"),
+    ("r2c3", "r2c2"),
 }
 
 
@@ -221,8 +227,14 @@ def test_stations_as_train_goals_and_route_ends(run, write_layout):
     assert run(["route", "r0c2", "Charger"]).stdout == "r0c2 → r0c3 → r0c4 → Charger\n"
     assert run(["route", "r0c0", "r1c4"]).stdout == "Dock → r0c1 → r0c2 → r0c3 → r0c4 → Charger\n"  # cell names as input
     record = json.loads(run(["route", "Dock", "Charger", "--format", "json"]).stdout)
-    assert record == {"start": "Dock", "goal": "Charger", "via": [], "route": ["Dock", "r0c1", "r0c2", "r0c3", "r0c4", "Charger"],
-                      "hops": 5, "distance": 5}
+    assert record == {
+        "start": "Dock",
+        "goal": "Charger",
+        "via": [],
+        "route": ["Dock", "r0c1", "r0c2", "r0c3", "r0c4", "Charger"],
+        "hops": 5,
+        "distance": 5,
+    }
 
 
 def test_station_is_the_default_goal_when_it_has_the_top_priority(run, write_layout):
@@ -451,7 +463,9 @@ def test_yaml_map_error_in_the_map_names_the_map_file_and_line(tmp_path, write_l
     path = write_layout("map: corridor.map\npassable: W\n")
     result = run(["train", path])
     assert result.exit_code == 2
-    assert result.stderr.startswith(f"error: {tmp_path / 'corridor.map'}:5: map character 'N' at row 0, column 1 is not a standard MovingAI character")
+    assert result.stderr.startswith(
+        f"error: {tmp_path / 'corridor.map'}:5: map character 'N' at row 0, column 1 is not a standard MovingAI character"
+    )
     assert result.stderr.count("\n") == 1
 
 
@@ -512,12 +526,7 @@ def test_route_map_draws_start_goal_and_arrows(run, trained_loop):
     result = run(["route", "Hook", "Home", "--map"])
     assert result.exit_code == 0
     assert result.stderr == ""
-    assert result.stdout == (
-        "G←←←#\n"
-        ".##↑S\n"
-        ".>.↑←\n"
-        "Hook → r2c4 → r2c3 → r1c3 → r0c3 → r0c2 → r0c1 → Home\n"
-    )
+    assert result.stdout == ("G←←←#\n.##↑S\n.>.↑←\nHook → r2c4 → r2c3 → r1c3 → r0c3 → r0c2 → r0c1 → Home\n")
     assert "\x1b" not in result.stdout
 
 
@@ -533,8 +542,9 @@ def test_route_map_on_a_list_layout_exits_2(run, trained_guitar):
 
 def test_route_map_on_an_ascii_terminal_is_not_a_traceback(trained_loop, model_path):
     env = dict(os.environ, QROUTE_MODEL=str(model_path), PYTHONIOENCODING="ascii")
-    proc = subprocess.run([sys.executable, "-m", "qroute", "route", "r2c2", "Home", "--map"], capture_output=True,
-                          env=env, cwd=ROOT, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "qroute", "route", "r2c2", "Home", "--map"], capture_output=True, env=env, cwd=ROOT, timeout=120
+    )
     assert "Traceback" not in proc.stderr.decode("utf-8", "replace")
     assert proc.returncode == 0
     assert proc.stdout.decode("ascii").splitlines()[-1] == "r2c2 -> r2c3 -> r1c3 -> r0c3 -> r0c2 -> r0c1 -> Home"
@@ -595,14 +605,18 @@ def test_show_policy_json_lines(run, trained_loop):
     assert len(rows) == 12
     assert rows[0] == {"location": "Home", "next": None}  # no next step at the goal: null
     assert rows[6] == {"location": "Hook", "next": "r2c4"}
-    assert {row["location"]: row["next"] or "" for row in rows} == dict(  # csv writes null as empty
-        line.split(",") for line in run(["show-policy", "--goal", "Home"]).stdout.splitlines()[1:]
+    assert (
+        {row["location"]: row["next"] or "" for row in rows}
+        == dict(  # csv writes null as empty
+            line.split(",") for line in run(["show-policy", "--goal", "Home"]).stdout.splitlines()[1:]
+        )
     )
 
 
 def test_show_policy_map_on_a_list_layout_exits_2(run, trained_guitar):
-    assert_clean_error(run(["show-policy", "--goal", "L1", "--format", "map"]), 2,
-                       "--format map draws grid layouts only; use csv, tsv or json")
+    assert_clean_error(
+        run(["show-policy", "--goal", "L1", "--format", "map"]), 2, "--format map draws grid layouts only; use csv, tsv or json"
+    )
 
 
 def test_show_policy_marks_cells_that_cannot_reach_the_goal(run, write_layout):
@@ -687,9 +701,15 @@ def test_train_refused_for_memory_exits_1_and_keeps_the_model(run, write_layout,
     assert result.exit_code == 1, result.stderr
     assert result.stdout == ""
     assert result.stderr.startswith("error: ") and result.stderr.count("\n") == 1
-    match = MEMORY_MESSAGE.fullmatch(result.stderr[len("error: "):-1])
+    match = MEMORY_MESSAGE.fullmatch(result.stderr[len("error: ") : -1])
     assert match, result.stderr
-    assert (match["goals"], match["name"], match["size"], match["have"], match["have_unit"]) == ("3,410", "large-warehouse", "3,410", "0.2", "GB")
+    assert (match["goals"], match["name"], match["size"], match["have"], match["have_unit"]) == (
+        "3,410",
+        "large-warehouse",
+        "3,410",
+        "0.2",
+        "GB",
+    )
     assert model_path.read_bytes() == before
     assert sorted(p.name for p in model_path.parent.iterdir() if p.name.startswith("model")) == ["model.npz"]
     assert run(["route", "Hook"]).stdout.endswith(" → Home\n")  # the old model still answers

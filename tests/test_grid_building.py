@@ -11,13 +11,12 @@ import sys
 
 import numpy as np
 import pytest
+from helpers import LAYOUTS, ROOT
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from qroute.errors import LayoutError
 from qroute.layouts.layout import build_layout, estimate, load_layout
-
-from helpers import LAYOUTS, ROOT
 
 STEPS = {"N": (-1, 0), "E": (0, 1), "S": (1, 0), "W": (0, -1)}
 ARROWS = {"^": "N", ">": "E", "v": "S", "<": "W"}
@@ -32,7 +31,7 @@ def reference_csr(rows: list[str]):
             if char not in "#@":
                 number[(r, c)] = len(number)
     indptr, targets = [0], []
-    for (r, c) in number:
+    for r, c in number:
         char = rows[r][c]
         for name, (dr, dc) in STEPS.items():
             if char in ARROWS and ARROWS[char] != name:
@@ -45,7 +44,8 @@ def reference_csr(rows: list[str]):
 
 def grids(max_side: int = 9):
     return st.integers(1, max_side).flatmap(
-        lambda width: st.lists(st.text(alphabet=".#@<>^v", min_size=width, max_size=width), min_size=1, max_size=max_side))
+        lambda width: st.lists(st.text(alphabet=".#@<>^v", min_size=width, max_size=width), min_size=1, max_size=max_side)
+    )
 
 
 @settings(max_examples=300, deadline=None)
@@ -82,8 +82,10 @@ def test_unknown_grid_characters_are_named_where_they_are(row, char, column, wri
     path = write_layout(f"grid:\n  - '....'\n  - \"{row}\"\n")
     with pytest.raises(LayoutError) as err:
         load_layout(path)
-    assert str(err.value) == (f"{path}:3: unknown grid character '{char}' at row 1, column {column} "
-                              "(use . for floor, # or @ for blocked, > < ^ v for one-way floor)")
+    assert str(err.value) == (
+        f"{path}:3: unknown grid character '{char}' at row 1, column {column} "
+        "(use . for floor, # or @ for blocked, > < ^ v for one-way floor)"
+    )
 
 
 def test_a_model_load_rebuilds_its_layout_without_yaml():
@@ -97,23 +99,40 @@ def test_a_model_load_rebuilds_its_layout_without_yaml():
         "assert layout.names[layout.index('r0c11')] == 'Packing'\n"
         "print('yaml' in sys.modules)\n"
     )
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=60,
-                          env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=60, env=dict(os.environ, PYTHONPATH=str(ROOT))
+    )
     assert (proc.returncode, proc.stdout, proc.stderr) == (0, "False\n", "")
 
 
-@pytest.mark.parametrize("spec, message", [
-    ({"grid": "...."}, "<layout>: the layout spec is malformed: 'grid' is not a list of text rows"),
-    ({"grid": ["..."], "stations": {"A": [0, True]}}, "<layout>: the layout spec is malformed: 'stations' is not a mapping of names to [row, column]"),
-    ({"locations": ["A", "B"], "adjacency": {"A": {"B": -1}}}, "<layout>: the layout spec is malformed: 'adjacency' is not a mapping of locations to neighbours"),
-    ({"locations": ["A", "B"], "adjacency": {"A": {"B": None}}, "priorities": {"A": 10**400}},
-     "<layout>: the layout spec is malformed: 'priorities' is not a mapping of names to numbers"),
-    ({"locations": ["A", "B"], "adjacency": {"A": {"B": None}}, "rewards": {"goal": "x"}},
-     "<layout>: the layout spec is malformed: 'rewards' is not a mapping of the reward keys to numbers"),
-    ({"locations": ["A", "B"], "adjacency": {"A": {"B": None}}, "stations": {}}, "<layout>: the layout spec is malformed: unknown key 'stations'"),
-    ({"locations": "AB"}, "<layout>: the layout spec is malformed: 'locations' is not a list of names"),
-    (["A"], "the layout spec is not a mapping"),
-])
+@pytest.mark.parametrize(
+    "spec, message",
+    [
+        ({"grid": "...."}, "<layout>: the layout spec is malformed: 'grid' is not a list of text rows"),
+        (
+            {"grid": ["..."], "stations": {"A": [0, True]}},
+            "<layout>: the layout spec is malformed: 'stations' is not a mapping of names to [row, column]",
+        ),
+        (
+            {"locations": ["A", "B"], "adjacency": {"A": {"B": -1}}},
+            "<layout>: the layout spec is malformed: 'adjacency' is not a mapping of locations to neighbours",
+        ),
+        (
+            {"locations": ["A", "B"], "adjacency": {"A": {"B": None}}, "priorities": {"A": 10**400}},
+            "<layout>: the layout spec is malformed: 'priorities' is not a mapping of names to numbers",
+        ),
+        (
+            {"locations": ["A", "B"], "adjacency": {"A": {"B": None}}, "rewards": {"goal": "x"}},
+            "<layout>: the layout spec is malformed: 'rewards' is not a mapping of the reward keys to numbers",
+        ),
+        (
+            {"locations": ["A", "B"], "adjacency": {"A": {"B": None}}, "stations": {}},
+            "<layout>: the layout spec is malformed: unknown key 'stations'",
+        ),
+        ({"locations": "AB"}, "<layout>: the layout spec is malformed: 'locations' is not a list of names"),
+        (["A"], "the layout spec is not a mapping"),
+    ],
+)
 def test_a_malformed_spec_from_a_model_file_is_a_layout_error(spec, message):
     with pytest.raises(LayoutError) as err:
         build_layout(spec)

@@ -10,12 +10,11 @@ import io
 import json
 
 import pytest
+from helpers import LAYOUTS, assert_clean_error
 
 from qroute.errors import UnknownLocationError
 from qroute.layouts.grid import GridNames
 from qroute.layouts.layout import load_layout
-
-from helpers import LAYOUTS, assert_clean_error
 
 CORRIDOR = """
     name: corridor
@@ -65,19 +64,28 @@ def test_the_small_warehouse_stations(run, model_path):
     assert run(["route", "r5c0", "r0c11", "--format", "json"]).stdout == route.stdout  # cell names as input, same output
 
 
-@pytest.mark.parametrize("fmt, expected", [
-    ("text", " → ".join(DOCK_TO_PACK) + "\n"),
-    ("csv", "start,goal,via,hops,distance,route,error\nDock,Pack,,10,10," + ">".join(DOCK_TO_PACK) + ",\n"),
-    ("tsv", "start\tgoal\tvia\thops\tdistance\troute\terror\nDock\tPack\t\t10\t10\t" + ">".join(DOCK_TO_PACK) + "\t\n"),
-])
+@pytest.mark.parametrize(
+    "fmt, expected",
+    [
+        ("text", " → ".join(DOCK_TO_PACK) + "\n"),
+        ("csv", "start,goal,via,hops,distance,route,error\nDock,Pack,,10,10," + ">".join(DOCK_TO_PACK) + ",\n"),
+        ("tsv", "start\tgoal\tvia\thops\tdistance\troute\terror\nDock\tPack\t\t10\t10\t" + ">".join(DOCK_TO_PACK) + "\t\n"),
+    ],
+)
 def test_route_formats_print_station_names(fmt, expected, run, trained):
     assert run(["route", "r0c0", "r2c0", "--format", fmt]).stdout == expected
 
 
 def test_route_json_and_via_print_station_names(run, trained):
     record = json.loads(run(["route", "r0c2", "--via", "r0c0", "--format", "json"]).stdout)
-    assert record == {"start": "r0c2", "goal": "Pack", "via": ["Dock"], "route": ["r0c2", "r0c1"] + DOCK_TO_PACK,
-                      "hops": 12, "distance": 12}
+    assert record == {
+        "start": "r0c2",
+        "goal": "Pack",
+        "via": ["Dock"],
+        "route": ["r0c2", "r0c1"] + DOCK_TO_PACK,
+        "hops": 12,
+        "distance": 12,
+    }
 
 
 def test_pairs_rows_print_station_names(run, trained):
@@ -118,15 +126,25 @@ def test_check_worst_pairs_and_simulate_logs_print_station_names(run, corridor):
 # ----------------------------------------------------------------------------------------------
 # Cells that are not locations
 
-@pytest.mark.parametrize("name, message", [
-    ("r1c1", "location 'r1c1' in layout 'corridor' is blocked (shelving)"),
-    ("r9c40", "location 'r9c40' in layout 'corridor' is outside the 3 x 5 grid"),
-    ("r3c0", "location 'r3c0' in layout 'corridor' is outside the 3 x 5 grid"),
-    ("r99999999999999999999999c0", "unknown location 'r99999999999999999999999c0' in layout 'corridor'; "
-                                   "locations are cells r<row>c<column> and the stations Dock, Charger, Pack"),
-    ("Chargr", "unknown location 'Chargr' in layout 'corridor'; did you mean Charger?"),
-    ("r01c2", "unknown location 'r01c2' in layout 'corridor'; locations are cells r<row>c<column> and the stations Dock, Charger, Pack"),
-])
+
+@pytest.mark.parametrize(
+    "name, message",
+    [
+        ("r1c1", "location 'r1c1' in layout 'corridor' is blocked (shelving)"),
+        ("r9c40", "location 'r9c40' in layout 'corridor' is outside the 3 x 5 grid"),
+        ("r3c0", "location 'r3c0' in layout 'corridor' is outside the 3 x 5 grid"),
+        (
+            "r99999999999999999999999c0",
+            "unknown location 'r99999999999999999999999c0' in layout 'corridor'; "
+            "locations are cells r<row>c<column> and the stations Dock, Charger, Pack",
+        ),
+        ("Chargr", "unknown location 'Chargr' in layout 'corridor'; did you mean Charger?"),
+        (
+            "r01c2",
+            "unknown location 'r01c2' in layout 'corridor'; locations are cells r<row>c<column> and the stations Dock, Charger, Pack",
+        ),
+    ],
+)
 def test_cells_that_are_not_locations_say_why(name, message, run, trained):
     assert_clean_error(run(["route", name, "Pack"]), 2, message)
     assert_clean_error(run(["route", "Dock", "Pack", "--via", name]), 2, message)

@@ -12,25 +12,42 @@ import json
 
 import numpy as np
 import pytest
-
-from qroute.mdp.environment import Environment, Rewards
-from qroute.errors import LayoutError
-from qroute.mdp.exact import expected_move_values
-from qroute.layouts.layout import load_layout, parse_layout_yaml
-from qroute.model.trained import load_model
-
 from helpers import LAYOUTS, assert_clean_error
+
+from qroute.errors import LayoutError
+from qroute.layouts.layout import load_layout, parse_layout_yaml
+from qroute.mdp.environment import Environment, Rewards
+from qroute.mdp.exact import expected_move_values
+from qroute.model.trained import load_model
 
 AIMA = LAYOUTS / "aima-4x3.yaml"
 FROZEN = LAYOUTS / "frozen-lake-4x4.yaml"
 CLIFF = LAYOUTS / "cliff-walking.yaml"
 
 # AIMA (3rd ed.), figure 17.3: utilities of the 4x3 world, gamma 1, R = -0.04; top row first
-BOOK_UTILITIES = {"r0c0": 0.812, "r0c1": 0.868, "r0c2": 0.918, "r1c0": 0.762, "r1c2": 0.660,
-                  "r2c0": 0.705, "r2c1": 0.655, "r2c2": 0.611, "r2c3": 0.388}
+BOOK_UTILITIES = {
+    "r0c0": 0.812,
+    "r0c1": 0.868,
+    "r0c2": 0.918,
+    "r1c0": 0.762,
+    "r1c2": 0.660,
+    "r2c0": 0.705,
+    "r2c1": 0.655,
+    "r2c2": 0.611,
+    "r2c3": 0.388,
+}
 # figure 17.2 (R = -0.04): the optimal policy
-BOOK_POLICY = {"r0c0": "r0c1", "r0c1": "r0c2", "r0c2": "r0c3", "r1c0": "r0c0", "r1c2": "r0c2",
-               "r2c0": "r1c0", "r2c1": "r2c0", "r2c2": "r2c1", "r2c3": "r2c2"}
+BOOK_POLICY = {
+    "r0c0": "r0c1",
+    "r0c1": "r0c2",
+    "r0c2": "r0c3",
+    "r1c0": "r0c0",
+    "r1c2": "r0c2",
+    "r2c0": "r1c0",
+    "r2c1": "r2c0",
+    "r2c2": "r2c1",
+    "r2c3": "r2c2",
+}
 
 
 def trained(run, tmp_path, layout, *extra, name="m.npz"):
@@ -58,8 +75,12 @@ def test_aima_value_iteration_prints_the_books_utilities(run, tmp_path):
     assert {k: round(float(v), 3) for k, v in values.items() if k in BOOK_UTILITIES} == BOOK_UTILITIES
     assert values["r0c3"] == values["r1c3"] == "0"  # the goal and the hazard are terminal: worth 0 after arriving
     table = run(["show-values", "--model", model, "--format", "table"])
-    assert table.stdout.splitlines() == [" 0.812 0.868 0.918     G", " 0.762###### 0.660     X", " 0.705 0.655 0.611 0.388",
-                                         "value: 0.388                          0.918   G goal   X hazard"]
+    assert table.stdout.splitlines() == [
+        " 0.812 0.868 0.918     G",
+        " 0.762###### 0.660     X",
+        " 0.705 0.655 0.611 0.388",
+        "value: 0.388                          0.918   G goal   X hazard",
+    ]
     as_json = [json.loads(line) for line in run(["show-values", "--model", model, "--format", "json"]).stdout.splitlines()]
     assert as_json[0] == {"location": "r0c0", "value": pytest.approx(0.8115582, abs=1e-6)}
 
@@ -182,8 +203,12 @@ def test_frozen_lake_values_match_value_iteration_on_gymnasiums_model(run, tmp_p
 
 def test_frozen_lake_without_discount_is_refused(run, model_path):
     result = run(["train", FROZEN])
-    assert_clean_error(result, 2, f"{FROZEN}: with no living penalty and gamma 1, every route to a goal is worth the goal reward, "
-                                  "however long it is; use gamma below 1 (--gamma) or a living penalty")
+    assert_clean_error(
+        result,
+        2,
+        f"{FROZEN}: with no living penalty and gamma 1, every route to a goal is worth the goal reward, "
+        "however long it is; use gamma below 1 (--gamma) or a living penalty",
+    )
     assert not model_path.exists()
 
 
@@ -220,14 +245,16 @@ def test_cliff_walking_sarsa_learns_the_safer_path(run, tmp_path):
 def test_compass_cells_have_every_heading_and_bumps_stay():
     layout = parse_layout_yaml("grid: |\n  ..\n  #.\nactions: compass\n")
     names = layout.names
-    assert [[names[int(t)] for t in layout.targets[layout.moves_from(s).start:layout.moves_from(s).stop]] for s in range(layout.size)] == [
+    assert [
+        [names[int(t)] for t in layout.targets[layout.moves_from(s).start : layout.moves_from(s).stop]] for s in range(layout.size)
+    ] == [
         ["r0c0", "r0c1", "r0c0", "r0c0"],  # N (edge) E S (blocked) W (edge)
         ["r0c1", "r0c1", "r1c1", "r0c0"],
         ["r0c1", "r1c1", "r1c1", "r1c1"],
     ]
     eight = parse_layout_yaml("grid: |\n  ..\n  ..\nactions: compass\nmoves: 8\n")
     assert eight.headings == 8 and np.all(np.diff(eight.indptr) == 8)
-    assert eight.distances[:8].tolist() == [1.0, 2 ** 0.5] * 4
+    assert eight.distances[:8].tolist() == [1.0, 2**0.5] * 4
     plain = parse_layout_yaml("grid: |\n  ..\n  #.\n")
     assert plain.headings == 0 and plain.slip_to == "others" and plain.move_count == 4
 
@@ -237,15 +264,18 @@ def test_slip_as_a_fraction_is_exact():
     assert layout.slip == 2 / 3 and layout.slip_to == "sides" and layout.spec["slip"] == "2/3"
 
 
-@pytest.mark.parametrize("line, message", [
-    ("actions: headings", "'actions' must be moves or compass, got 'headings'"),
-    ("slip_to: back", "'slip_to' must be others or sides, got 'back'"),
-    ("moves: 6", "'moves' must be 4 (north, east, south, west) or 8 (with the diagonals), got '6'"),
-    ("slip: 2/0", "slip must be a number or a fraction such as 2/3, got '2/0'"),
-    ("hazards: {r0c1: -1}", "a hazard names 'r0c1', a cell that is blocked (shelving)"),
-    ("hazards: {r0c2: -1}", "hazard 'r0c2' has a priority: a hazard ends a trip and is never a destination"),
-    ("hazards: {Dock: -1}", "a hazard names unknown location 'Dock'"),
-])
+@pytest.mark.parametrize(
+    "line, message",
+    [
+        ("actions: headings", "'actions' must be moves or compass, got 'headings'"),
+        ("slip_to: back", "'slip_to' must be others or sides, got 'back'"),
+        ("moves: 6", "'moves' must be 4 (north, east, south, west) or 8 (with the diagonals), got '6'"),
+        ("slip: 2/0", "slip must be a number or a fraction such as 2/3, got '2/0'"),
+        ("hazards: {r0c1: -1}", "a hazard names 'r0c1', a cell that is blocked (shelving)"),
+        ("hazards: {r0c2: -1}", "hazard 'r0c2' has a priority: a hazard ends a trip and is never a destination"),
+        ("hazards: {Dock: -1}", "a hazard names unknown location 'Dock'"),
+    ],
+)
 def test_bad_grid_world_keys_are_refused_with_their_line(line, message, write_layout, run, model_path):
     compass = "" if line.startswith("actions") else "actions: compass\n"
     path = write_layout(f"grid: |\n  .#.\n  ...\n{line}\npriorities: {{r0c2: 5}}\nrewards: {{scheme: living-penalty}}\n{compass}")
@@ -260,21 +290,27 @@ def test_sideways_slip_needs_compass_actions(write_layout):
     path = write_layout("grid: |\n  ...\nslip: 0.2\nslip_to: sides\n")
     with pytest.raises(LayoutError) as err:
         load_layout(path)
-    assert str(err.value) == (f"{path}:4: slip_to: sides needs actions: compass (a robot slipping sideways into a wall stays "
-                              "where it is, so every cell needs every heading)")
+    assert str(err.value) == (
+        f"{path}:4: slip_to: sides needs actions: compass (a robot slipping sideways into a wall stays "
+        "where it is, so every cell needs every heading)"
+    )
 
 
 def test_a_hazard_is_never_a_goal(run, model_path):
-    assert_clean_error(run(["train", AIMA, "--goal", "r1c3"]), 2,
-                       "goal 'r1c3' is a hazard: a trip that arrives there ends, so it is never a destination")
+    assert_clean_error(
+        run(["train", AIMA, "--goal", "r1c3"]), 2, "goal 'r1c3' is a hazard: a trip that arrives there ends, so it is never a destination"
+    )
     result = run(["train", AIMA, "--method", "value-iteration"])
     assert "11 locations, 10 goals" in result.stderr
     assert "r1c3" not in [load_model(model_path).layout.names[g] for g in load_model(model_path).goals]
 
 
 def test_hazards_refuse_destination_bonus_rewards(run, model_path):
-    assert_clean_error(run(["train", AIMA, "--rewards", "destination-bonus"]), 2,
-                       "hazards end a trip with a reward of their own, which needs terminal rewards; use --rewards living-penalty")
+    assert_clean_error(
+        run(["train", AIMA, "--rewards", "destination-bonus"]),
+        2,
+        "hazards end a trip with a reward of their own, which needs terminal rewards; use --rewards living-penalty",
+    )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -306,18 +342,24 @@ def test_slip_to_option_changes_the_model(run, tmp_path):
     others = values_csv(run, trained(run, tmp_path, AIMA, "--method", "value-iteration", "--slip-to", "others", name="o.npz"))
     assert round(float(sides["r0c0"]), 3) == 0.812 and float(others["r0c0"]) != pytest.approx(float(sides["r0c0"]), abs=1e-3)
     small = LAYOUTS / "small-warehouse.yaml"
-    assert_clean_error(run(["train", small, "--slip-to", "sides"]), 2,
-                       f"--slip-to sides needs a grid with 'actions: compass' (a robot slipping sideways into a wall stays where it is, "
-                       f"so every cell needs every heading); {small} has none")
+    assert_clean_error(
+        run(["train", small, "--slip-to", "sides"]),
+        2,
+        f"--slip-to sides needs a grid with 'actions: compass' (a robot slipping sideways into a wall stays where it is, "
+        f"so every cell needs every heading); {small} has none",
+    )
 
 
-@pytest.mark.parametrize("key, value, what", [
-    ("moves", 5, "'moves' is not 8"),
-    ("actions", "steps", "'actions' is not 'compass'"),
-    ("slip_to", "back", "'slip_to' is not 'sides' or 'others'"),
-    ("hazards", {"r0c0": "deep"}, "'hazards' is not a mapping of names to numbers"),
-    ("slip", "two thirds", "'slip' is not a number"),
-])
+@pytest.mark.parametrize(
+    "key, value, what",
+    [
+        ("moves", 5, "'moves' is not 8"),
+        ("actions", "steps", "'actions' is not 'compass'"),
+        ("slip_to", "back", "'slip_to' is not 'sides' or 'others'"),
+        ("hazards", {"r0c0": "deep"}, "'hazards' is not a mapping of names to numbers"),
+        ("slip", "two thirds", "'slip' is not a number"),
+    ],
+)
 def test_a_crafted_model_spec_with_bad_grid_world_keys_is_refused(key, value, what):
     from qroute.layouts.layout import build_layout
 

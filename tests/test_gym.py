@@ -29,12 +29,12 @@ import pytest
 
 gymnasium = pytest.importorskip("gymnasium")
 
-from helpers import GUITAR, LAYOUTS, ROOT, assert_clean_error
 from gymnasium.utils.env_checker import check_env
+from helpers import GUITAR, LAYOUTS, ROOT, assert_clean_error
 
 import qroute.gym as qgym
-from qroute.mdp.environment import Environment
 from qroute.errors import LayoutError, OptionError, RouteError, UnknownLocationError
+from qroute.mdp.environment import Environment
 from qroute.mdp.exact import expected_move_values
 from qroute.model.trained import open_model
 
@@ -84,8 +84,10 @@ def test_make_works_by_id_and_spaces_follow_the_layout():
 
 
 def test_make_with_the_module_in_the_id_imports_nothing_first():
-    code = ("import gymnasium, sys; assert 'qroute.gym' not in sys.modules; "
-            "env = gymnasium.make('qroute.gym:qroute/Route-v0', layout=sys.argv[1], goal='L1'); print(env.unwrapped.goal_name)")
+    code = (
+        "import gymnasium, sys; assert 'qroute.gym' not in sys.modules; "
+        "env = gymnasium.make('qroute.gym:qroute/Route-v0', layout=sys.argv[1], goal='L1'); print(env.unwrapped.goal_name)"
+    )
     out = subprocess.run([sys.executable, "-c", code, str(GUITAR)], check=False, capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout == "L1\n"
@@ -187,8 +189,13 @@ def test_P_is_the_model_qroute_trains_and_checks():
     """Every P[s][a], for slip to the sides and to the other moves, with both reward schemes, gives
     the expected return of qroute.mdp.exact.expected_move_values, and steps sample it."""
     rng = np.random.default_rng(5)
-    for layout, kwargs in [(AIMA, {}), (FROZEN, {"gamma": 0.9}), (GUITAR, {"slip": 0.3, "goal": "L1"}),
-                           (SMALL, {"slip": 0.2}), (CLIFF, {"slip": 0.1})]:
+    for layout, kwargs in [
+        (AIMA, {}),
+        (FROZEN, {"gamma": 0.9}),
+        (GUITAR, {"slip": 0.3, "goal": "L1"}),
+        (SMALL, {"slip": 0.2}),
+        (CLIFF, {"slip": 0.1}),
+    ]:
         base = make(layout, **kwargs).unwrapped
         env = Environment(base.layout, np.array([base.goal]), base.rewards, base.slip)
         v = rng.normal(size=base.layout.size) * 10
@@ -297,7 +304,9 @@ def test_qroutes_own_policy_steps_its_own_routes(run, tmp_path):
     assert act(0) == env.unwrapped.stay_action  # at the goal it stays
     with pytest.raises(OptionError, match=r"^this policy heads for 'L1', the environment for 'L6'$"):
         qgym.evaluate(make(GUITAR, goal="L6"), act)
-    with pytest.raises(OptionError, match=r"^this policy was learned on layout 'guitar-factory', not on this environment's layout 'aima-4x3'$"):
+    with pytest.raises(
+        OptionError, match=r"^this policy was learned on layout 'guitar-factory', not on this environment's layout 'aima-4x3'$"
+    ):
         qgym.evaluate(make(AIMA), act)
 
 
@@ -305,8 +314,12 @@ def test_evaluate_values_equal_show_values_for_qroutes_own_policy(run, tmp_path)
     """The policy's own values (``estimates``) are what show-values prints, to the digit; the exact
     values of its greedy policy equal them to float32's precision once training has converged."""
     cases = [  # layout, goal, train options, converged to float32's precision
-        (GUITAR, "L1", [], False), (GUITAR, "L1", ["--episodes", "400"], True), (SMALL, "Packing", ["--episodes", "400"], True),
-        (CLIFF, "Goal", ["--goal", "Goal"], False), (AIMA, "r0c3", [], False), (AIMA, "r0c3", ["--method", "value-iteration"], True),
+        (GUITAR, "L1", [], False),
+        (GUITAR, "L1", ["--episodes", "400"], True),
+        (SMALL, "Packing", ["--episodes", "400"], True),
+        (CLIFF, "Goal", ["--goal", "Goal"], False),
+        (AIMA, "r0c3", [], False),
+        (AIMA, "r0c3", ["--method", "value-iteration"], True),
         (FROZEN, "Goal", ["--method", "value-iteration", "--gamma", "0.9"], True),
     ]
     for i, (layout, goal, options, converged) in enumerate(cases):
@@ -374,7 +387,7 @@ def test_a_wrong_policy_is_reported_as_wrong():
     result = qgym.evaluate(env, wrong)
     assert result.not_optimal() == ["L1", "L5"]
     assert result.optimal_share == pytest.approx(7 / 9)
-    assert result.all_shortest is False and result.shortest[4] == False
+    assert result.all_shortest is False and not result.shortest[4]
     assert np.all(result.values <= result.optimal_values + 1e-9) and result.values[4] < result.optimal_values[4]
     # a masked action stays: from L9 (one move) the robot never leaves, and is worth nothing
     stuck = wrong.copy()
@@ -496,12 +509,15 @@ def test_the_docs_example_runs_and_prints_its_numbers():
 def test_distances_eight_headings_and_dead_ends(write_layout):
     """A graph with distances and a dead end, and an 8-heading compass grid with slip: check_env,
     P against qroute's exact expectation, routes judged by distance."""
-    graph = write_layout("""
+    graph = write_layout(
+        """
         locations: [A, B, C, D, E]
         adjacency: {A: {B: 1, C: 4}, B: {C: 1}, C: {E: 2}}
         one_way: {B: [D]}
         priorities: {E: 10}
-        """, name="weighted.yaml")
+        """,
+        name="weighted.yaml",
+    )
     env = make(graph, goal="E")
     base = env.unwrapped
     check_env(base)
@@ -509,9 +525,10 @@ def test_distances_eight_headings_and_dead_ends(write_layout):
     d = base.layout.index("D")
     assert base.action_masks[d].tolist() == [0, 0, 0] and d in base.starts.tolist()  # a dead end: every action stays
     assert base.P[d][0] == [(1.0, d, -1.0, False)]
+
     def action(here: str, there: str) -> int:
         s, names = base.layout.index(here), base.names
-        return [names[int(t)] for t in base.layout.targets[base.layout.indptr[s]:base.layout.indptr[s + 1]]].index(there)
+        return [names[int(t)] for t in base.layout.targets[base.layout.indptr[s] : base.layout.indptr[s + 1]]].index(there)
 
     a = base.layout.index("A")
     direct = np.zeros(base.layout.size, dtype=int)
@@ -521,8 +538,11 @@ def test_distances_eight_headings_and_dead_ends(write_layout):
     assert result.route_lengths[a] == 6.0 and result.shortest_lengths[a] == 4.0 and not result.shortest[a]
     assert "A" in result.not_optimal() and np.isnan(result.values[d])  # D cannot reach E
     # 8 headings, sideways slip: the headings at -90 and +90 degrees
-    grid = write_layout("grid: |\n  ...\n  .#.\n  ...\nactions: compass\nmoves: 8\nslip: 0.2\nhazards: {r2c0: -5}\n"
-                        "priorities: {r0c2: 10}\nrewards: {scheme: living-penalty}\n", name="eight.yaml")
+    grid = write_layout(
+        "grid: |\n  ...\n  .#.\n  ...\nactions: compass\nmoves: 8\nslip: 0.2\nhazards: {r2c0: -5}\n"
+        "priorities: {r0c2: 10}\nrewards: {scheme: living-penalty}\n",
+        name="eight.yaml",
+    )
     env = make(grid)
     base = env.unwrapped
     check_env(base)

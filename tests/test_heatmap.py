@@ -12,24 +12,34 @@ import sys
 
 import numpy as np
 import pytest
+from helpers import LAYOUTS, ROOT
 from rich.console import Console
 
-from qroute.output import palette, render
 from qroute.layouts.layout import load_layout, parse_layout_yaml
 from qroute.learning.plan import TrainingOptions, plan_training
 from qroute.learning.training import train
 from qroute.model.trained import location_values
+from qroute.output import palette, render
 from qroute.output.pictures.data import layout_hazards, policy_next_hops
 from qroute.output.terminal import ARROWS, Streams
-
-from helpers import LAYOUTS, ROOT
 
 ANSI = re.compile(r"\x1b\[[0-9;]*m")
 # Russell & Norvig's 4 x 3 world: the wall at row 1, column 1 (0-based from the top-left), +1 at
 # r0c3, -1 at r1c3, and the book's utilities (gamma 1, living penalty 0.04).
 AIMA = parse_layout_yaml("grid: |\n  ....\n  .#..\n  ....\n", "aima.yaml")
-AIMA_VALUES = {"r0c0": 0.812, "r0c1": 0.868, "r0c2": 0.918, "r0c3": 1.0, "r1c0": 0.762, "r1c2": 0.660,
-               "r1c3": -1.0, "r2c0": 0.705, "r2c1": 0.655, "r2c2": 0.611, "r2c3": 0.388}
+AIMA_VALUES = {
+    "r0c0": 0.812,
+    "r0c1": 0.868,
+    "r0c2": 0.918,
+    "r0c3": 1.0,
+    "r1c0": 0.762,
+    "r1c2": 0.660,
+    "r1c3": -1.0,
+    "r2c0": 0.705,
+    "r2c1": 0.655,
+    "r2c2": 0.611,
+    "r2c3": 0.388,
+}
 
 
 def aima_values() -> np.ndarray:

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from helpers import GUITAR, LAYOUTS, ROOT, assert_clean_error
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -22,8 +23,6 @@ import qroute.layouts.layout
 import qroute.layouts.yamlfile
 from qroute.errors import LayoutError, QrouteError
 from qroute.layouts.layout import build_layout, load_layout, parse_layout_yaml
-
-from helpers import GUITAR, LAYOUTS, ROOT, assert_clean_error
 
 GRAPH = "locations: [A, B]\nadjacency: {A: [B]}\n"
 BIG = "9" * 401
@@ -56,39 +55,64 @@ def bomb(levels: int) -> str:
 
 HOSTILE = {
     "recursive-alias": ("locations: &a [*a]\n", "{path}:1: alias *a is inside the value it names (a recursive alias)"),
-    "nested-2000-flow": ("locations: " + "[" * 2000 + "]" * 2000 + "\n",
-                         "{path}:1: the YAML is nested more than 32 levels deep; a layout needs at most 4"),
-    "nested-2000-block": ("".join("  " * i + "-\n" for i in range(2000)),
-                          "{path}:33: the YAML is nested more than 32 levels deep; a layout needs at most 4"),
-    "401-digit-priority": (GRAPH + f"priorities: {{A: {BIG}}}\n",
-                           f"{{path}}:3: the priority of 'A' is out of range: {SHOWN_BIG} is beyond the largest number (about 1.8e308)"),
-    "401-digit-slip": (GRAPH + f"slip: {BIG}\n", f"{{path}}:3: slip is out of range: {SHOWN_BIG} is beyond the largest number (about 1.8e308)"),
-    "401-digit-distance": (f"locations: [A, B]\nadjacency:\n  A: {{B: {BIG}}}\n",
-                           f"{{path}}:3: the distance from 'A' to 'B' is out of range: {SHOWN_BIG} is beyond the largest number (about 1.8e308)"),
-    "1e309-distance": ("locations: [A, B]\nadjacency:\n  A: {B: 1e309}\n",
-                       "{path}:3: the distance from 'A' to 'B' is out of range: '1e309' is beyond the largest number (about 1.8e308)"),
-    "-1e309-priority": (GRAPH + "priorities:\n  B: -1e309\n",
-                        "{path}:4: the priority of 'B' is out of range: '-1e309' is beyond the largest number (about 1.8e308)"),
+    "nested-2000-flow": (
+        "locations: " + "[" * 2000 + "]" * 2000 + "\n",
+        "{path}:1: the YAML is nested more than 32 levels deep; a layout needs at most 4",
+    ),
+    "nested-2000-block": (
+        "".join("  " * i + "-\n" for i in range(2000)),
+        "{path}:33: the YAML is nested more than 32 levels deep; a layout needs at most 4",
+    ),
+    "401-digit-priority": (
+        GRAPH + f"priorities: {{A: {BIG}}}\n",
+        f"{{path}}:3: the priority of 'A' is out of range: {SHOWN_BIG} is beyond the largest number (about 1.8e308)",
+    ),
+    "401-digit-slip": (
+        GRAPH + f"slip: {BIG}\n",
+        f"{{path}}:3: slip is out of range: {SHOWN_BIG} is beyond the largest number (about 1.8e308)",
+    ),
+    "401-digit-distance": (
+        f"locations: [A, B]\nadjacency:\n  A: {{B: {BIG}}}\n",
+        f"{{path}}:3: the distance from 'A' to 'B' is out of range: {SHOWN_BIG} is beyond the largest number (about 1.8e308)",
+    ),
+    "1e309-distance": (
+        "locations: [A, B]\nadjacency:\n  A: {B: 1e309}\n",
+        "{path}:3: the distance from 'A' to 'B' is out of range: '1e309' is beyond the largest number (about 1.8e308)",
+    ),
+    "-1e309-priority": (
+        GRAPH + "priorities:\n  B: -1e309\n",
+        "{path}:4: the priority of 'B' is out of range: '-1e309' is beyond the largest number (about 1.8e308)",
+    ),
     "tag-int": (GRAPH + "priorities: {A: !!int 'abc'}\n", "{path}:3: 'abc' tagged !!int is not a whole number"),
     "tag-float": (GRAPH + "priorities: {A: !!float .5.5}\n", "{path}:3: '.5.5' tagged !!float is not a number"),
     "tag-timestamp": (GRAPH + "name: !!timestamp 'garbage'\n", "{path}:3: 'garbage' tagged !!timestamp is not a date or time"),
     "tag-bool": (GRAPH + "slip: !!bool maybe\n", "{path}:3: 'maybe' tagged !!bool is not true or false"),
-    "tag-local": ("locations: [A, !foo bar]\nadjacency: {A: [bar]}\n",
-                  "{path}:1: unknown YAML tag '!foo' (a layout holds plain names, numbers, lists and mappings)"),
-    "tag-python": ("locations: [A, !!python/name:os.system '']\n",
-                   "{path}:1: unknown YAML tag '!!python/name:os.system' (a layout holds plain names, numbers, lists and mappings)"),
-    "tag-python-object": ("!!python/object/apply:os.system ['true']\n",
-                          "{path}:1: unknown YAML tag '!!python/object/apply:os.system' (a layout holds plain names, numbers, lists and mappings)"),
-    "alias-bomb-9": (bomb(9), "{path}:7: the YAML holds more than 2,000,000 values (an alias counts as often as it is used); "
-                              "a layout that large is refused"),
+    "tag-local": (
+        "locations: [A, !foo bar]\nadjacency: {A: [bar]}\n",
+        "{path}:1: unknown YAML tag '!foo' (a layout holds plain names, numbers, lists and mappings)",
+    ),
+    "tag-python": (
+        "locations: [A, !!python/name:os.system '']\n",
+        "{path}:1: unknown YAML tag '!!python/name:os.system' (a layout holds plain names, numbers, lists and mappings)",
+    ),
+    "tag-python-object": (
+        "!!python/object/apply:os.system ['true']\n",
+        "{path}:1: unknown YAML tag '!!python/object/apply:os.system' (a layout holds plain names, numbers, lists and mappings)",
+    ),
+    "alias-bomb-9": (
+        bomb(9),
+        "{path}:7: the YAML holds more than 2,000,000 values (an alias counts as often as it is used); a layout that large is refused",
+    ),
     "undefined-alias": ("locations: [A, *b]\n", "{path}:1: alias *b names no anchor (&b must come before it)"),
     "two-documents": (GRAPH + "---\n" + GRAPH, "{path}:3: the file holds more than one YAML document ('---'); a layout is one document"),
     "same-cell-twice-in-priorities": (
         "grid: |\n  ....\nstations:\n  Packing: [0, 3]\npriorities: {Packing: 999, r0c3: 5}\n",
         "{path}:5: a priority names 'r0c3', the same cell as 'Packing', which has a priority already; give each location one priority",
     ),
-    "two-stations-on-one-cell": ("grid: |\n  ....\nstations:\n  Dock: [0, 3]\n  Pack: [0, 3]\n",
-                                 "{path}:5: station 'Pack' at [0, 3] is on the cell of station 'Dock'; a cell has one name"),
+    "two-stations-on-one-cell": (
+        "grid: |\n  ....\nstations:\n  Dock: [0, 3]\n  Pack: [0, 3]\n",
+        "{path}:5: station 'Pack' at [0, 3] is on the cell of station 'Dock'; a cell has one name",
+    ),
 }
 
 
@@ -103,8 +127,18 @@ def test_hostile_layout_is_refused_and_the_model_stays(case, run, write_layout, 
     assert_refused_keeping_model(run, path, expected.format(path=path), model_path, trained_before)
 
 
-@pytest.mark.parametrize("case", ["recursive-alias", "nested-2000-flow", "nested-2000-block", "401-digit-priority", "tag-int",
-                                  "alias-bomb-9", "same-cell-twice-in-priorities"])
+@pytest.mark.parametrize(
+    "case",
+    [
+        "recursive-alias",
+        "nested-2000-flow",
+        "nested-2000-block",
+        "401-digit-priority",
+        "tag-int",
+        "alias-bomb-9",
+        "same-cell-twice-in-priorities",
+    ],
+)
 def test_hostile_layout_without_libyaml_gives_the_same_message(case, write_layout, monkeypatch):
     """PyYAML's pure-Python parser (used where libyaml is missing) gives the same refusals."""
     monkeypatch.setattr(qroute.layouts.yamlfile, "_Parser", yaml.SafeLoader)
@@ -129,10 +163,14 @@ def test_alias_bomb_refused_within_bounded_memory(tmp_path):
         except LayoutError as exc:
             print(exc)
     """)
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120,
-                          env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120, env=dict(os.environ, PYTHONPATH=str(ROOT))
+    )
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout == f"{path}:7: the YAML holds more than 2,000,000 values (an alias counts as often as it is used); a layout that large is refused\n"
+    assert (
+        proc.stdout
+        == f"{path}:7: the YAML holds more than 2,000,000 values (an alias counts as often as it is used); a layout that large is refused\n"
+    )
 
 
 def test_aliases_that_stay_small_are_read_with_their_lines(write_layout):
@@ -148,7 +186,15 @@ def test_aliases_that_stay_small_are_read_with_their_lines(write_layout):
     layout = load_layout(path)
     names = layout.names
     assert {(names[s], names[int(layout.targets[m])]) for s in range(layout.size) for m in layout.moves_from(s)} == {
-        ("A", "B"), ("B", "A"), ("A", "C"), ("C", "A"), ("D", "B"), ("B", "D"), ("D", "C"), ("C", "D")}
+        ("A", "B"),
+        ("B", "A"),
+        ("A", "C"),
+        ("C", "A"),
+        ("D", "B"),
+        ("B", "D"),
+        ("D", "C"),
+        ("C", "D"),
+    }
     assert layout.priorities == {1: 5.0, 2: 5.0}
     bad = write_layout("locations: [A, B]\nadjacency:\n  A: &n [B, Z]\n  B: *n\n", name="bad.yaml")
     with pytest.raises(LayoutError) as err:
@@ -160,10 +206,23 @@ def test_aliases_that_stay_small_are_read_with_their_lines(write_layout):
 # Numbers as people write them
 
 
-@pytest.mark.parametrize("written, value", [
-    ("1e3", 1000.0), ("1.0e3", 1000.0), ("1_000", 1000.0), ("1E3", 1000.0), ("2.5e-1", 0.25), (".5", 0.5),
-    ("010", 10.0), ("0x1f", 31.0), ("0o17", 15.0), ("+7", 7.0), ("1_000.5", 1000.5), ("1e308", 1e308),
-])
+@pytest.mark.parametrize(
+    "written, value",
+    [
+        ("1e3", 1000.0),
+        ("1.0e3", 1000.0),
+        ("1_000", 1000.0),
+        ("1E3", 1000.0),
+        ("2.5e-1", 0.25),
+        (".5", 0.5),
+        ("010", 10.0),
+        ("0x1f", 31.0),
+        ("0o17", 15.0),
+        ("+7", 7.0),
+        ("1_000.5", 1000.5),
+        ("1e308", 1e308),
+    ],
+)
 def test_distances_as_people_write_them(written, value, write_layout):
     layout = load_layout(write_layout(f"locations: [A, B]\nadjacency:\n  A: {{B: {written}}}\n"))
     assert layout.distances.tolist() == [value, value]
@@ -177,14 +236,17 @@ def test_priorities_and_slip_as_people_write_them(written, write_layout):
     assert layout.slip == 0.1
 
 
-@pytest.mark.parametrize("written, message", [
-    ("'5'", "the priority of 'A' must be a number, got '5'"),
-    ("1__000", "the priority of 'A' must be a number, got '1__000'"),
-    ("1e", "the priority of 'A' must be a number, got '1e'"),
-    (".nan", "the priority of 'A' must be a finite number, got '.nan'"),
-    ("-.inf", "the priority of 'A' must be a finite number, got '-.inf'"),
-    ("!!str 5", "the priority of 'A' must be a number, got '5'"),
-])
+@pytest.mark.parametrize(
+    "written, message",
+    [
+        ("'5'", "the priority of 'A' must be a number, got '5'"),
+        ("1__000", "the priority of 'A' must be a number, got '1__000'"),
+        ("1e", "the priority of 'A' must be a number, got '1e'"),
+        (".nan", "the priority of 'A' must be a finite number, got '.nan'"),
+        ("-.inf", "the priority of 'A' must be a finite number, got '-.inf'"),
+        ("!!str 5", "the priority of 'A' must be a number, got '5'"),
+    ],
+)
 def test_what_is_not_a_usable_number(written, message, write_layout):
     path = write_layout(GRAPH + f"priorities:\n  A: {written}\n")
     with pytest.raises(LayoutError) as err:
@@ -286,8 +348,9 @@ def test_a_7000_by_7000_grid_is_refused_before_it_is_built(tmp_path, write_layou
             except LayoutError as exc:
                 print(exc)
     """)
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=300,
-                          env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=300, env=dict(os.environ, PYTHONPATH=str(ROOT))
+    )
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout == (
         f"{yaml_path}:2: the grid has 7,000 x 7,000 = 49,000,000 cells, more than the 16,777,216 qroute reads\n"
@@ -329,7 +392,17 @@ SEEDS = [p.read_text() for p in sorted(LAYOUTS.glob("*.yaml"))] + [
     "locations: [A, B, C]\nadjacency:\n  A: {B: 2.5, C: 1}\none_way:\n  C: [B]\npriorities: {A: 3}\nrewards: {scheme: auto}\nslip: 0.1\n",
     "grid: |\n  ..>.\n  .#v.\nstations:\n  D: [0, 0]\npriorities: {D: 4, r1c3: 2}\n",
 ]
-PIECES = list("aAB019 .#@><^v:-[]{},&*!|'\"\n\t~_e+\r\x85\u2028\x00") + ["!!int ", "!!float ", "&a ", "*a", "\n  ", ": ", "- ", "1e3", "r0c0"]
+PIECES = list("aAB019 .#@><^v:-[]{},&*!|'\"\n\t~_e+\r\x85\u2028\x00") + [
+    "!!int ",
+    "!!float ",
+    "&a ",
+    "*a",
+    "\n  ",
+    ": ",
+    "- ",
+    "1e3",
+    "r0c0",
+]
 
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -342,7 +415,7 @@ def test_mutated_layouts_are_refused_in_one_line_or_load(seed):
         if rng.random() < 0.5:
             text = text[:i] + rng.choice(PIECES) + text[i:]
         else:
-            text = text[:i] + text[i + rng.randint(1, 6):]
+            text = text[:i] + text[i + rng.randint(1, 6) :]
     try:
         layout = parse_layout_yaml(text, "mutated.yaml")
     except QrouteError as exc:

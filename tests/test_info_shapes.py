@@ -7,9 +7,8 @@ from __future__ import annotations
 import json
 
 import pytest
-
-from helpers import invoke
 from crafting import guitar_model, members, metadata_of, rewrite, saved  # noqa: F401
+from helpers import invoke
 
 
 def _with_training(saved, tmp_path, training: dict):

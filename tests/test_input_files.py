@@ -7,9 +7,9 @@ import os
 import threading
 
 import pytest
+from helpers import assert_clean_error
 
 import qroute.files.reading
-from helpers import assert_clean_error
 from qroute.errors import LayoutError
 from qroute.layouts.layout import load_layout
 

@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import pytest
+from helpers import GUITAR
 
 from qroute.errors import LayoutError, UnknownLocationError
 from qroute.layouts.layout import load_layout
-
-from helpers import GUITAR
 
 
 def moves_of(layout) -> set[tuple[str, str]]:
@@ -412,11 +411,14 @@ def test_error_line_counts_leading_comment_lines(write_layout):
 
 
 def test_layout_name_defaults_to_file_stem(write_layout):
-    path = write_layout("""
+    path = write_layout(
+        """
         locations: [A, B]
         adjacency:
           A: [B]
-    """, name="aisle-7.yaml")
+    """,
+        name="aisle-7.yaml",
+    )
     assert load_layout(path).name == "aisle-7"
 
 
@@ -439,7 +441,11 @@ def test_layout_with_distances_is_weighted(write_layout):
     """)
     layout = load_layout(path)
     assert layout.weighted
-    by_move = {(layout.names[s], layout.names[int(layout.targets[m])]): float(layout.distances[m]) for s in range(layout.size) for m in layout.moves_from(s)}
+    by_move = {
+        (layout.names[s], layout.names[int(layout.targets[m])]): float(layout.distances[m])
+        for s in range(layout.size)
+        for m in layout.moves_from(s)
+    }
     assert by_move == {("A", "B"): 2.5, ("B", "A"): 2.5, ("B", "C"): 1.0}
 
 
@@ -464,8 +470,13 @@ def test_grid_layout_moves_and_walls(write_layout):
     layout = load_layout(path)
     assert layout.names == ("r0c0", "r0c1", "r1c0", "r1c1", "r1c2")
     assert moves_of(layout) == {
-        ("r0c0", "r0c1"), ("r0c1", "r0c0"), ("r0c0", "r1c0"), ("r1c0", "r0c0"),
-        ("r0c1", "r1c1"), ("r1c0", "r1c1"), ("r1c2", "r1c1"),
+        ("r0c0", "r0c1"),
+        ("r0c1", "r0c0"),
+        ("r0c0", "r1c0"),
+        ("r1c0", "r0c0"),
+        ("r0c1", "r1c1"),
+        ("r1c0", "r1c1"),
+        ("r1c2", "r1c1"),
         ("r1c1", "r1c2"),  # the only move out of the one-way cell r1c1 is east
     }
 

@@ -7,12 +7,11 @@ from __future__ import annotations
 
 import pytest
 import yaml
+from helpers import GUITAR, assert_clean_error
 
 import qroute.layouts.yamlfile
 from qroute.errors import LayoutError
 from qroute.layouts.layout import load_layout
-
-from helpers import GUITAR, assert_clean_error
 
 SYNTAX = {
     "missing-colon-in-block": (
@@ -101,26 +100,34 @@ def test_control_characters_in_the_quoted_line_are_not_echoed(write_layout):
     with pytest.raises(LayoutError) as err:
         load_layout(path)
     assert "\x1b" not in str(err.value)
-    assert str(err.value) == (f"{path}:1:9: not valid YAML: the character U+001B is not allowed in YAML (a control character?); "
-                              "remove it\n    name: 'a [31mb\n            ^")
+    assert str(err.value) == (
+        f"{path}:1:9: not valid YAML: the character U+001B is not allowed in YAML (a control character?); "
+        "remove it\n    name: 'a [31mb\n            ^"
+    )
 
 
 # ----------------------------------------------------------------------------------------------
 # A grid without '|'
 
-@pytest.mark.parametrize("text, line", [
-    ("grid:\n  ....\n  .##.\n  ....\n", 2),  # folded into '.... .##. ....'
-    ("grid:\n  ....\n  #...\n", 2),  # a row starting with '#' read as a comment
-    ("grid:\n  ....\n", 2),  # even one row: below its key, only 'grid: |' keeps rows apart
-    ("grid: >\n  ....\n  .##.\n", 2),
-    ("grid: '....\n  .##.'\n", 1),
-])
+
+@pytest.mark.parametrize(
+    "text, line",
+    [
+        ("grid:\n  ....\n  .##.\n  ....\n", 2),  # folded into '.... .##. ....'
+        ("grid:\n  ....\n  #...\n", 2),  # a row starting with '#' read as a comment
+        ("grid:\n  ....\n", 2),  # even one row: below its key, only 'grid: |' keeps rows apart
+        ("grid: >\n  ....\n  .##.\n", 2),
+        ("grid: '....\n  .##.'\n", 1),
+    ],
+)
 def test_grid_without_a_bar_is_explained(text, line, write_layout):
     path = write_layout(text)
     with pytest.raises(LayoutError) as err:
         load_layout(path)
-    assert str(err.value) == (f"{path}:{line}: without '|' after 'grid:', YAML folds the rows into one line; "
-                              "write 'grid: |' so that each row stays a line of its own")
+    assert str(err.value) == (
+        f"{path}:{line}: without '|' after 'grid:', YAML folds the rows into one line; "
+        "write 'grid: |' so that each row stays a line of its own"
+    )
 
 
 def test_one_row_grid_on_its_key_line_is_fine(write_layout):
@@ -205,15 +212,23 @@ def test_unknown_names_and_keys_suggest_the_close_one(case, run, write_layout, m
 # ----------------------------------------------------------------------------------------------
 # Nothing to learn
 
-@pytest.mark.parametrize("text, message", [
-    ("locations: [A]\n", "{path}: no location has a move to another ('adjacency' and 'one_way' list none): there is nothing to learn"),
-    ("locations: [A, B, C]\nadjacency:\n  A: []\n",
-     "{path}: no location has a move to another ('adjacency' and 'one_way' list none): there is nothing to learn"),
-    ("grid: |\n  .\n", "{path}:2: no floor cell of the grid has a floor neighbour to move to: there is nothing to learn"),
-    ("name: g\ngrid: |\n  .#.\n  #.#\n",
-     "{path}:3: no floor cell of the grid has a floor neighbour to move to: there is nothing to learn"),
-    ("grid: |\n  <>\n", "{path}:2: no floor cell of the grid has a floor neighbour to move to: there is nothing to learn"),
-])
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("locations: [A]\n", "{path}: no location has a move to another ('adjacency' and 'one_way' list none): there is nothing to learn"),
+        (
+            "locations: [A, B, C]\nadjacency:\n  A: []\n",
+            "{path}: no location has a move to another ('adjacency' and 'one_way' list none): there is nothing to learn",
+        ),
+        ("grid: |\n  .\n", "{path}:2: no floor cell of the grid has a floor neighbour to move to: there is nothing to learn"),
+        (
+            "name: g\ngrid: |\n  .#.\n  #.#\n",
+            "{path}:3: no floor cell of the grid has a floor neighbour to move to: there is nothing to learn",
+        ),
+        ("grid: |\n  <>\n", "{path}:2: no floor cell of the grid has a floor neighbour to move to: there is nothing to learn"),
+    ],
+)
 def test_a_layout_without_moves_is_refused_and_the_model_stays(text, message, run, write_layout, model_path):
     assert run(["train", GUITAR]).exit_code == 0
     before = model_path.read_bytes()
@@ -227,12 +242,18 @@ def test_a_layout_with_one_move_is_enough(write_layout):
     assert layout.move_count == 1
 
 
-@pytest.mark.parametrize("text, message", [
-    ("locations: [A, B]\nadjacency: {A: [B]}\npositions: {A: [0, 0], Bb: [1, 1]}\n", "{path}:3: 'positions' names unknown location 'Bb'; did you mean 'B'?"),
-    ("locations: [A, B]\nadjacency: {A: [B]}\npositions: {A: [0, x]}\n", "{path}:3: the y of 'A' must be a number, got 'x'"),
-    ("locations: [A, B]\nadjacency: {A: [B]}\npositions: {A: [0]}\n", "{path}:3: the position of 'A' must be [x, y], two numbers"),
-    ("locations: [A, B]\nadjacency: {A: [B]}\npositions: [A]\n", "{path}:3: 'positions' must map locations to [x, y]"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        (
+            "locations: [A, B]\nadjacency: {A: [B]}\npositions: {A: [0, 0], Bb: [1, 1]}\n",
+            "{path}:3: 'positions' names unknown location 'Bb'; did you mean 'B'?",
+        ),
+        ("locations: [A, B]\nadjacency: {A: [B]}\npositions: {A: [0, x]}\n", "{path}:3: the y of 'A' must be a number, got 'x'"),
+        ("locations: [A, B]\nadjacency: {A: [B]}\npositions: {A: [0]}\n", "{path}:3: the position of 'A' must be [x, y], two numbers"),
+        ("locations: [A, B]\nadjacency: {A: [B]}\npositions: [A]\n", "{path}:3: 'positions' must map locations to [x, y]"),
+    ],
+)
 def test_positions_of_a_graph_layout_are_checked(run, write_layout, model_path, text, message):
     from helpers import assert_layout_refused
 

@@ -8,16 +8,15 @@ import sys
 import networkx as nx
 import numpy as np
 import pytest
+from helpers import ROOT
+from test_optimality import oracle_graph
 
 import qroute.learning.training
-from qroute.mdp.environment import Q_DTYPE
+from qroute.checking.optimality import check_model
 from qroute.layouts.layout import load_layout
 from qroute.learning.plan import TrainingOptions, plan_training
 from qroute.learning.training import _learn_from_floor, sweep_orders, train
-from qroute.checking.optimality import check_model
-
-from helpers import ROOT
-from test_optimality import oracle_graph
+from qroute.mdp.environment import Q_DTYPE
 
 sys.path.insert(0, str(ROOT / "benchmarks"))
 from mazes import far_apart, maze_rows, write_maze  # noqa: E402
@@ -78,16 +77,21 @@ def test_banded_and_all_at_once_sweeps_learn_the_same_values(maze_128, monkeypat
 
 
 def test_unreachable_pairs_stay_at_the_floor_and_training_converges(write_layout):
-    layout = load_layout(write_layout("""
+    layout = load_layout(
+        write_layout("""
         locations: [A, B, C, D, E]
         adjacency: {A: [B], B: [C], D: [E]}
-    """))
+    """)
+    )
     plan = plan_training(layout, TrainingOptions(rewards="living-penalty"))
     model = train(plan)
     assert model.training["converged"] is True and model.training["episodes"] < plan.budget
     env = model.environment
     column = model.column(layout.index("C"))
-    values = {layout.names[int(layout.sources[m])] + layout.names[int(layout.targets[m])]: float(model.q[m, column]) for m in range(layout.move_count)}
+    values = {
+        layout.names[int(layout.sources[m])] + layout.names[int(layout.targets[m])]: float(model.q[m, column])
+        for m in range(layout.move_count)
+    }
     assert values == {"AB": 997.0, "BA": 996.0, "BC": 998.0, "CB": 997.0, "DE": float(env.stuck_value), "ED": float(env.stuck_value)}
 
 
@@ -104,10 +108,12 @@ def test_learning_from_the_floor_replaces_then_averages_and_ignores_uninformed_t
 
 
 def test_floor_start_is_only_for_deterministic_q_learning_that_tries_every_move(write_layout):
-    layout = load_layout(write_layout("""
+    layout = load_layout(
+        write_layout("""
         locations: [A, B, C]
         adjacency: {A: [B], B: [C]}
-    """))
+    """)
+    )
     # one episode: under the floor start, A -> B still knows nothing (B's value was not known yet)
     # while B -> C arrived; all at once, from zero, both moves learn from their targets with alpha
     first = train(plan_training(layout, TrainingOptions(rewards="living-penalty", goals=("C",), episodes=1)))

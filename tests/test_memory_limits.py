@@ -9,13 +9,12 @@ import resource
 
 import numpy as np
 import pytest
-
-import qroute.learning.training
-import qroute.learning.memory
-from qroute.learning.memory import MemoryBound, available_memory, memory_bounds
-
 from helpers import GUITAR, invoke
 from test_campaign import run_limited
+
+import qroute.learning.memory
+import qroute.learning.training
+from qroute.learning.memory import MemoryBound, available_memory, memory_bounds
 
 AS_LIMIT = 4_000_000_000
 
@@ -73,8 +72,11 @@ def test_training_under_an_address_space_limit_is_refused_before_it_starts(tmp_p
     proc = run_limited(["train", "open107.map"], tmp_path, timeout=120, limit_bytes=AS_LIMIT)
     assert proc.returncode == 1, proc.stderr[-2000:]
     assert "Traceback" not in proc.stderr and "MemoryError" not in proc.stderr
-    assert re.fullmatch(r"error: training 11,449 goals on 'open107' \(11,449 locations, 45,368 moves\) needs about [\d.]+ GB of memory, "
-                        r"more than the [\d.]+ GB available; train at most about [\d,]+ goals at a time with --goal\n", proc.stderr), proc.stderr
+    assert re.fullmatch(
+        r"error: training 11,449 goals on 'open107' \(11,449 locations, 45,368 moves\) needs about [\d.]+ GB of memory, "
+        r"more than the [\d.]+ GB available; train at most about [\d,]+ goals at a time with --goal\n",
+        proc.stderr,
+    ), proc.stderr
     assert (tmp_path / "model.npz").read_bytes() == before
 
 
@@ -89,8 +91,11 @@ def test_an_allocation_that_still_fails_is_one_line_and_the_model_is_kept(tmp_pa
     monkeypatch.setattr(qroute.learning.training, "_temporal_difference", too_big)
     result = invoke(["train", GUITAR, "--model", model, "--quiet"])
     assert result.exit_code == 1
-    assert re.fullmatch(r"error: out of memory: could not allocate 1\.00 EiB; about [\d.]+ [GM]B is left \([a-z' -]+\); "
-                        r"the model file is unchanged\n", result.stderr), result.stderr
+    assert re.fullmatch(
+        r"error: out of memory: could not allocate 1\.00 EiB; about [\d.]+ [GM]B is left \([a-z' -]+\); "
+        r"the model file is unchanged\n",
+        result.stderr,
+    ), result.stderr
     assert model.read_bytes() == before
 
 
@@ -103,9 +108,12 @@ def test_an_allocation_failure_in_other_commands_is_one_line(tmp_path, monkeypat
         raise MemoryError()
 
     import qroute.model.trained
+
     monkeypatch.setattr(qroute.model.trained, "open_model", fail)
     monkeypatch.setattr(qroute.model.trained, "load_model", fail)
     result = invoke([*command, "--model", model])
     assert result.exit_code == 1
-    assert re.fullmatch(r"error: out of memory: an allocation failed; about [\d.]+ [GM]B is left \([a-z' -]+\); the model file is unchanged\n",
-                        result.stderr), result.stderr
+    assert re.fullmatch(
+        r"error: out of memory: an allocation failed; about [\d.]+ [GM]B is left \([a-z' -]+\); the model file is unchanged\n",
+        result.stderr,
+    ), result.stderr

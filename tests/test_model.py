@@ -13,18 +13,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from crafting import encoded, members, rewrite
+from helpers import GUITAR
 
 import qroute.model.trained
 from qroute.errors import ModelError, StorageError
 from qroute.layouts.layout import load_layout, parse_layout_yaml, spec_hash
 from qroute.learning.plan import TrainingOptions, plan_training
 from qroute.learning.training import train
+from qroute.model.store import check_target
 from qroute.model.trained import load_model, open_model, save_model
 from qroute.routing.routes import plan_route
-from qroute.model.store import check_target
-
-from helpers import GUITAR
-from crafting import encoded, members, rewrite
 
 
 @pytest.fixture(scope="module")
@@ -93,11 +92,13 @@ def test_model_file_is_plain_arrays_without_pickles(saved, guitar_model):
 def test_move_order_survives_the_file_when_the_layout_lists_neighbours_unsorted(tmp_path):
     # The Q rows follow the layout's CSR move order, which follows the order the spec lists things:
     # a file that sorted the spec's keys would pair the values with the wrong moves.
-    layout = parse_layout_yaml("""
+    layout = parse_layout_yaml(
+        """
         locations: [S, H, G, A, B]
         adjacency: {S: [H, A], H: [G], A: [B], B: [G]}
         priorities: {G: 10}
-    """.replace("        ", ""))
+    """.replace("        ", "")
+    )
     model = train(plan_training(layout, TrainingOptions(method="value-iteration")))
     path = tmp_path / "unsorted.npz"
     save_model(model, path)
@@ -373,7 +374,9 @@ def test_write_failure_through_the_cli(run, existing, models_dir, monkeypatch):
     result = run(["train", GUITAR, "--model", existing, "--seed", "3"])
     assert result.exit_code == 1  # the work failed; the input was fine
     assert result.stdout == ""
-    assert result.stderr.endswith(f"error: {existing}: cannot write the model: No space left on device; the model there was left as it was\n")
+    assert result.stderr.endswith(
+        f"error: {existing}: cannot write the model: No space left on device; the model there was left as it was\n"
+    )
     assert "Traceback" not in result.stderr
     assert existing.read_bytes() == before
     assert sorted(os.listdir(models_dir)) == ["model.npz"]
@@ -445,8 +448,9 @@ def test_save_to_a_missing_folder_is_refused(guitar_model, tmp_path):
     path = tmp_path / "deep" / "er" / "model.npz"
     with pytest.raises(ModelError) as err:
         save_model(guitar_model, path)
-    assert str(err.value) == (f"{path}: the folder {path.parent} does not exist; create it first "
-                              "(qroute creates folders only for its default model location)")
+    assert str(err.value) == (
+        f"{path}: the folder {path.parent} does not exist; create it first (qroute creates folders only for its default model location)"
+    )
     assert not (tmp_path / "deep").exists()
 
 

@@ -18,11 +18,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import GUITAR, LAYOUTS, ROOT, assert_clean_error
 
 import qroute.learning.training
 from qroute.model.trained import load_model
-
-from helpers import GUITAR, LAYOUTS, ROOT, assert_clean_error
 
 SMALL = LAYOUTS / "small-warehouse.yaml"
 TWO = """
@@ -122,8 +121,11 @@ def test_the_layout_being_trained_is_never_overwritten(run, tmp_path):
     layout = tmp_path / "lay.yaml"
     layout.write_text(GUITAR.read_text())
     before = layout.read_bytes()
-    assert_clean_error(run(["train", layout, "--model", layout]), 2,
-                       f"{layout}: exists and is not a qroute model; qroute replaces only its own model files, so choose another --model path or remove that file")
+    assert_clean_error(
+        run(["train", layout, "--model", layout]),
+        2,
+        f"{layout}: exists and is not a qroute model; qroute replaces only its own model files, so choose another --model path or remove that file",
+    )
     assert layout.read_bytes() == before
 
 
@@ -136,15 +138,20 @@ def test_a_read_only_model_is_not_replaced(run, existing):
 
 def test_an_explicit_path_in_a_missing_folder_is_refused(run, tmp_path):
     path = tmp_path / "no" / "such" / "model.npz"
-    train_refused(run, path, f"the folder {path.parent} does not exist; create it first (qroute creates folders only for its default model location)")
+    train_refused(
+        run, path, f"the folder {path.parent} does not exist; create it first (qroute creates folders only for its default model location)"
+    )
     assert not (tmp_path / "no").exists()
 
 
 def test_qroute_model_in_a_missing_folder_is_refused(run, tmp_path, monkeypatch):
     path = tmp_path / "missing" / "model.npz"
     monkeypatch.setenv("QROUTE_MODEL", str(path))
-    assert_clean_error(run(["train", GUITAR]), 2, f"{path}: the folder {path.parent} does not exist; create it first "
-                       "(qroute creates folders only for its default model location)")
+    assert_clean_error(
+        run(["train", GUITAR]),
+        2,
+        f"{path}: the folder {path.parent} does not exist; create it first (qroute creates folders only for its default model location)",
+    )
 
 
 def test_a_folder_that_is_not_writable_is_refused(run, tmp_path):
@@ -220,7 +227,9 @@ def test_a_symlink_loop_is_refused(run, tmp_path):
 
 
 def qroute_process(args: list, timeout: float = 60, **kwargs) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "qroute", *map(str, args)], capture_output=True, text=True, cwd=ROOT, timeout=timeout, **kwargs)
+    return subprocess.run(
+        [sys.executable, "-m", "qroute", *map(str, args)], capture_output=True, text=True, cwd=ROOT, timeout=timeout, **kwargs
+    )
 
 
 def test_a_fifo_given_as_the_model_to_read_is_refused_at_once(tmp_path):
@@ -297,9 +306,16 @@ def test_concurrent_trains_of_one_path_all_succeed_and_leave_one_complete_model(
     path = tmp_path / "shared.npz"
     seeds = ["1", "2", "3"]
     layouts = [GUITAR, SMALL, GUITAR]
-    trains = [subprocess.Popen([sys.executable, "-m", "qroute", "train", str(layout), "--model", str(path), "--seed", seed],
-                               cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-              for layout, seed in zip(layouts, seeds)]
+    trains = [
+        subprocess.Popen(
+            [sys.executable, "-m", "qroute", "train", str(layout), "--model", str(path), "--seed", seed],
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for layout, seed in zip(layouts, seeds)
+    ]
     readers_ok = 0
     while any(t.poll() is None for t in trains):
         if path.exists():
@@ -331,8 +347,9 @@ def replace_with_signal(monkeypatch, signum: int, when: str) -> None:
     monkeypatch.setattr(os, "replace", replace)
 
 
-@pytest.mark.parametrize("signum, code, what", [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "interrupted by SIGTERM")],
-                         ids=["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize(
+    "signum, code, what", [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "interrupted by SIGTERM")], ids=["SIGINT", "SIGTERM"]
+)
 @pytest.mark.parametrize("when", ["before", "after"])
 def test_a_signal_during_the_rename_says_the_model_was_saved(run, existing, write_layout, monkeypatch, signum, code, what, when):
     replace_with_signal(monkeypatch, signum, when)
@@ -342,8 +359,9 @@ def test_a_signal_during_the_rename_says_the_model_was_saved(run, existing, writ
     assert folder_listing(existing.parent) == ["model.npz"]
 
 
-@pytest.mark.parametrize("signum, code, what", [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "interrupted by SIGTERM")],
-                         ids=["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize(
+    "signum, code, what", [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "interrupted by SIGTERM")], ids=["SIGINT", "SIGTERM"]
+)
 def test_a_signal_while_writing_leaves_the_model_as_it_was(run, existing, write_layout, monkeypatch, signum, code, what):
     before = existing.read_bytes()
     real_fsync = os.fsync
@@ -369,8 +387,13 @@ def test_the_signal_handlers_are_restored_after_train(run, tmp_path):
 
 def test_sigterm_from_outside_during_training_exits_143_and_keeps_the_model(existing):
     before = existing.read_bytes()
-    trainer = subprocess.Popen([sys.executable, "-m", "qroute", "train", str(SMALL), "--model", str(existing), "--episodes", "400000"],
-                               cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    trainer = subprocess.Popen(
+        [sys.executable, "-m", "qroute", "train", str(SMALL), "--model", str(existing), "--episodes", "400000"],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     first_line = trainer.stderr.readline()  # printed once the plan is made, just before training
     assert first_line.startswith("training 'small-warehouse'")
     time.sleep(0.3)
@@ -396,8 +419,14 @@ def test_a_full_disk_is_exit_1_and_keeps_the_model(existing):
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a failed write, not a killed process
 
-    result = subprocess.run([sys.executable, "-m", "qroute", "train", str(SMALL), "--model", str(existing)],
-                            cwd=ROOT, capture_output=True, text=True, timeout=120, preexec_fn=small_disk)
+    result = subprocess.run(
+        [sys.executable, "-m", "qroute", "train", str(SMALL), "--model", str(existing)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        preexec_fn=small_disk,
+    )
     assert result.returncode == 1
     assert result.stderr.endswith(f"error: {existing}: cannot write the model: File too large; the model there was left as it was\n")
     assert existing.read_bytes() == before
@@ -418,7 +447,8 @@ def test_q_values_that_are_not_finite_never_replace_a_model(run, existing, monke
     assert result.exit_code == 2
     assert result.stderr.endswith(
         f"error: {existing}: not saved: the training gave Q-values that are not finite numbers for goal 'L3' "
-        "(rewards or distances beyond float32's range, about 3.4e38); the model there was left as it was\n")
+        "(rewards or distances beyond float32's range, about 3.4e38); the model there was left as it was\n"
+    )
     assert existing.read_bytes() == before
     assert folder_listing(existing.parent) == ["model.npz"]
 
@@ -447,7 +477,9 @@ def test_a_target_that_became_a_non_model_during_training_is_not_replaced(run, e
     monkeypatch.setattr(qroute.learning.training, "train", meanwhile)
     result = run(["train", GUITAR, "--model", existing])
     assert result.exit_code == 2
-    assert result.stderr.endswith(f"error: {existing}: exists and is not a qroute model; qroute replaces only its own model files, "
-                                  "so choose another --model path or remove that file\n")
+    assert result.stderr.endswith(
+        f"error: {existing}: exists and is not a qroute model; qroute replaces only its own model files, "
+        "so choose another --model path or remove that file\n"
+    )
     assert existing.read_text() == "someone's notes\n"
     assert folder_listing(existing.parent) == ["model.npz"]

@@ -14,7 +14,6 @@ import math
 
 import numpy as np
 import pytest
-
 from helpers import GUITAR
 
 # A small weighted, slippery layout. Distances are multiples of 0.25, so every reward and every
@@ -160,7 +159,9 @@ def test_simulate_mean_steps_and_return_agree_with_the_exact_expectation(run, sl
     assert policy["Dock"] == "A" and policy["A"] == "C" and policy["C"] == "Pack"
     exact_steps, exact_return = exact_policy_expectations(policy, "Pack")
     trips = 4000
-    result = run(["simulate", "Dock", "Pack", "--trips", trips, "--seed", "11", "--format", "json", "--log", "-", "--model", slippery_model])
+    result = run(
+        ["simulate", "Dock", "Pack", "--trips", trips, "--seed", "11", "--format", "json", "--log", "-", "--model", slippery_model]
+    )
     assert result.exit_code == 0, result.stderr
     report = json.loads(result.stderr)
     per_trip = trips_of(parse_log(result.stdout))
@@ -423,7 +424,11 @@ def assert_input_error(result, message: str) -> None:
         ("", "", "the trip log is empty"),
         ("\n  \n", "", "the trip log is empty"),
         ("trip,location,reward\n", "", "the trip log has a header but no trips"),
-        ("trip,location,reward\n1,A,1\n2,B,1\n1,C,1\n", ":4", "trip '1' goes on after another trip started; a trip's rows must be together"),
+        (
+            "trip,location,reward\n1,A,1\n2,B,1\n1,C,1\n",
+            ":4",
+            "trip '1' goes on after another trip started; a trip's rows must be together",
+        ),
         ("trip,location,reward\n1,,1\n", ":2", "the trip and the location must not be empty"),
     ],
 )

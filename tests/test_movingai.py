@@ -12,11 +12,10 @@ from pathlib import Path
 
 import networkx as nx
 import pytest
+from helpers import GUITAR, LAYOUTS, assert_clean_error, assert_layout_refused, assert_routes_are_shortest
 
 from qroute.errors import LayoutError
 from qroute.layouts.layout import load_layout
-
-from helpers import GUITAR, LAYOUTS, assert_clean_error, assert_layout_refused, assert_routes_are_shortest
 
 CROSS_DOCK = LAYOUTS / "cross-dock.map"
 SHARED_MAPS = Path(__file__).resolve().parents[2] / "shared" / "maps"  # shared/ lies beside the checkout
@@ -111,11 +110,23 @@ GOOD = header(2, 3) + "...\n.@.\n"
 
 MAP_ERRORS = {
     "missing-type": ("height 2\nwidth 3\nmap\n...\n.@.\n", "{path}:1: expected the MovingAI header line 'type <value>', got 'height 2'"),
-    "misspelt-type": (GOOD.replace("type octile", "typ octile"), "{path}:1: expected the MovingAI header line 'type <value>', got 'typ octile'"),
+    "misspelt-type": (
+        GOOD.replace("type octile", "typ octile"),
+        "{path}:1: expected the MovingAI header line 'type <value>', got 'typ octile'",
+    ),
     "type-without-value": (GOOD.replace("type octile", "type"), "{path}:1: expected the MovingAI header line 'type <value>', got 'type'"),
-    "misspelt-height": (GOOD.replace("height 2", "hieght 2"), "{path}:2: expected the MovingAI header line 'height <value>', got 'hieght 2'"),
-    "missing-height": ("type octile\nwidth 3\nmap\n...\n.@.\n", "{path}:2: expected the MovingAI header line 'height <value>', got 'width 3'"),
-    "height-two-values": (GOOD.replace("height 2", "height 2 3"), "{path}:2: expected the MovingAI header line 'height <value>', got 'height 2 3'"),
+    "misspelt-height": (
+        GOOD.replace("height 2", "hieght 2"),
+        "{path}:2: expected the MovingAI header line 'height <value>', got 'hieght 2'",
+    ),
+    "missing-height": (
+        "type octile\nwidth 3\nmap\n...\n.@.\n",
+        "{path}:2: expected the MovingAI header line 'height <value>', got 'width 3'",
+    ),
+    "height-two-values": (
+        GOOD.replace("height 2", "height 2 3"),
+        "{path}:2: expected the MovingAI header line 'height <value>', got 'height 2 3'",
+    ),
     "misspelt-width": (GOOD.replace("width 3", "widht 3"), "{path}:3: expected the MovingAI header line 'width <value>', got 'widht 3'"),
     "missing-width": ("type octile\nheight 2\nmap\n...\n.@.\n", "{path}:3: expected the MovingAI header line 'width <value>', got 'map'"),
     "misspelt-map": (GOOD.replace("map\n", "mapp\n"), "{path}:4: expected the MovingAI header line 'map', got 'mapp'"),
@@ -173,7 +184,7 @@ def test_row_count_disagreeing_with_height_names_a_line(rows, write_map):
     with pytest.raises(LayoutError) as err:
         load_layout(path)
     prefix, _, rest = str(err.value).partition(": ")
-    assert prefix.startswith(f"{path}:") and prefix[len(f"{path}:"):].isdigit(), str(err.value)
+    assert prefix.startswith(f"{path}:") and prefix[len(f"{path}:") :].isdigit(), str(err.value)
 
 
 def test_windows_line_ends_and_trailing_blank_lines_are_fine(write_map):
@@ -185,6 +196,7 @@ def test_windows_line_ends_and_trailing_blank_lines_are_fine(write_map):
 
 # ----------------------------------------------------------------------------------------------
 # What the characters mean, and --passable / --blocked
+
 
 def test_standard_characters(write_map):
     layout = load_layout(write_map(header(2, 6) + ".GS@OT\nTO@SG.\n"))
@@ -305,7 +317,8 @@ def test_warehouse_big_refused_naming_its_first_unknown_character(run, model_pat
     line, row, column, char = first_nonstandard(WAREHOUSE_BIG)
     assert char == "N"
     assert_clean_error(
-        run(["train", WAREHOUSE_BIG]), 2,
+        run(["train", WAREHOUSE_BIG]),
+        2,
         f"{WAREHOUSE_BIG}:{line}: map character 'N' at row {row}, column {column} is not a standard MovingAI character "
         "and has no meaning here; say what it means with --passable N or --blocked N",
     )
@@ -331,13 +344,16 @@ def test_warehouse_big_with_shelf_characters_declared(option, floor, run, tmp_pa
 # ----------------------------------------------------------------------------------------------
 # Only '\n' ends a map line: other line breaks are characters, reported where they are
 
+
 @pytest.mark.parametrize("char, shown_char", [("\x85", "\\x85"), ("\f", "\\x0c"), ("\u2028", "\\u2028")])
 def test_a_line_break_character_inside_a_row_is_a_character(char, shown_char, write_map):
     path = write_map(header(2, 3) + f".{char}.\n...\n")
     with pytest.raises(LayoutError) as err:
         load_layout(path)
-    assert str(err.value) == (f"{path}:5: map character '{shown_char}' at row 0, column 1 is not a standard MovingAI "
-                              "character and has no meaning here; remove it from the map")
+    assert str(err.value) == (
+        f"{path}:5: map character '{shown_char}' at row 0, column 1 is not a standard MovingAI "
+        "character and has no meaning here; remove it from the map"
+    )
 
 
 def test_a_map_of_more_cells_than_qroute_reads_is_refused_from_its_header(write_map):

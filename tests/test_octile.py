@@ -13,13 +13,12 @@ from pathlib import Path
 import networkx as nx
 import numpy as np
 import pytest
+from helpers import GUITAR, assert_clean_error
+from test_movingai import DEN312D, header, map_rows, needs_shared_maps
 
 from qroute.errors import LayoutError
 from qroute.layouts.layout import load_layout, parse_layout_yaml
 from qroute.mdp.octile import smallest_octile_gap
-
-from helpers import GUITAR, assert_clean_error
-from test_movingai import DEN312D, header, map_rows, needs_shared_maps
 
 SQRT2 = math.sqrt(2.0)
 STEPS = {(-1, 0): 1.0, (-1, 1): SQRT2, (0, 1): 1.0, (1, 1): SQRT2, (1, 0): 1.0, (1, -1): SQRT2, (0, -1): 1.0, (-1, -1): SQRT2}
@@ -28,6 +27,7 @@ STEPS = {(-1, 0): 1.0, (-1, 1): SQRT2, (0, 1): 1.0, (1, 1): SQRT2, (1, 0): 1.0, 
 def octile_graph(rows: list[str], floor: str = ".GS") -> nx.DiGraph:
     """MovingAI's octile moves, written from the benchmark's rules: a diagonal needs both cells
     beside it passable."""
+
     def free(r, c):
         return 0 <= r < len(rows) and 0 <= c < len(rows[r]) and rows[r][c] in floor
 
@@ -62,8 +62,12 @@ def routes_by_distance(run, model: Path, graph: nx.DiGraph, goals: list[str]) ->
     for (start, goal), length, row in zip(pairs, expected, rows):
         stops = row["route"].split(">")
         walked = sum(graph.edges[a, b]["weight"] for a, b in zip(stops, stops[1:]) if graph.has_edge(a, b))
-        ok = (stops[0], stops[-1]) == (start, goal) and all(graph.has_edge(a, b) for a, b in zip(stops, stops[1:])) \
-            and abs(walked - length) <= 1e-9 * length and abs(float(row["distance"]) - length) <= 1e-9 * length
+        ok = (
+            (stops[0], stops[-1]) == (start, goal)
+            and all(graph.has_edge(a, b) for a, b in zip(stops, stops[1:]))
+            and abs(walked - length) <= 1e-9 * length
+            and abs(float(row["distance"]) - length) <= 1e-9 * length
+        )
         if not ok:
             wrong.append((start, goal, length, row["distance"]))
     assert not wrong, f"{len(wrong)} of {len(pairs)} routes are not shortest by octile distance, e.g. {wrong[:3]}"
@@ -84,9 +88,17 @@ def test_eight_moves_in_compass_order_with_sqrt2_diagonals():
     layout = parse_layout_yaml("moves: 8\ngrid: |\n  ...\n  ...\n  ...\n")
     centre = layout.index("r1c1")
     moves = layout.moves_from(centre)
-    assert [layout.names[int(t)] for t in layout.targets[moves.start:moves.stop]] == \
-        ["r0c1", "r0c2", "r1c2", "r2c2", "r2c1", "r2c0", "r1c0", "r0c0"]  # N NE E SE S SW W NW
-    assert layout.distances[moves.start:moves.stop].tolist() == [1.0, SQRT2] * 4
+    assert [layout.names[int(t)] for t in layout.targets[moves.start : moves.stop]] == [
+        "r0c1",
+        "r0c2",
+        "r1c2",
+        "r2c2",
+        "r2c1",
+        "r2c0",
+        "r1c0",
+        "r0c0",
+    ]  # N NE E SE S SW W NW
+    assert layout.distances[moves.start : moves.stop].tolist() == [1.0, SQRT2] * 4
     assert layout.weighted
 
 
@@ -95,13 +107,13 @@ def test_no_corner_cutting():
     here = layout.index("r1c1")
     moves = layout.moves_from(here)
     # NE and NW pass the blocked r0c1; SW passes r2c0 (blocked itself); SE has both sides floor
-    assert [layout.names[int(t)] for t in layout.targets[moves.start:moves.stop]] == ["r1c2", "r2c2", "r2c1", "r1c0"]
+    assert [layout.names[int(t)] for t in layout.targets[moves.start : moves.stop]] == ["r1c2", "r2c2", "r2c1", "r1c0"]
 
 
 def test_arrow_cells_are_left_only_by_their_arrow():
     layout = parse_layout_yaml("moves: 8\ngrid: |\n  ...\n  .>.\n  ...\n")
     moves = layout.moves_from(layout.index("r1c1"))
-    assert [layout.names[int(t)] for t in layout.targets[moves.start:moves.stop]] == ["r1c2"]
+    assert [layout.names[int(t)] for t in layout.targets[moves.start : moves.stop]] == ["r1c2"]
     into = [layout.names[int(s)] for s, t in zip(layout.sources, layout.targets) if layout.names[int(t)] == "r1c1"]
     assert sorted(into) == ["r0c0", "r0c1", "r0c2", "r1c0", "r1c2", "r2c0", "r2c1", "r2c2"]
 
@@ -122,8 +134,11 @@ def test_unknown_moves_value_is_refused_with_its_line(value, write_layout):
 
 
 def test_moves_option_is_refused_for_graph_layouts(run, model_path):
-    assert_clean_error(run(["train", GUITAR, "--moves", "8"]), 2,
-                       f"--moves applies to grid layouts and MovingAI maps; {GUITAR} lists its locations and their moves")
+    assert_clean_error(
+        run(["train", GUITAR, "--moves", "8"]),
+        2,
+        f"--moves applies to grid layouts and MovingAI maps; {GUITAR} lists its locations and their moves",
+    )
     assert not model_path.exists()
 
 
@@ -201,10 +216,14 @@ def test_octile_values_float32_cannot_tell_apart_are_refused(run, write_layout, 
     # a large goal reward puts the values where float32's steps exceed the gap between octile routes
     path = write_layout("grid: |\n  " + "." * 60 + "\n  " + "." * 60 + "\nmoves: 8\nrewards: {goal: 100000}\n")
     result = run(["train", path])
-    assert_clean_error(result, 2, f"{path}: two routes on this 8-connected grid may differ in length by only 0.0172 (58 straight "
-                                  "moves against 41 diagonal ones), and at the living penalty 1 that is too little for float32 to tell "
-                                  "apart at route values of 100000 (it needs 0.5); use a smaller goal reward (rewards.goal), a larger "
-                                  "living penalty, or --moves 4")
+    assert_clean_error(
+        result,
+        2,
+        f"{path}: two routes on this 8-connected grid may differ in length by only 0.0172 (58 straight "
+        "moves against 41 diagonal ones), and at the living penalty 1 that is too little for float32 to tell "
+        "apart at route values of 100000 (it needs 0.5); use a smaller goal reward (rewards.goal), a larger "
+        "living penalty, or --moves 4",
+    )
     assert not model_path.exists()
 
 

@@ -10,18 +10,17 @@ from __future__ import annotations
 import networkx as nx
 import numpy as np
 import pytest
+from helpers import LAYOUTS
 
+from qroute.checking.optimality import check_model
 from qroute.errors import RouteError
 from qroute.layouts.layout import load_layout
 from qroute.learning.plan import TrainingOptions, plan_training
 from qroute.learning.training import train
-from qroute.checking.optimality import check_model
 from qroute.routing.routes import plan_route, plan_routes
 
-from helpers import LAYOUTS
-
 SHIPPED = sorted(LAYOUTS.glob("*.yaml")) + sorted(LAYOUTS.glob("*.map"))
-LARGE = 300          # above this many locations, train and check a sample of goals
+LARGE = 300  # above this many locations, train and check a sample of goals
 SAMPLED_GOALS = 20
 SINGLE_ROUTE_SAMPLE = 200  # on large layouts, how many pairs also go through plan_route one by one
 
@@ -273,7 +272,9 @@ def test_banded_sweeps_random_grid_every_reachable_route_is_shortest(seed, write
     assert check_every_pair(model, list(range(layout.size))) > 0
 
 
-@pytest.mark.parametrize("options", [dict(), dict(rewards="living-penalty"), dict(epsilon=0.5)], ids=["default", "living-penalty", "epsilon-0.5"])
+@pytest.mark.parametrize(
+    "options", [dict(), dict(rewards="living-penalty"), dict(epsilon=0.5)], ids=["default", "living-penalty", "epsilon-0.5"]
+)
 def test_banded_sweeps_small_warehouse(options, banded):
     path = LAYOUTS / "small-warehouse.yaml"
     if not path.exists():

@@ -8,7 +8,6 @@ import subprocess
 import sys
 
 import pytest
-
 from helpers import ROOT
 
 LAYOUT = """
@@ -30,8 +29,7 @@ ENVIRONMENTS = {
 def _qroute(*args, env, input=None):
     full = {**os.environ, "PYTHONPATH": str(ROOT), **env}
     full = {k: v for k, v in full.items() if v != ""}
-    return subprocess.run([sys.executable, "-m", "qroute", *map(str, args)], capture_output=True, input=input,
-                          env=full, timeout=120)
+    return subprocess.run([sys.executable, "-m", "qroute", *map(str, args)], capture_output=True, input=input, env=full, timeout=120)
 
 
 @pytest.fixture(scope="module")
@@ -58,8 +56,11 @@ COMMANDS = {
 @pytest.mark.parametrize("command", list(COMMANDS))
 def test_names_stdout_cannot_encode_are_escaped(accented, command, environment):
     args, stdin, expected = COMMANDS[command]
-    done = _qroute(*args, "--model", accented, env=ENVIRONMENTS[environment], input=stdin) if command != "values" else \
-        _qroute(*args, env=ENVIRONMENTS[environment], input=stdin)
+    done = (
+        _qroute(*args, "--model", accented, env=ENVIRONMENTS[environment], input=stdin)
+        if command != "values"
+        else _qroute(*args, env=ENVIRONMENTS[environment], input=stdin)
+    )
     assert b"Traceback" not in done.stderr, done.stderr.decode(errors="replace")
     assert done.returncode == 0, done.stderr
     assert done.stderr == b""

@@ -12,7 +12,6 @@ import tempfile
 from pathlib import Path
 
 import pytest
-
 from helpers import LAYOUTS, assert_clean_error, invoke
 
 pytest.importorskip("matplotlib")
@@ -72,6 +71,7 @@ def _refused(site: Site, writer: str, target, message: str) -> None:
 
 
 # What each kind of target is, made in the test's folder; returns the target path.
+
 
 def _symlink_to_model(site, ext):
     link = site.folder / f"link{ext}"
@@ -138,8 +138,14 @@ KINDS = {
     "a symlink to the model": (_symlink_to_model, "is the model of this run; choose another file for {option}"),
     "a hard link to the model": (_hardlink_to_model, "is the model of this run; choose another file for {option}"),
     "another model": (_other_model, "is a qroute model; qroute never replaces a model with {option}'s output, so choose another file"),
-    "a YAML layout by content": (_layout_by_content, "is a layout file; qroute never replaces a layout with {option}'s output, so choose another file"),
-    "a MovingAI map by content": (_map_by_content, "is a layout file; qroute never replaces a layout with {option}'s output, so choose another file"),
+    "a YAML layout by content": (
+        _layout_by_content,
+        "is a layout file; qroute never replaces a layout with {option}'s output, so choose another file",
+    ),
+    "a MovingAI map by content": (
+        _map_by_content,
+        "is a layout file; qroute never replaces a layout with {option}'s output, so choose another file",
+    ),
     "a read-only file": (_read_only, "the file is read-only; make it writable or choose another file"),
     "a FIFO": (_fifo, "is a FIFO (named pipe); qroute writes {option} only to a regular file"),
     "a folder": (_folder, "is a directory; give {name}"),
@@ -159,8 +165,9 @@ def test_every_writing_option_refuses_every_kind_of_target(site, writer, kind):
     content = target.read_bytes() if before is not None and stat.S_ISREG(os.stat(target).st_mode) else None
     name = "a file name ending in .png or .svg" if option != "--log" else "a file name"
     text = str(target)
-    expected = message.format(option=option, name=name, parent=os.path.dirname(text),
-                              longest=f"{len(target.name):,}", length=f"{len(os.fsencode(text)):,}")
+    expected = message.format(
+        option=option, name=name, parent=os.path.dirname(text), longest=f"{len(target.name):,}", length=f"{len(os.fsencode(text)):,}"
+    )
     option_shown = f"{option} '{target}'" if len(text) <= 200 else f"{option} '{text[:200]}' (cut; {len(text):,} characters)"
     result = invoke(site.args(writer, target))
     assert_clean_error(result, 2, f"{option_shown}: {expected}")
@@ -213,7 +220,9 @@ def test_the_trip_log_refuses_the_model_itself(site):
 
 
 def test_the_trip_log_refuses_a_layout_by_extension(site):
-    _refused(site, "simulate --log", site.layout, "is a layout file; qroute never replaces a layout with --log's output, so choose another file")
+    _refused(
+        site, "simulate --log", site.layout, "is a layout file; qroute never replaces a layout with --log's output, so choose another file"
+    )
 
 
 def test_the_curve_refuses_the_layout_being_trained(site):
@@ -243,6 +252,7 @@ def test_a_trailing_slash_and_an_empty_name_are_refused_by_the_log(site):
 
 
 # What is written, and how.
+
 
 def test_the_trip_log_replaces_an_old_log_through_a_rename_keeping_its_mode(site, tmp_path):
     log = tmp_path / "trips.csv"
@@ -315,19 +325,22 @@ def test_a_model_put_there_while_the_work_ran_is_not_replaced(site, tmp_path):
     site.untouched()
 
 
-@pytest.mark.parametrize(("name", "content", "layout"), [
-    ("site.YAML", "anything\n", True),
-    ("site.yml", "", True),
-    ("den.map", "x", True),
-    ("den.map.scen", "x", True),
-    ("notes.txt", "type octile\nheight 1\n", True),
-    ("notes.txt", "version 1\n0\tden.map\n", True),
-    ("notes.txt", "# a site\nlocations: [A, B]\n", True),
-    ("notes.txt", "name: x\ngrid: |\n  ..\n", True),
-    ("trips.csv", "trip,location,reward\n1,A,0\n", False),
-    ("old.png", "\x89PNG\r\n", False),
-    ("notes.txt", "  locations: indented, not a top-level key\n", False),
-])
+@pytest.mark.parametrize(
+    ("name", "content", "layout"),
+    [
+        ("site.YAML", "anything\n", True),
+        ("site.yml", "", True),
+        ("den.map", "x", True),
+        ("den.map.scen", "x", True),
+        ("notes.txt", "type octile\nheight 1\n", True),
+        ("notes.txt", "version 1\n0\tden.map\n", True),
+        ("notes.txt", "# a site\nlocations: [A, B]\n", True),
+        ("notes.txt", "name: x\ngrid: |\n  ..\n", True),
+        ("trips.csv", "trip,location,reward\n1,A,0\n", False),
+        ("old.png", "\x89PNG\r\n", False),
+        ("notes.txt", "  locations: indented, not a top-level key\n", False),
+    ],
+)
 def test_what_is_taken_for_a_layout(tmp_path, name, content, layout):
     from qroute.output.writing import is_layout_file
 

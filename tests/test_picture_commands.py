@@ -7,7 +7,6 @@ import sys
 import xml.etree.ElementTree as ET
 
 import pytest
-
 from helpers import GUITAR, LAYOUTS, assert_clean_error
 
 pytest.importorskip("matplotlib")
@@ -53,15 +52,27 @@ def test_simulate_image_and_train_curve(run, model_path, tmp_path):
 
 def test_bad_image_paths_are_refused_before_any_work(run, trained_guitar, tmp_path):
     before = trained_guitar.read_bytes()
-    assert_clean_error(run(["train", GUITAR, "--curve", tmp_path / "curve.gif"]), 2,
-                       f"--curve '{tmp_path / 'curve.gif'}': the picture's format is told by its extension, .png or .svg")
+    assert_clean_error(
+        run(["train", GUITAR, "--curve", tmp_path / "curve.gif"]),
+        2,
+        f"--curve '{tmp_path / 'curve.gif'}': the picture's format is told by its extension, .png or .svg",
+    )
     assert trained_guitar.read_bytes() == before
-    assert_clean_error(run(["route", "L9", "L1", "--image", tmp_path / "none" / "r.png"]), 2,
-                       f"--image '{tmp_path / 'none' / 'r.png'}': there is no directory '{tmp_path / 'none'}' to write it in")
-    assert_clean_error(run(["train", GUITAR, "--method", "value-iteration", "--curve", tmp_path / "c.png"]), 2,
-                       "--curve draws a learning curve; value iteration plans in sweeps and has none")
-    assert_clean_error(run(["route", "--pairs", "-", "--image", tmp_path / "r.png"], input="L9\tL1\n"), 2,
-                       "--image draws one route; use it without --pairs")
+    assert_clean_error(
+        run(["route", "L9", "L1", "--image", tmp_path / "none" / "r.png"]),
+        2,
+        f"--image '{tmp_path / 'none' / 'r.png'}': there is no directory '{tmp_path / 'none'}' to write it in",
+    )
+    assert_clean_error(
+        run(["train", GUITAR, "--method", "value-iteration", "--curve", tmp_path / "c.png"]),
+        2,
+        "--curve draws a learning curve; value iteration plans in sweeps and has none",
+    )
+    assert_clean_error(
+        run(["route", "--pairs", "-", "--image", tmp_path / "r.png"], input="L9\tL1\n"),
+        2,
+        "--image draws one route; use it without --pairs",
+    )
 
 
 def test_without_matplotlib_image_is_one_line_naming_the_extra(run, trained_guitar, tmp_path, monkeypatch):

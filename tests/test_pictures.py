@@ -18,22 +18,21 @@ import numpy as np
 import pytest
 
 matplotlib = pytest.importorskip("matplotlib")
+from helpers import GUITAR, LAYOUTS, ROOT  # noqa: E402
 from matplotlib import colormaps  # noqa: E402
 from matplotlib.image import imread  # noqa: E402
 
-from qroute.output import palette  # noqa: E402
-from qroute.output.pictures import draw as pictures  # noqa: E402
+from qroute.checking.montecarlo import run_trips as simulate  # noqa: E402
 from qroute.errors import LayoutError, OptionError  # noqa: E402
-from qroute.output.pictures.graphlayout import SPRING_LIMIT, graph_positions  # noqa: E402
 from qroute.layouts.layout import build_layout, load_layout, parse_layout_yaml  # noqa: E402
 from qroute.learning.plan import TrainingOptions, plan_training  # noqa: E402
 from qroute.learning.training import train  # noqa: E402
-from qroute.checking.montecarlo import run_trips as simulate  # noqa: E402
 from qroute.model.trained import location_values  # noqa: E402
+from qroute.output import palette  # noqa: E402
+from qroute.output.pictures import draw as pictures  # noqa: E402
 from qroute.output.pictures.data import policy_next_hops  # noqa: E402
+from qroute.output.pictures.graphlayout import SPRING_LIMIT, graph_positions  # noqa: E402
 from qroute.routing.routes import plan_route  # noqa: E402
-
-from helpers import GUITAR, LAYOUTS, ROOT  # noqa: E402
 
 SVG = "{http://www.w3.org/2000/svg}"
 XLINK = "{http://www.w3.org/1999/xlink}"
@@ -80,7 +79,7 @@ def block_of(pixels: np.ndarray, picture: pictures.Picture, row: int, col: int, 
     """All pixels of cell (row, col): the block the Picture's map box gives it."""
     left, top, _, _ = (0, 0, 0, 0) if in_map else picture.map_box
     b = picture.block
-    return pixels[top + row * b: top + (row + 1) * b, left + col * b: left + (col + 1) * b]
+    return pixels[top + row * b : top + (row + 1) * b, left + col * b : left + (col + 1) * b]
 
 
 def centre(pixels, picture, row, col, in_map=False) -> np.ndarray:
@@ -153,8 +152,10 @@ def test_the_maze_has_one_shortest_route_which_the_model_learned(maze):
 
 
 def test_importing_qroute_does_not_import_matplotlib():
-    code = ("import sys; import qroute, qroute.cli, qroute.output.render, qroute.output.pictures.draw, qroute.output.pictures.gridimage, qroute.output.pictures.graphimage, qroute.output.pictures.files, qroute.output.pictures.graphlayout, qroute.output.pictures.data, qroute.output.palette; "
-            "print('matplotlib' in sys.modules)")
+    code = (
+        "import sys; import qroute, qroute.cli, qroute.output.render, qroute.output.pictures.draw, qroute.output.pictures.gridimage, qroute.output.pictures.graphimage, qroute.output.pictures.files, qroute.output.pictures.graphlayout, qroute.output.pictures.data, qroute.output.palette; "
+        "print('matplotlib' in sys.modules)"
+    )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
     assert result.stdout == "False\n"
 
@@ -254,8 +255,8 @@ def test_route_png_one_block_per_cell_markers_and_route_in_their_colours(maze, o
         assert_block(pixels, picture, row, col, palette.FLOOR)
     # Nothing of the map spills outside its box: the pixels just outside it are the white page.
     left, top, width, height = picture.map_box
-    assert (pixels[top - 1, left:left + width] == 255).all() and (pixels[top + height, left:left + width] == 255).all()
-    assert (pixels[top:top + height, left - 1] == 255).all() and (pixels[top:top + height, left + width] == 255).all()
+    assert (pixels[top - 1, left : left + width] == 255).all() and (pixels[top + height, left : left + width] == 255).all()
+    assert (pixels[top : top + height, left - 1] == 255).all() and (pixels[top : top + height, left + width] == 255).all()
 
 
 def test_route_svg_holds_the_same_map_raster(maze, out):

@@ -8,9 +8,9 @@ import io
 import json
 import re
 
-from hypothesis import HealthCheck, given, settings, strategies as st
-
 from helpers import invoke
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 NAMES = st.lists(st.text(st.characters(blacklist_categories=("Cs",)), min_size=1, max_size=6), min_size=3, max_size=3, unique=True)
 TRICKY = [" lead", "trail ", "a\u2028b", "\u2028", 'say "hi"', "x,y", "tab\there", "#hash", " ", "new\nline", "cr\r", "a>b\\"]
@@ -53,7 +53,7 @@ def test_any_names_survive_csv_and_tsv(tmp_path, names, fmt):
 def test_the_names_of_the_report_survive(tmp_path):
     for fmt in ("csv", "tsv"):
         for i in range(0, len(TRICKY), 3):
-            _round_trip(tmp_path, TRICKY[i:i + 3], fmt)
+            _round_trip(tmp_path, TRICKY[i : i + 3], fmt)
 
 
 def test_hand_written_csv_is_still_trimmed(run, trained_guitar):

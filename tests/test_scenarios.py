@@ -10,12 +10,11 @@ from pathlib import Path
 import networkx as nx
 import numpy as np
 import pytest
-
-from qroute.model.trained import load_model
-
 from helpers import assert_clean_error
 from test_movingai import DEN312D, header, map_rows, needs_shared_maps
 from test_octile import octile_graph
+
+from qroute.model.trained import load_model
 
 
 def cell(name: str) -> tuple[int, int]:
@@ -23,8 +22,9 @@ def cell(name: str) -> tuple[int, int]:
     return int(row), int(col)
 
 
-def write_scenario(path: Path, rows: list[str], map_name: str, goals_per_bucket: int, starts: int, seed: int,
-                   version: str | None = "version 1") -> list[tuple[str, str, float]]:
+def write_scenario(
+    path: Path, rows: list[str], map_name: str, goals_per_bucket: int, starts: int, seed: int, version: str | None = "version 1"
+) -> list[tuple[str, str, float]]:
     """A scenario file of ``goals_per_bucket`` goals, one bucket each, ``starts`` starts a goal, with
     networkx's octile lengths to 8 decimals as MovingAI writes them; returns (start, goal, length)."""
     graph = octile_graph(rows)
@@ -99,9 +99,11 @@ def test_four_move_model_misses_octile_lengths_and_says_why(run, tmp_path):
     assert run(["train", path, "--goal", "r4c3", "--goal", "r0c3", "--model", model]).exit_code == 0
     result = run(["check", "--scenarios", scen, "--model", model, "--format", "json"])
     assert result.exit_code == 1
-    assert result.stderr == (f"warning: {scen}: scenario lengths assume 8-connected octile moves, and 'open' has 4 moves per cell "
-                             "(train it with --moves 8)\n"
-                             "error: 1 of 2 scenario lines were not routed at their optimal length\n")  # (issue 21: exit 1 says why)
+    assert result.stderr == (
+        f"warning: {scen}: scenario lengths assume 8-connected octile moves, and 'open' has 4 moves per cell "
+        "(train it with --moves 8)\n"
+        "error: 1 of 2 scenario lines were not routed at their optimal length\n"
+    )  # (issue 21: exit 1 says why)
     report = json.loads(result.stdout)
     assert report["matched"] == 1 and report["worst_gap"] == pytest.approx(7 - 5.24264069)
     assert report["worst_lines"] == [{"line": 2, "start": "r0c0", "goal": "r4c3", "length": 7.0, "optimal": 5.24264069}]
@@ -114,19 +116,27 @@ def test_another_map_name_is_a_warning(run, tmp_path):
     scen.write_text("version 1.0\n0 maps/other.map 3 3 0 0 2 2 2.82842712\n0 maps/other.map 3 3 0 1 2 2 2.41421356\n")
     result = run(["train", path, "--moves", "8", "--scenarios", scen, "--model", model])
     assert result.exit_code == 0
-    assert result.stderr.startswith(f"warning: {scen}:2: the scenario names the map 'maps/other.map', not 'open.map', the file this model was trained on\n")
+    assert result.stderr.startswith(
+        f"warning: {scen}:2: the scenario names the map 'maps/other.map', not 'open.map', the file this model was trained on\n"
+    )
     assert checked(run, scen, model)["matched"] == 2
 
 
-@pytest.mark.parametrize("line, message", [
-    ("0\topen.map\t4\t3\t0\t0\t1\t1", "a scenario line has 9 fields (bucket map width height start_x start_y goal_x goal_y "
-                                       "optimal_length), this one has 8: '0\\topen.map\\t4\\t3\\t0\\t0\\t1\\t1'"),
-    ("0 open.map 5 3 0 0 1 1 1.4", "the line says the map is 5 wide and 3 high, but 'open' is 4 wide and 3 high"),
-    ("0 open.map 4 3 4 0 1 1 1.4", "the start (x 4, y 0: cell r0c4) is outside the 3 x 4 grid"),
-    ("0 open.map 4 3 0 0 1 1 1.4", "the goal (x 1, y 1: cell r1c1) is blocked (shelving)"),
-    ("0 open.map 4 3 0 -1 1 0 1", "start_y must be a whole number, 0 or more, got '-1'"),
-    ("0 open.map 4 3 0 0 2 0 two", "optimal_length must be a number, 0 or more, got 'two'"),
-])
+@pytest.mark.parametrize(
+    "line, message",
+    [
+        (
+            "0\topen.map\t4\t3\t0\t0\t1\t1",
+            "a scenario line has 9 fields (bucket map width height start_x start_y goal_x goal_y "
+            "optimal_length), this one has 8: '0\\topen.map\\t4\\t3\\t0\\t0\\t1\\t1'",
+        ),
+        ("0 open.map 5 3 0 0 1 1 1.4", "the line says the map is 5 wide and 3 high, but 'open' is 4 wide and 3 high"),
+        ("0 open.map 4 3 4 0 1 1 1.4", "the start (x 4, y 0: cell r0c4) is outside the 3 x 4 grid"),
+        ("0 open.map 4 3 0 0 1 1 1.4", "the goal (x 1, y 1: cell r1c1) is blocked (shelving)"),
+        ("0 open.map 4 3 0 -1 1 0 1", "start_y must be a whole number, 0 or more, got '-1'"),
+        ("0 open.map 4 3 0 0 2 0 two", "optimal_length must be a number, 0 or more, got 'two'"),
+    ],
+)
 def test_bad_lines_are_refused_with_their_line(line, message, run, tmp_path):
     path = tmp_path / "open.map"
     path.write_text(header(3, 4) + "....\n.@..\n....\n")
@@ -145,9 +155,15 @@ def test_bad_version_and_option_mistakes(run, tmp_path, model_path):
     scen.write_text("version 2\n0 open.map 2 2 0 0 1 1 1.41421356\n")
     assert_clean_error(run(["train", path, "--scenarios", scen]), 2, f"{scen}:1: expected 'version 1' (or 'version 1.0'), got 'version 2'")
     scen.write_text("version 1\n0 open.map 2 2 0 0 1 1 1.41421356\n")
-    assert_clean_error(run(["train", path, "--scenarios", scen, "--goal", "r0c0"]), 2,
-                       "--goal and --scenarios do not go together: the scenario file names the goals")
+    assert_clean_error(
+        run(["train", path, "--scenarios", scen, "--goal", "r0c0"]),
+        2,
+        "--goal and --scenarios do not go together: the scenario file names the goals",
+    )
     assert_clean_error(run(["train", path, "--bucket", "1"]), 2, "--bucket picks lines of a scenario file: give it with --scenarios")
-    assert_clean_error(run(["train", path, "--moves", "8", "--scenarios", scen, "--bucket", "3"]), 2,
-                       f"{scen}: the scenario file has no line in bucket 3: nothing to train")
+    assert_clean_error(
+        run(["train", path, "--moves", "8", "--scenarios", scen, "--bucket", "3"]),
+        2,
+        f"{scen}: the scenario file has no line in bucket 3: nothing to train",
+    )
     assert not model_path.exists()

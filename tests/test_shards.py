@@ -5,14 +5,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import GUITAR
+from test_optimality import random_layout_yaml
 
 import qroute.learning.training
 from qroute.layouts.layout import load_layout
 from qroute.learning.plan import TrainingOptions, plan_training
 from qroute.learning.training import train
-
-from helpers import GUITAR
-from test_optimality import random_layout_yaml
 
 OPTION_SETS = {
     "q-learning": TrainingOptions(),
@@ -85,13 +84,16 @@ import sys  # noqa: E402
 import time  # noqa: E402
 
 from helpers import ROOT, assert_clean_error  # noqa: E402
+
 from qroute.model.trained import load_model  # noqa: E402
 
 distributed = pytest.importorskip("distributed", reason="the Dask tests need qroute[dask]")
 
 
 def qroute_process(args, **kwargs):
-    return subprocess.run([sys.executable, "-m", "qroute", *map(str, args)], capture_output=True, text=True, cwd=ROOT, timeout=180, **kwargs)
+    return subprocess.run(
+        [sys.executable, "-m", "qroute", *map(str, args)], capture_output=True, text=True, cwd=ROOT, timeout=180, **kwargs
+    )
 
 
 def corridor_layout(write_layout, n=40):
@@ -99,8 +101,11 @@ def corridor_layout(write_layout, n=40):
     return write_layout(text, name="corridor.yaml")
 
 
-@pytest.mark.parametrize("extra", [[], ["--slip", "0.15", "--episodes", "150"], ["--method", "sarsa", "--episodes", "100"]],
-                         ids=["deterministic", "slip", "sarsa"])
+@pytest.mark.parametrize(
+    "extra",
+    [[], ["--slip", "0.15", "--episodes", "150"], ["--method", "sarsa", "--episodes", "100"]],
+    ids=["deterministic", "slip", "sarsa"],
+)
 def test_two_workers_write_the_same_q_values_as_one_process(extra, write_layout, tmp_path):
     layout = corridor_layout(write_layout)
     alone, shards = tmp_path / "alone.npz", tmp_path / "shards.npz"
@@ -124,7 +129,9 @@ def test_two_workers_write_the_same_q_values_as_one_process(extra, write_layout,
 def test_on_an_8_connected_grid_the_cluster_plans_from_the_longest_distance_as_one_process_does(write_layout, tmp_path):
     # diagonal moves are sqrt(2) long: the plan's float32 rule needs the longest route's distance,
     # which the shards find and the client takes the largest of
-    layout = write_layout("name: octile\nmoves: 8\ngrid: |\n  ........\n  .##.##..\n  ........\n  .#..#.#.\n  ........\n", name="octile.yaml")
+    layout = write_layout(
+        "name: octile\nmoves: 8\ngrid: |\n  ........\n  .##.##..\n  ........\n  .#..#.#.\n  ........\n", name="octile.yaml"
+    )
     alone, shards = tmp_path / "alone.npz", tmp_path / "shards.npz"
     first = qroute_process(["train", layout, "--model", alone, "-q"])
     assert first.returncode == 0, first.stderr
@@ -140,14 +147,18 @@ def test_on_an_8_connected_grid_the_cluster_plans_from_the_longest_distance_as_o
 def test_without_dask_the_cluster_options_are_one_line_errors(run, monkeypatch):
     monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed raises ImportError
     assert_clean_error(run(["train", GUITAR, "--workers", "2"]), 2, "--workers needs Dask: pip install 'qroute[dask]'")
-    assert_clean_error(run(["train", GUITAR, "--scheduler", "tcp://127.0.0.1:8786"]), 2, "--scheduler needs Dask: pip install 'qroute[dask]'")
+    assert_clean_error(
+        run(["train", GUITAR, "--scheduler", "tcp://127.0.0.1:8786"]), 2, "--scheduler needs Dask: pip install 'qroute[dask]'"
+    )
 
 
 def test_without_the_cluster_options_dask_is_not_imported(tmp_path):
-    probe = ("import sys, runpy; sys.argv = ['qroute', 'train', sys.argv[1], '--model', sys.argv[2], '-q']\n"
-             "try:\n    runpy.run_module('qroute', run_name='__main__')\n"
-             "except SystemExit:\n    pass\n"
-             "print('dask' in sys.modules, 'distributed' in sys.modules)")
+    probe = (
+        "import sys, runpy; sys.argv = ['qroute', 'train', sys.argv[1], '--model', sys.argv[2], '-q']\n"
+        "try:\n    runpy.run_module('qroute', run_name='__main__')\n"
+        "except SystemExit:\n    pass\n"
+        "print('dask' in sys.modules, 'distributed' in sys.modules)"
+    )
     result = subprocess.run([sys.executable, "-c", probe, GUITAR, tmp_path / "m.npz"], capture_output=True, text=True, cwd=ROOT, timeout=60)
     assert result.stdout.strip().splitlines()[-1] == "False False", result.stderr
 
@@ -165,8 +176,11 @@ def test_shard_size_follows_the_workers_and_the_clients_memory():
     assert shard_size(site, 10_000, 2, 5e8) == 312  # within half a worker: (250 MB - 68.7 MB fixed) / 0.58 MB
     assert shard_size(site, 10_000, 2, None, client_memory=2e8) == 333  # 3 copies of the rows in half the client's memory
     assert shard_size(site, 10_000, 2, None, asked=10) == 10
-    with pytest.raises(OptionError, match=r"^--shard-goals 2,000: the client would hold about 600 MB of a shard's rows, "
-                                          r"more than this machine's 500 MB of free memory; give at most 833$"):
+    with pytest.raises(
+        OptionError,
+        match=r"^--shard-goals 2,000: the client would hold about 600 MB of a shard's rows, "
+        r"more than this machine's 500 MB of free memory; give at most 833$",
+    ):
         shard_size(site, 10_000, 2, None, client_memory=5e8, asked=2_000)
     with pytest.raises(ResourceError, match=r"^one goal of 'site' needs about 69 MB, more than 50% of a worker's 100 MB$"):
         shard_size(site, 10_000, 2, 1e8)
@@ -176,8 +190,11 @@ def test_cluster_option_mistakes(run):
     assert_clean_error(run(["train", GUITAR, "--shard-goals", "3"]), 2, "--shard-goals needs --workers N or --scheduler ADDRESS")
     assert_clean_error(run(["train", GUITAR, "--workers", "0"]), 2, "--workers must be at least 1, got 0")
     assert_clean_error(run(["train", GUITAR, "--workers", "2", "--shard-goals", "0"]), 2, "--shard-goals must be at least 1, got 0")
-    assert_clean_error(run(["train", GUITAR, "--workers", "2", "--scheduler", "tcp://127.0.0.1:1"]), 2,
-                       "--workers starts a local cluster and --scheduler uses a running one: give one of them")
+    assert_clean_error(
+        run(["train", GUITAR, "--workers", "2", "--scheduler", "tcp://127.0.0.1:1"]),
+        2,
+        "--workers starts a local cluster and --scheduler uses a running one: give one of them",
+    )
     # the options and goals are checked before a cluster is started or reached
     assert_clean_error(run(["train", GUITAR, "--workers", "2", "--goal", "L10"]), 2, startswith="unknown location 'L10'")
     assert_clean_error(run(["train", GUITAR, "--scheduler", "tcp://127.0.0.1:9", "--alpha", "5"]), 2, startswith="--alpha must be")
@@ -207,11 +224,17 @@ def test_a_shard_larger_than_a_worker_is_refused_before_any_work(tmp_path, train
     layout = tmp_path / "warehouse.yaml"
     write_warehouse(layout, 3000)
     before = trained_guitar.read_bytes()
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None, memory_limit="200MB") as cluster:
-        result = qroute_process(["train", layout, "--model", trained_guitar, "--scheduler", cluster.scheduler_address, "--shard-goals", "2000"])
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None, memory_limit="200MB"
+    ) as cluster:
+        result = qroute_process(
+            ["train", layout, "--model", trained_guitar, "--scheduler", cluster.scheduler_address, "--shard-goals", "2000"]
+        )
     assert result.returncode == 2
-    assert result.stderr == ("error: --shard-goals 2,000: a shard would need about 416 MB, more than a worker's 200 MB memory limit; "
-                             "give at most 185 (half a worker)\n")
+    assert result.stderr == (
+        "error: --shard-goals 2,000: a shard would need about 416 MB, more than a worker's 200 MB memory limit; "
+        "give at most 185 (half a worker)\n"
+    )
     assert trained_guitar.read_bytes() == before
     assert sorted(p.name for p in tmp_path.glob("*.npz*")) == ["model.npz"]
 
@@ -223,7 +246,10 @@ def test_an_unreachable_scheduler_is_a_one_line_error(tmp_path):
     assert not (tmp_path / "m.npz").exists()
     # (in a process of its own: the half-made Dask client left behind would stall the next cluster a test starts)
     result = qroute_process(["train", GUITAR, "--model", tmp_path / "m.npz", "--scheduler", "foo"])
-    assert (result.returncode, result.stderr) == (2, "error: cannot reach the Dask scheduler at 'foo': missing port number in address 'foo'\n")
+    assert (result.returncode, result.stderr) == (
+        2,
+        "error: cannot reach the Dask scheduler at 'foo': missing port number in address 'foo'\n",
+    )
 
 
 def busy_worker_processes(parent_pid: int, timeout: float = 60.0):
@@ -233,8 +259,11 @@ def busy_worker_processes(parent_pid: int, timeout: float = 60.0):
     parent = psutil.Process(parent_pid)
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        workers = [p for p in parent.children(recursive=True)
-                   if "spawn_main" in " ".join(p.cmdline()) and "resource_tracker" not in " ".join(p.cmdline())]
+        workers = [
+            p
+            for p in parent.children(recursive=True)
+            if "spawn_main" in " ".join(p.cmdline()) and "resource_tracker" not in " ".join(p.cmdline())
+        ]
         if len(workers) >= 2 and all(p.cpu_times().user > 1.0 for p in workers):
             return workers
         time.sleep(0.2)
@@ -259,8 +288,14 @@ def test_a_killed_worker_never_leaves_a_model_with_missing_goals(retries, tmp_pa
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     if not retries:
         env["DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES"] = "0"
-    child = subprocess.Popen([sys.executable, "-m", "qroute", "train", layout, "--model", trained_guitar, "--workers", "2", *options],
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=env)
+    child = subprocess.Popen(
+        [sys.executable, "-m", "qroute", "train", layout, "--model", trained_guitar, "--workers", "2", *options],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+        env=env,
+    )
     try:
         victim = busy_worker_processes(child.pid)[0]
         os.kill(victim.pid, signal.SIGKILL)
@@ -285,7 +320,9 @@ def test_a_killed_worker_never_leaves_a_model_with_missing_goals(retries, tmp_pa
         assert trained_guitar.read_bytes() == before
 
 
-@pytest.mark.parametrize("stop, code, said", [("SIGTERM", 143, "interrupted by SIGTERM"), ("SIGINT", 130, "interrupted")], ids=["SIGTERM", "Ctrl-C"])
+@pytest.mark.parametrize(
+    "stop, code, said", [("SIGTERM", 143, "interrupted by SIGTERM"), ("SIGINT", 130, "interrupted")], ids=["SIGTERM", "Ctrl-C"]
+)
 def test_a_stop_during_cluster_training_keeps_the_old_model_and_stops_the_cluster(stop, code, said, tmp_path, trained_guitar):
     import signal
 
@@ -295,9 +332,16 @@ def test_a_stop_during_cluster_training_keeps_the_old_model_and_stops_the_cluste
     before = trained_guitar.read_bytes()
     # A shell's background job ignores SIGINT; the user's qroute at a terminal does not. Ctrl-C at
     # a terminal signals the whole process group: the workers too.
-    child = subprocess.Popen([sys.executable, "-m", "qroute", "train", layout, "--model", trained_guitar, "--workers", "2", *options],
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)),
-                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL), start_new_session=True)
+    child = subprocess.Popen(
+        [sys.executable, "-m", "qroute", "train", layout, "--model", trained_guitar, "--workers", "2", *options],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+        env=dict(os.environ, PYTHONPATH=str(ROOT)),
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        start_new_session=True,
+    )
     try:
         workers = busy_worker_processes(child.pid)
         if stop == "SIGINT":

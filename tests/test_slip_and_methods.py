@@ -16,15 +16,14 @@ from fractions import Fraction
 import networkx as nx
 import numpy as np
 import pytest
+from helpers import GUITAR, LAYOUTS
 
-from qroute.mdp.environment import Environment
-from qroute.mdp.exact import STAY, bellman_values, policy_values
 from qroute.layouts.layout import load_layout, parse_layout_yaml
 from qroute.learning.plan import TrainingOptions, plan_training
 from qroute.learning.training import train
+from qroute.mdp.environment import Environment
+from qroute.mdp.exact import STAY, bellman_values, policy_values
 from qroute.model.trained import load_model
-
-from helpers import GUITAR, LAYOUTS
 
 SMALL = LAYOUTS / "small-warehouse.yaml"
 
@@ -76,8 +75,7 @@ def solve_policy(moves, policy, slip, gamma, reward, goal, terminal=True, stay_r
 def q_of(moves, v, slip, gamma, reward):
     """Q(s, a) = sum_s' P(s'|s, a) (R(s, s') + gamma V(s')) for every move (s, a)."""
     return {
-        (s, a): sum(p * (reward(s, t) + gamma * v[t]) for t, p in slip_outcomes(moves, s, a, slip).items())
-        for s in moves for a in moves[s]
+        (s, a): sum(p * (reward(s, t) + gamma * v[t]) for t, p in slip_outcomes(moves, s, a, slip).items()) for s in moves for a in moves[s]
     }
 
 
@@ -240,8 +238,9 @@ def test_value_iteration_corridor_destination_bonus_by_hand():
     assert env.rewards.scheme == "destination-bonus" and env.rewards.gamma == 0.75
     q, q_stay, _ = bellman_values(env)
     got = qroute_q_by_move(layout, q[:, 0])
-    assert got == pytest.approx({("A", "B"): float(va), ("B", "C"): float(vb), ("B", "A"): float(7 + Fraction(948, 71)),
-                                 ("C", "B"): float(va)}, abs=1e-6)
+    assert got == pytest.approx(
+        {("A", "B"): float(va), ("B", "C"): float(vb), ("B", "A"): float(7 + Fraction(948, 71)), ("C", "B"): float(va)}, abs=1e-6
+    )
     assert float(q_stay[0]) == pytest.approx(40.0, abs=1e-6)
     assert env.values(q, q_stay)[:, 0].tolist() == pytest.approx([float(va), float(vb), 40.0], abs=1e-6)
 
@@ -286,8 +285,17 @@ rewards:
   goal: 10
 """
 TRAP_MOVES = {
-    "S": {"H": 1.0, "A": 1.0}, "H": {"S": 1.0, "G": 1.0, "T1": 1.0}, "A": {"B": 1.0}, "B": {"G": 1.0}, "G": {"H": 1.0},
-    "T1": {"T2": 1.0}, "T2": {"T3": 1.0}, "T3": {"T4": 1.0}, "T4": {"T5": 1.0}, "T5": {"T6": 1.0}, "T6": {"S": 1.0},
+    "S": {"H": 1.0, "A": 1.0},
+    "H": {"S": 1.0, "G": 1.0, "T1": 1.0},
+    "A": {"B": 1.0},
+    "B": {"G": 1.0},
+    "G": {"H": 1.0},
+    "T1": {"T2": 1.0},
+    "T2": {"T3": 1.0},
+    "T3": {"T4": 1.0},
+    "T4": {"T5": 1.0},
+    "T5": {"T6": 1.0},
+    "T6": {"S": 1.0},
 }
 TRAP_POLICY = {"S": "A", "H": "G", "A": "B", "B": "G", "T1": "T2", "T2": "T3", "T3": "T4", "T4": "T5", "T5": "T6", "T6": "S"}
 
@@ -437,14 +445,25 @@ def check_json(run, model):
 
 
 TRAININGS = (
-    ["--method", "q-learning"], ["--method", "sarsa"], ["--method", "value-iteration"],
-    ["--method", "q-learning", "--slip", "0.2"], ["--method", "sarsa", "--slip", "0.2"], ["--method", "value-iteration", "--slip", "0.2"],
-    ["--explore", "softmax"], ["--explore", "softmax", "--slip", "0.2"],
+    ["--method", "q-learning"],
+    ["--method", "sarsa"],
+    ["--method", "value-iteration"],
+    ["--method", "q-learning", "--slip", "0.2"],
+    ["--method", "sarsa", "--slip", "0.2"],
+    ["--method", "value-iteration", "--slip", "0.2"],
+    ["--explore", "softmax"],
+    ["--explore", "softmax", "--slip", "0.2"],
 )
 KNOWN_FAILURES: dict = {}  # (layout, training) -> reason, for a default training that fails check
 PASSING = [
-    pytest.param(layout, args, id=f"{layout.stem}-{'-'.join(a.lstrip('-') for a in args)}",
-                 marks=[pytest.mark.xfail(reason=KNOWN_FAILURES[(layout, tuple(args))], strict=True)] if (layout, tuple(args)) in KNOWN_FAILURES else [])
+    pytest.param(
+        layout,
+        args,
+        id=f"{layout.stem}-{'-'.join(a.lstrip('-') for a in args)}",
+        marks=[pytest.mark.xfail(reason=KNOWN_FAILURES[(layout, tuple(args))], strict=True)]
+        if (layout, tuple(args)) in KNOWN_FAILURES
+        else [],
+    )
     for layout in (GUITAR, SMALL)
     for args in TRAININGS
 ]
@@ -510,7 +529,10 @@ def test_check_text_report(run, tmp_path):
     text = run(["check", "--model", model, "--worst", "2"])
     assert text.exit_code == 1
     lines = text.stdout.splitlines()
-    assert lines[0] == f"optimal_fraction {report['optimal_fraction']:.6g} ({report['optimal']} of 72 pairs optimal against shortest routes (hops), tolerance 0)"
+    assert (
+        lines[0]
+        == f"optimal_fraction {report['optimal_fraction']:.6g} ({report['optimal']} of 72 pairs optimal against shortest routes (hops), tolerance 0)"
+    )
     assert lines[1] == "worst_gap never arrives"
     assert lines[2:] == [f"  {p['start']} → {p['goal']}: gap never arrives" for p in report["worst_pairs"][:2]]
 
@@ -575,8 +597,10 @@ def test_destination_bonus_on_a_weighted_layout_is_refused(run, write_layout, mo
     result = run(["train", path, "--rewards", "destination-bonus"])
     assert result.exit_code == 2
     assert result.stdout == ""
-    assert result.stderr == ("error: destination-bonus rewards pay every move the same, so they would ignore this "
-                             "layout's distances; use --rewards living-penalty\n")
+    assert result.stderr == (
+        "error: destination-bonus rewards pay every move the same, so they would ignore this "
+        "layout's distances; use --rewards living-penalty\n"
+    )
     assert not model_path.exists()
 
 
@@ -684,5 +708,6 @@ def test_check_readme_example(run):
     assert run(["train", GUITAR, "--slip", "0.2"]).exit_code == 0
     result = run(["check"])
     assert result.exit_code == 0
-    assert result.stdout == ("optimal_fraction 1 (72 of 72 pairs optimal against the exact Bellman values under slip, tolerance 0.5)\n"
-                             "worst_gap 0\n")
+    assert result.stdout == (
+        "optimal_fraction 1 (72 of 72 pairs optimal against the exact Bellman values under slip, tolerance 0.5)\nworst_gap 0\n"
+    )

@@ -12,15 +12,14 @@ import time
 
 import numpy as np
 import pytest
+from helpers import GUITAR, LAYOUTS, ROOT, invoke
+from test_movingai import header
 
 import qroute.mdp.exact
-from qroute.mdp.exact import STAY, policy_values, value_iteration
 from qroute.layouts.layout import load_layout
 from qroute.learning.plan import TrainingOptions, plan_training
 from qroute.learning.training import train
-
-from helpers import GUITAR, LAYOUTS, ROOT, invoke
-from test_movingai import header
+from qroute.mdp.exact import STAY, policy_values, value_iteration
 
 AIMA = LAYOUTS / "aima-4x3.yaml"
 
@@ -66,14 +65,18 @@ def test_episodes_have_an_upper_bound(tmp_path, episodes, got):
 
 
 def _start(args, **kwargs):
-    return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
-                            env=dict(os.environ, PYTHONPATH=str(ROOT)), **kwargs)
+    return subprocess.Popen(
+        args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)), **kwargs
+    )
 
 
 @pytest.mark.parametrize("how", ["python -m qroute", "qroute script"])
 def test_a_ctrl_c_at_any_moment_of_start_up_is_one_line(how, tmp_path):
-    script = [sys.executable, "-c", "import sys; sys.argv[0] = 'qroute'; from qroute.cli import main; sys.exit(main())"] \
-        if how == "qroute script" else [sys.executable, "-m", "qroute"]
+    script = (
+        [sys.executable, "-c", "import sys; sys.argv[0] = 'qroute'; from qroute.cli import main; sys.exit(main())"]
+        if how == "qroute script"
+        else [sys.executable, "-m", "qroute"]
+    )
     args = [*script, "info", "--model", tmp_path / "missing.npz"]
     delays = [i * 0.02 for i in range(30)]  # 0 to 0.6 s
     interrupted = 0
@@ -96,8 +99,10 @@ def test_a_ctrl_c_at_any_moment_of_start_up_is_one_line(how, tmp_path):
 
 
 def test_a_ctrl_c_ignored_from_the_start_stays_ignored(tmp_path):
-    child = _start([sys.executable, "-m", "qroute", "info", "--model", str(tmp_path / "missing.npz")],
-                   preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    child = _start(
+        [sys.executable, "-m", "qroute", "info", "--model", str(tmp_path / "missing.npz")],
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
+    )
     time.sleep(0.05)
     child.send_signal(signal.SIGINT)
     out, err = child.communicate(timeout=60)
@@ -106,13 +111,25 @@ def test_a_ctrl_c_ignored_from_the_start_stays_ignored(tmp_path):
 
 def test_missing_glyphs_are_not_a_multi_line_warning(tmp_path, write_layout):
     pytest.importorskip("matplotlib")
-    layout = write_layout("locations: [\u5009\u5eab, \U0001F4E6]\nadjacency:\n  \u5009\u5eab: [\U0001F4E6]\n")
+    layout = write_layout("locations: [\u5009\u5eab, \U0001f4e6]\nadjacency:\n  \u5009\u5eab: [\U0001f4e6]\n")
     model = tmp_path / "m.npz"
-    proc = subprocess.run([sys.executable, "-m", "qroute", "train", str(layout), "--model", str(model), "-q"],
-                          capture_output=True, text=True, cwd=tmp_path, env=dict(os.environ, PYTHONPATH=str(ROOT)), timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "qroute", "train", str(layout), "--model", str(model), "-q"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env=dict(os.environ, PYTHONPATH=str(ROOT)),
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
-    proc = subprocess.run([sys.executable, "-m", "qroute", "route", "\u5009\u5eab", "\U0001F4E6", "--model", str(model), "--image", "r.png"],
-                          capture_output=True, text=True, cwd=tmp_path, env=dict(os.environ, PYTHONPATH=str(ROOT)), timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "qroute", "route", "\u5009\u5eab", "\U0001f4e6", "--model", str(model), "--image", "r.png"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env=dict(os.environ, PYTHONPATH=str(ROOT)),
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     assert "Glyph" not in proc.stderr and "UserWarning" not in proc.stderr, proc.stderr
     assert (tmp_path / "r.png").stat().st_size > 0
@@ -132,8 +149,26 @@ def test_one_episode_on_aima_trains_and_checks_in_seconds(tmp_path):
 
 def test_check_at_gamma_near_one_under_slip_is_fast(tmp_path):
     model = tmp_path / "m.npz"
-    assert invoke(["train", GUITAR, "--slip", "0.2", "--rewards", "destination-bonus", "--gamma", "0.9999", "--episodes", "300",
-                   "--model", model, "-q"]).exit_code == 0
+    assert (
+        invoke(
+            [
+                "train",
+                GUITAR,
+                "--slip",
+                "0.2",
+                "--rewards",
+                "destination-bonus",
+                "--gamma",
+                "0.9999",
+                "--episodes",
+                "300",
+                "--model",
+                model,
+                "-q",
+            ]
+        ).exit_code
+        == 0
+    )
     started = time.monotonic()
     result = invoke(["check", "--model", model])
     assert time.monotonic() - started < 20

@@ -13,18 +13,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from crafting import guitar_model, members, metadata_of, rewrite, saved  # noqa: F401 (guitar_model, saved: fixtures)
+from helpers import LAYOUTS, assert_clean_error
 
 from qroute.errors import ModelError, RouteError
 from qroute.layouts.layout import load_layout
 from qroute.learning.plan import TrainingOptions, plan_training
 from qroute.learning.training import train
-from qroute.model.trained import open_model, save_model
-from qroute.routing.routes import plan_route, plan_routes
 from qroute.model.store import ModelFile, content_hash, peek_model
 from qroute.model.store.reading import ModelFile as _ModelFile
-
-from helpers import LAYOUTS, assert_clean_error
-from crafting import guitar_model, members, metadata_of, rewrite, saved  # noqa: F401 (guitar_model, saved: fixtures)
+from qroute.model.trained import open_model, save_model
+from qroute.routing.routes import plan_route, plan_routes
 
 
 @pytest.fixture(scope="module")
@@ -58,7 +57,10 @@ def test_a_goal_row_is_one_slice_of_the_file_at_its_offset(saved, guitar_model):
     with zipfile.ZipFile(saved) as archive:
         info = archive.getinfo("q.npy")
     data = saved.read_bytes()
-    name_length, extra_length = int.from_bytes(data[info.header_offset + 26 : info.header_offset + 28], "little"), int.from_bytes(data[info.header_offset + 28 : info.header_offset + 30], "little")
+    name_length, extra_length = (
+        int.from_bytes(data[info.header_offset + 26 : info.header_offset + 28], "little"),
+        int.from_bytes(data[info.header_offset + 28 : info.header_offset + 30], "little"),
+    )
     start = info.header_offset + 30 + name_length + extra_length
     header = io.BytesIO(data[start : start + 128])
     np.lib.format.read_magic(header)
@@ -82,12 +84,16 @@ def test_route_with_a_stop_reads_the_stop_and_the_goal(run, trained_guitar, read
     assert sorted(sum(reads, [])) == sorted([column_of(model, "L3"), column_of(model, "L1")])
 
 
-@pytest.mark.parametrize("args", [
-    ["show-qtable", "--goal", "L3", "--format", "csv"],
-    ["show-qtable", "--goal", "L3", "--format", "table"],
-    ["show-policy", "--goal", "L3"],
-    ["simulate", "L9", "L3", "--trips", "10"],
-], ids=["show-qtable-csv", "show-qtable-table", "show-policy", "simulate"])
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["show-qtable", "--goal", "L3", "--format", "csv"],
+        ["show-qtable", "--goal", "L3", "--format", "table"],
+        ["show-policy", "--goal", "L3"],
+        ["simulate", "L9", "L3", "--trips", "10"],
+    ],
+    ids=["show-qtable-csv", "show-qtable-table", "show-policy", "simulate"],
+)
 def test_one_goal_commands_read_one_goal(run, trained_guitar, reads, args):
     result = run(args)
     assert result.exit_code == 0, result.stderr
@@ -147,11 +153,13 @@ def test_batch_routes_are_the_single_routes_for_every_pair(tmp_path, warehouse_m
 def test_batch_routes_through_a_hub_and_a_dead_end_are_the_single_routes(write_layout):
     # A hub with 30 moves (slots few locations have, done apart) and a location with no way out.
     leaves = [f"A{i}" for i in range(1, 31)]
-    layout = load_layout(write_layout(f"""
-        locations: [H, {', '.join(leaves)}, D]
-        adjacency: {{H: [{', '.join(leaves)}]}}
+    layout = load_layout(
+        write_layout(f"""
+        locations: [H, {", ".join(leaves)}, D]
+        adjacency: {{H: [{", ".join(leaves)}]}}
         one_way: {{A7: [D]}}
-    """))
+    """)
+    )
     assert layout.move_table.sparse  # the hub's moves beyond the first are sparse slots
     model = train(plan_training(layout, TrainingOptions()))
     pairs = [(s, g) for s in range(layout.size) for g in range(layout.size)]
@@ -168,13 +176,15 @@ def test_batch_routes_through_a_hub_and_a_dead_end_are_the_single_routes(write_l
 
 
 def test_batch_routes_add_up_distances_like_single_routes(write_layout, tmp_path):
-    layout = load_layout(write_layout("""
+    layout = load_layout(
+        write_layout("""
         locations: [A, B, C, D]
         adjacency:
           A: {B: 1.5, C: 0.1}
           B: {D: 2.25}
           C: {D: 3.3}
-    """))
+    """)
+    )
     model = train(plan_training(layout, TrainingOptions()))
     pairs = [(s, g) for s in range(4) for g in range(4)]
     for (s, g), found in zip(pairs, plan_routes(model, pairs)):
@@ -200,11 +210,18 @@ def test_content_hash_covers_metadata_goals_stay_values_and_digests(saved):
     bumped_digests = arrays["digests"].copy()
     bumped_digests[4, 0] ^= 1
     changed_meta = dict(meta, written_at="2000-01-01T00:00:00+00:00")
-    assert len({base,
+    assert (
+        len(
+            {
+                base,
                 content_hash(changed_meta, arrays["goals"], arrays["q_stay"], arrays["digests"]),
                 content_hash(meta, arrays["goals"][::-1].copy(), arrays["q_stay"], arrays["digests"]),
                 content_hash(meta, arrays["goals"], bumped_stay, arrays["digests"]),
-                content_hash(meta, arrays["goals"], arrays["q_stay"], bumped_digests)}) == 5
+                content_hash(meta, arrays["goals"], arrays["q_stay"], bumped_digests),
+            }
+        )
+        == 5
+    )
 
 
 def test_each_digest_is_the_sha256_of_its_row(saved):

@@ -14,16 +14,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from crafting import encoded, guitar_model, members, metadata_of, npy_bytes, resealed, rewrite, saved, write_members, write_zip  # noqa: F401 (fixtures)
+from helpers import assert_clean_error
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from qroute.errors import ModelError
 from qroute.model.trained import load_model
-
-from helpers import assert_clean_error
-from crafting import (encoded, guitar_model, members, metadata_of, npy_bytes, resealed, rewrite, saved,  # noqa: F401 (fixtures)
-                      write_members, write_zip)
-
 
 # ----------------------------------------------------------------------------------------------
 # Hostile files: each refused in one line, before anything big is read or allocated
@@ -78,41 +75,58 @@ def _with_member(saved: Path, tmp_path: Path, name: str, data: bytes) -> Path:
     return write_zip(tmp_path / f"crafted-{name}.npz", entries)
 
 
-@pytest.mark.parametrize("shape, descr, payload, problem", [
-    ((-1, 16), "<f4", 64, "member 'q.npy' claims an impossible shape (-1, 16)"),
-    ((9, 16), "|O", 9 * 16 * 8, "member 'q.npy' holds object values in a layout qroute never writes"),
-    ((2**62, 2**62), "<f4", 0, "member 'q.npy' claims shape (4611686018427387904, 4611686018427387904) but holds 0 bytes"),
-], ids=["negative", "object", "overflowing"])
+@pytest.mark.parametrize(
+    "shape, descr, payload, problem",
+    [
+        ((-1, 16), "<f4", 64, "member 'q.npy' claims an impossible shape (-1, 16)"),
+        ((9, 16), "|O", 9 * 16 * 8, "member 'q.npy' holds object values in a layout qroute never writes"),
+        ((2**62, 2**62), "<f4", 0, "member 'q.npy' claims shape (4611686018427387904, 4611686018427387904) but holds 0 bytes"),
+    ],
+    ids=["negative", "object", "overflowing"],
+)
 def test_members_with_impossible_headers_are_refused(saved, tmp_path, shape, descr, payload, problem):
     refused(_with_member(saved, tmp_path, "q", _npy_claiming(shape, descr, payload)), f"{DAMAGED} ({problem})")
 
 
 def test_fortran_order_member_is_refused(saved, tmp_path):
     q = np.asfortranarray(members(saved)["q"])
-    refused(_with_member(saved, tmp_path, "q", npy_bytes(q)), f"{DAMAGED} (member 'q.npy' holds float32 values in a layout qroute never writes)")
+    refused(
+        _with_member(saved, tmp_path, "q", npy_bytes(q)), f"{DAMAGED} (member 'q.npy' holds float32 values in a layout qroute never writes)"
+    )
 
 
 def test_garbage_npy_header_is_refused(saved, tmp_path):
-    refused(_with_member(saved, tmp_path, "goals", b"\x93NUMPY\x01\x00\x10\x00{'descr': os.sy}\n"), f"{DAMAGED} (member 'goals.npy' is not a readable .npy array)")
+    refused(
+        _with_member(saved, tmp_path, "goals", b"\x93NUMPY\x01\x00\x10\x00{'descr': os.sy}\n"),
+        f"{DAMAGED} (member 'goals.npy' is not a readable .npy array)",
+    )
 
 
-@pytest.mark.parametrize("member, array", [
-    ("goals", np.arange(9, dtype=np.float64)),
-    ("goals", np.arange(9, dtype=np.int64).reshape(3, 3)),
-    ("q", np.zeros((9, 16), dtype=">f4")),
-    ("q_stay", np.zeros(8, dtype=np.float32)),
-    ("digests", np.zeros((9, 31), dtype=np.uint8)),
-], ids=["goals-float", "goals-2d", "q-big-endian", "q_stay-short", "digests-short"])
+@pytest.mark.parametrize(
+    "member, array",
+    [
+        ("goals", np.arange(9, dtype=np.float64)),
+        ("goals", np.arange(9, dtype=np.int64).reshape(3, 3)),
+        ("q", np.zeros((9, 16), dtype=">f4")),
+        ("q_stay", np.zeros(8, dtype=np.float32)),
+        ("digests", np.zeros((9, 31), dtype=np.uint8)),
+    ],
+    ids=["goals-float", "goals-2d", "q-big-endian", "q_stay-short", "digests-short"],
+)
 def test_members_of_the_wrong_dtype_or_shape_are_refused(saved, tmp_path, member, array):
     path = rewrite(saved, tmp_path / "wrong.npz", **{member: array})
     refused(path, f"the model's arrays do not fit together; {ALTERED}")
 
 
-@pytest.mark.parametrize("goals, problem", [
-    (np.array([0, 1, 2, 3, 4, 5, 6, 7, 9]), "out of range"),
-    (np.array([0, 1, 2, 3, 4, 5, 6, 7, -1]), "negative"),
-    (np.array([0, 1, 2, 3, 4, 5, 6, 7, 7]), "duplicated"),
-], ids=["out-of-range", "negative", "duplicated"])
+@pytest.mark.parametrize(
+    "goals, problem",
+    [
+        (np.array([0, 1, 2, 3, 4, 5, 6, 7, 9]), "out of range"),
+        (np.array([0, 1, 2, 3, 4, 5, 6, 7, -1]), "negative"),
+        (np.array([0, 1, 2, 3, 4, 5, 6, 7, 7]), "duplicated"),
+    ],
+    ids=["out-of-range", "negative", "duplicated"],
+)
 def test_goals_that_do_not_fit_the_layout_are_refused(saved, tmp_path, goals, problem):
     path = rewrite(saved, tmp_path / "goals.npz", reseal=True, goals=goals.astype(np.int64))
     refused(path, f"the model's Q-values do not fit its layout; {ALTERED}")
@@ -121,8 +135,16 @@ def test_goals_that_do_not_fit_the_layout_are_refused(saved, tmp_path, goals, pr
 def test_a_model_without_goals_is_refused(saved, tmp_path):
     meta = metadata_of(members(saved))
     meta["goal_count"] = 0
-    path = rewrite(saved, tmp_path / "empty.npz", reseal=True, meta=meta, goals=np.zeros(0, np.int64), q=np.zeros((0, 16), np.float32),
-                   q_stay=np.zeros(0, np.float32), digests=np.zeros((0, 32), np.uint8))
+    path = rewrite(
+        saved,
+        tmp_path / "empty.npz",
+        reseal=True,
+        meta=meta,
+        goals=np.zeros(0, np.int64),
+        q=np.zeros((0, 16), np.float32),
+        q_stay=np.zeros(0, np.float32),
+        digests=np.zeros((0, 32), np.uint8),
+    )
     refused(path, f"the model's metadata is damaged (goal_count is 0); {ALTERED}")
 
 
@@ -134,15 +156,25 @@ def test_metadata_nested_100000_deep_is_refused(saved, tmp_path):
 def test_metadata_nested_100000_deep_inside_a_field_is_refused(saved, tmp_path):
     text = metadata_of(members(saved))
     raw = json.dumps(text).replace('"training": {', '"training": {"deep": ' + "[" * 100_000 + "]" * 100_000 + ", ")
-    refused(rewrite(saved, tmp_path / "deep.npz", metadata=np.frombuffer(raw.encode(), np.uint8)), "the model's metadata is damaged (nested too deeply)")
+    refused(
+        rewrite(saved, tmp_path / "deep.npz", metadata=np.frombuffer(raw.encode(), np.uint8)),
+        "the model's metadata is damaged (nested too deeply)",
+    )
 
 
-@pytest.mark.parametrize("meta_json, message", [
-    ("[1, 2, 3]", "not a qroute model file"),
-    ('"qroute-model"', "not a qroute model file"),
-    ("null", "not a qroute model file"),
-    ('{"format": "qroute-model"}', "model format version None is not supported by qroute 0.2.0 (it reads version 2); train the model again"),
-], ids=["list", "string", "null", "no-version"])
+@pytest.mark.parametrize(
+    "meta_json, message",
+    [
+        ("[1, 2, 3]", "not a qroute model file"),
+        ('"qroute-model"', "not a qroute model file"),
+        ("null", "not a qroute model file"),
+        (
+            '{"format": "qroute-model"}',
+            "model format version None is not supported by qroute 0.2.0 (it reads version 2); train the model again",
+        ),
+    ],
+    ids=["list", "string", "null", "no-version"],
+)
 def test_metadata_of_the_wrong_shape_is_refused(saved, tmp_path, meta_json, message):
     refused(rewrite(saved, tmp_path / "shape.npz", metadata=np.frombuffer(meta_json.encode(), np.uint8)), message)
 
@@ -184,6 +216,7 @@ def test_metadata_fields_of_the_wrong_type_or_range_are_refused(saved, tmp_path,
     section[keys[-1]] = value
     if keys == ("layout",):
         from qroute.layouts.layout import spec_hash
+
         meta["layout_hash"] = spec_hash(value)
     arrays = resealed(members(saved), meta)
     if keys == ("content_hash",):
@@ -206,11 +239,17 @@ def test_a_nan_slip_is_refused_before_check_can_spend_minutes_on_it(run, saved, 
 def test_missing_metadata_fields_are_refused(saved, tmp_path):
     meta = metadata_of(members(saved))
     del meta["slip"], meta["rewards"]
-    refused(write_members(tmp_path / "lacking.npz", resealed(members(saved), meta)), f"the model's metadata is damaged (it lacks rewards, slip); {ALTERED}")
+    refused(
+        write_members(tmp_path / "lacking.npz", resealed(members(saved), meta)),
+        f"the model's metadata is damaged (it lacks rewards, slip); {ALTERED}",
+    )
 
 
-@pytest.mark.parametrize("spec", [{"grid": 5}, {"locations": ["A", "B"], "adjacency": {"A": ["B"]}}, {"locations": "ab"}, {"grid": ["..", "."]}],
-                         ids=["grid-number", "adjacency-list", "locations-string", "ragged"])
+@pytest.mark.parametrize(
+    "spec",
+    [{"grid": 5}, {"locations": ["A", "B"], "adjacency": {"A": ["B"]}}, {"locations": "ab"}, {"grid": ["..", "."]}],
+    ids=["grid-number", "adjacency-list", "locations-string", "ragged"],
+)
 def test_layout_specs_that_do_not_build_or_fit_are_refused(saved, tmp_path, spec):
     # How far a crafted spec gets depends on how strictly build_layout checks specs; it never gets
     # past the check that the layout fits the Q-values.
@@ -223,11 +262,17 @@ def test_layout_specs_that_do_not_build_or_fit_are_refused(saved, tmp_path, spec
         load_model(path)
     message = str(err.value)
     assert "\n" not in message
-    assert message.startswith(f"{path}: the model's layout is damaged (") or message == f"{path}: the model's Q-values do not fit its layout; {ALTERED}"
+    assert (
+        message.startswith(f"{path}: the model's layout is damaged (")
+        or message == f"{path}: the model's Q-values do not fit its layout; {ALTERED}"
+    )
 
 
 def test_an_extra_member_is_refused(saved, tmp_path):
-    refused(rewrite(saved, tmp_path / "extra.npz", payload=np.zeros(3)), f"the model file holds members qroute never writes (payload); it was altered or damaged")
+    refused(
+        rewrite(saved, tmp_path / "extra.npz", payload=np.zeros(3)),
+        "the model file holds members qroute never writes (payload); it was altered or damaged",
+    )
 
 
 def test_a_member_twice_is_refused(saved, tmp_path):
@@ -259,9 +304,21 @@ def test_a_model_of_format_1_asks_to_train_again(saved, tmp_path):
     arrays = members(saved)
     meta = metadata_of(arrays)
     v1 = {"format": "qroute-model", "format_version": 1, "qroute_version": "0.1.0", "layout": meta["layout"]}
-    path = write_members(tmp_path / "old.npz", {"q": arrays["q"].T.copy(), "q_stay": arrays["q_stay"], "goals": arrays["goals"],
-                                                "indptr": np.zeros(10, np.int64), "targets": np.zeros(16, np.int32), "metadata": encoded(v1)})
-    refused(path, "this model was written by qroute 0.1.0 in model format 1, which qroute 0.2.0 does not read; train it again with 'qroute train LAYOUT'")
+    path = write_members(
+        tmp_path / "old.npz",
+        {
+            "q": arrays["q"].T.copy(),
+            "q_stay": arrays["q_stay"],
+            "goals": arrays["goals"],
+            "indptr": np.zeros(10, np.int64),
+            "targets": np.zeros(16, np.int32),
+            "metadata": encoded(v1),
+        },
+    )
+    refused(
+        path,
+        "this model was written by qroute 0.1.0 in model format 1, which qroute 0.2.0 does not read; train it again with 'qroute train LAYOUT'",
+    )
 
 
 HOSTILE_FILES = ("random", "npy", "deflated", "nan-slip", "deep-json", "truncated", "format-1")
@@ -282,7 +339,7 @@ def _hostile(kind: str, saved: Path, tmp_path: Path) -> Path:
         meta["slip"] = float("nan")
         write_members(path, resealed(arrays, meta))
     elif kind == "deep-json":
-        write_members(path, dict(arrays, metadata=np.frombuffer(b"{\"a\":" * 50_000 + b"1" + b"}" * 50_000, np.uint8)))
+        write_members(path, dict(arrays, metadata=np.frombuffer(b'{"a":' * 50_000 + b"1" + b"}" * 50_000, np.uint8)))
     elif kind == "truncated":
         path.write_bytes(saved.read_bytes()[:-200])
     elif kind == "format-1":
@@ -291,9 +348,13 @@ def _hostile(kind: str, saved: Path, tmp_path: Path) -> Path:
 
 
 COMMANDS = {
-    "route": ["route", "L9", "L1"], "pairs": ["route", "--pairs", "-"], "show-qtable": ["show-qtable", "--format", "csv"],
-    "show-rewards": ["show-rewards", "--format", "csv"], "show-policy": ["show-policy", "--format", "csv"],
-    "check": ["check"], "simulate": ["simulate", "L9", "L1", "--trips", "5"],
+    "route": ["route", "L9", "L1"],
+    "pairs": ["route", "--pairs", "-"],
+    "show-qtable": ["show-qtable", "--format", "csv"],
+    "show-rewards": ["show-rewards", "--format", "csv"],
+    "show-policy": ["show-policy", "--format", "csv"],
+    "check": ["check"],
+    "simulate": ["simulate", "L9", "L1", "--trips", "5"],
 }
 
 
@@ -329,7 +390,12 @@ def _load_or_refuse(path: Path, original) -> None:
     assert loaded.q_stay.tobytes() == original.q_stay.tobytes()
     assert loaded.goals.tolist() == original.goals.tolist()
     assert (loaded.layout.spec, loaded.rewards, loaded.slip, loaded.options, loaded.training) == (
-        original.layout.spec, original.rewards, original.slip, original.options, original.training)
+        original.layout.spec,
+        original.rewards,
+        original.slip,
+        original.options,
+        original.training,
+    )
 
 
 def test_every_one_byte_flip_is_refused_or_harmless(saved, tmp_path):

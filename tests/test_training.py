@@ -4,15 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import GUITAR
 
-from qroute.mdp.environment import Q_DTYPE, Environment
 from qroute.errors import OptionError
 from qroute.layouts.layout import load_layout
 from qroute.learning.plan import TrainingOptions, plan_training
 from qroute.learning.training import train
+from qroute.mdp.environment import Q_DTYPE, Environment
 from qroute.routing.routes import plan_route
-
-from helpers import GUITAR
 
 
 @pytest.fixture(scope="module")

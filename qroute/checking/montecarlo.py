@@ -15,8 +15,8 @@ return G_t = r_t + gamma * G_{t+1} observed after visiting it, over its first vi
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
-from typing import Callable, Iterable, Iterator
 
 import numpy as np
 
@@ -30,18 +30,18 @@ LOG_COLUMNS = ("trip", "location", "reward")
 @dataclass(frozen=True)
 class TripStats:
     trips: int
-    success_rate: float      # share of trips that arrived within the step cap
-    mean_steps: float        # over all trips; a trip that did not arrive counts the steps it made
+    success_rate: float  # share of trips that arrived within the step cap
+    mean_steps: float  # over all trips; a trip that did not arrive counts the steps it made
     p95_steps: float
-    mean_return: float       # discounted with the model's gamma
+    mean_return: float  # discounted with the model's gamma
     hazard_rate: float = 0.0  # share of trips that ended in a hazard
 
 
 @dataclass(frozen=True)
 class Trips:
     stats: TripStats
-    visits: np.ndarray       # (N,) int64: how often a trip was at each location (every location
-                             # left, and the goal once per trip that arrived)
+    visits: np.ndarray  # (N,) int64: how often a trip was at each location (every location
+    # left, and the goal once per trip that arrived)
 
 
 TRIPS_PER_BATCH = 1 << 16  # trips stepped together; the log of one batch is what is held in memory
@@ -50,8 +50,9 @@ MAX_TRIPS = 1_000_000_000
 LogRows = Callable[[np.ndarray, np.ndarray, np.ndarray], None]
 
 
-def run_trips(model: Model, start: int, goal: int, trips: int, rng: np.random.Generator, max_steps: int,
-             log: LogRows | None = None) -> Trips:
+def run_trips(
+    model: Model, start: int, goal: int, trips: int, rng: np.random.Generator, max_steps: int, log: LogRows | None = None
+) -> Trips:
     """Run ``trips`` trips, a batch of them at a time as numpy arrays, each step one move of every
     trip still going. ``log(trip, location, reward)`` receives each batch's moves, trip by trip
     (trip numbers 1-based), in order; nothing is kept when there is no log. Memory is bounded by one
@@ -114,18 +115,24 @@ def run_trips(model: Model, start: int, goal: int, trips: int, rng: np.random.Ge
         if log is not None and logged:
             trip = np.concatenate([t for t, _, _ in logged])
             order = np.argsort(trip, kind="stable")  # steps were logged in time order: keep it per trip
-            log(trip[order] + first + 1, np.concatenate([loc for _, loc, _ in logged])[order],
-                np.concatenate([r for _, _, r in logged])[order])
+            log(
+                trip[order] + first + 1,
+                np.concatenate([loc for _, loc, _ in logged])[order],
+                np.concatenate([r for _, _, r in logged])[order],
+            )
     lengths = np.array(sorted(step_counts), dtype=np.float64)
     counts = np.array([step_counts[v] for v in sorted(step_counts)], dtype=np.int64)
-    return Trips(TripStats(
-        trips=trips,
-        success_rate=arrived / trips,
-        mean_steps=float((lengths * counts).sum() / trips),
-        p95_steps=_percentile(lengths, counts, 95.0),
-        mean_return=total_return / trips,
-        hazard_rate=in_hazard / trips,
-    ), visits)
+    return Trips(
+        TripStats(
+            trips=trips,
+            success_rate=arrived / trips,
+            mean_steps=float((lengths * counts).sum() / trips),
+            p95_steps=_percentile(lengths, counts, 95.0),
+            mean_return=total_return / trips,
+            hazard_rate=in_hazard / trips,
+        ),
+        visits,
+    )
 
 
 def _percentile(values: np.ndarray, counts: np.ndarray, q: float) -> float:
@@ -178,7 +185,9 @@ def read_trip_log(text: str, source: str) -> Iterator[tuple[str, list[tuple[str,
             raise InputError(f"{source}:{number}: the trip and the location must not be empty")
         if trip != current:
             if trip in seen:
-                raise InputError(f"{source}:{number}: trip {shown(trip)} goes on after another trip started; a trip's rows must be together")
+                raise InputError(
+                    f"{source}:{number}: trip {shown(trip)} goes on after another trip started; a trip's rows must be together"
+                )
             if current is not None:
                 yield current, moves
             seen.add(trip)

@@ -9,14 +9,14 @@ For every trained (start, goal) pair with start != goal that the layout connects
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
 from qroute.mdp.exact import STAY, bellman_values, policy_values, shortest_distances
-from qroute.model.trained import Model
 from qroute.model.records import CheckRecord
+from qroute.model.trained import Model
 from qroute.progress import ProgressReport
 
 RELATIVE_TOLERANCE = 1e-6
@@ -24,12 +24,12 @@ RELATIVE_TOLERANCE = 1e-6
 
 @dataclass(frozen=True)
 class CheckReport:
-    pairs: int                     # connected ordered pairs, start != goal
-    optimal: int                   # of those, how many the greedy policy serves optimally
-    unreachable: int               # ordered pairs the layout does not connect at all
-    worst_gap: float | None        # the largest gap; None when some pair never arrives
+    pairs: int  # connected ordered pairs, start != goal
+    optimal: int  # of those, how many the greedy policy serves optimally
+    unreachable: int  # ordered pairs the layout does not connect at all
+    worst_gap: float | None  # the largest gap; None when some pair never arrives
     worst_pairs: list[tuple[int, int, float | None]]  # (start, goal, gap), worst first
-    measure: str                   # what a gap counts: "hops", "distance" or "value"
+    measure: str  # what a gap counts: "hops", "distance" or "value"
 
     @property
     def optimal_fraction(self) -> float:
@@ -49,8 +49,13 @@ def default_tolerance(model: Model) -> float:
     return 0.5 * float(np.abs(env.move_reward).min(initial=1.0))
 
 
-def check_model(model: Model, worst: int = 5, tolerance: float | None = None, hops: np.ndarray | None = None,
-                progress: Callable[[ProgressReport], None] | None = None) -> CheckReport:
+def check_model(
+    model: Model,
+    worst: int = 5,
+    tolerance: float | None = None,
+    hops: np.ndarray | None = None,
+    progress: Callable[[ProgressReport], None] | None = None,
+) -> CheckReport:
     """Compare the greedy policy with the exact optimum for every trained pair (module docstring).
 
     A pair is optimal when its gap is at most ``tolerance`` (default: ``default_tolerance``), plus
@@ -64,7 +69,11 @@ def check_model(model: Model, worst: int = 5, tolerance: float | None = None, ho
     columns = np.arange(g)
     if model.slip == 0:
         measure = "hops" if not layout.weighted else "distance"
-        best = hops if hops is not None and not layout.weighted else shortest_distances(layout, goals, hops=not layout.weighted, progress=progress, phase="checking")
+        best = (
+            hops
+            if hops is not None and not layout.weighted
+            else shortest_distances(layout, goals, hops=not layout.weighted, progress=progress, phase="checking")
+        )
         reachable = np.isfinite(best)
         # Only goals with a route that is not tight all the way need their routes measured.
         picked = loose_columns(model, best)
@@ -81,7 +90,9 @@ def check_model(model: Model, worst: int = 5, tolerance: float | None = None, ho
             best_q = np.where(policy[goals, columns] >= 0, model.q[np.maximum(policy[goals, columns], 0), columns], -np.inf)
             policy[goals, columns] = np.where(model.q_stay >= best_q, STAY, policy[goals, columns])
         learned = policy_values(env, policy, progress=progress)
-        reachable = np.isfinite(hops if hops is not None else shortest_distances(layout, goals, hops=True, progress=progress, phase="checking"))
+        reachable = np.isfinite(
+            hops if hops is not None else shortest_distances(layout, goals, hops=True, progress=progress, phase="checking")
+        )
         gap = np.where(learned <= env.stuck_value, np.inf, best - learned)
         picked = columns
     if progress:
@@ -155,4 +166,3 @@ def route_lengths(model: Model, columns: np.ndarray | None = None) -> np.ndarray
         length = length + length[pointer, index]
         pointer = pointer[pointer, index]
     return np.where(pointer == goals[None, :], length, np.inf)
-

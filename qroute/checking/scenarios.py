@@ -18,8 +18,8 @@ RELATIVE_TOLERANCE = 1e-6  # the files give 8 decimals
 @dataclass(frozen=True)
 class LineResult:
     problem: Problem
-    length: float | None   # None: not routed
-    error: str | None      # why it was not routed
+    length: float | None  # None: not routed
+    error: str | None  # why it was not routed
 
     @property
     def gap(self) -> float | None:
@@ -55,8 +55,19 @@ def scenario_report(layout: Layout, results: list[LineResult], worst: int = 5) -
         "lines": len(results),
         "matched": sum(r.matched for r in results),
         "worst_gap": max((abs(cast(float, r.gap)) for r in routed), default=None),
-        "worst_lines": [{"line": r.problem.line, "start": names[r.problem.start], "goal": names[r.problem.goal],
-                         "length": r.length, "optimal": r.problem.optimal} for r in unmatched[:worst]],
-        "unroutable": [{"line": r.problem.line, "start": names[r.problem.start], "goal": names[r.problem.goal], "error": r.error}
-                       for r in results if r.length is None],
+        "worst_lines": [
+            {
+                "line": r.problem.line,
+                "start": names[r.problem.start],
+                "goal": names[r.problem.goal],
+                "length": r.length,
+                "optimal": r.problem.optimal,
+            }
+            for r in unmatched[:worst]
+        ],
+        "unroutable": [
+            {"line": r.problem.line, "start": names[r.problem.start], "goal": names[r.problem.goal], "error": r.error}
+            for r in results
+            if r.length is None
+        ],
     }

@@ -10,15 +10,16 @@ from __future__ import annotations
 import os
 import sys
 import warnings
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import typer
 from typer._click.globals import get_current_context
 from typer.core import TyperGroup
 
-from qroute.version import __version__
 from qroute.errors import ExitCode, QrouteError
 from qroute.output.terminal import Streams, make_output_safe
+from qroute.version import __version__
 
 
 class _PipeClosed(Exception):
@@ -34,8 +35,15 @@ class QrouteGroup(TyperGroup):
         except BrokenPipeError:
             raise _PipeClosed() from None
 
-    def main(self, args: Sequence[str] | None = None, prog_name: str | None = None, complete_var: str | None = None,
-             standalone_mode: bool = True, windows_expand_args: bool = True, **extra: Any) -> Any:
+    def main(
+        self,
+        args: Sequence[str] | None = None,
+        prog_name: str | None = None,
+        complete_var: str | None = None,
+        standalone_mode: bool = True,
+        windows_expand_args: bool = True,
+        **extra: Any,
+    ) -> Any:
         from qroute.cli.options import refresh_model_help
 
         make_output_safe()
@@ -45,8 +53,14 @@ class QrouteGroup(TyperGroup):
         # matplotlib's multi-line "Glyph 8594 (...) missing from font(s)": a box in the picture, not the user's business
         warnings.filterwarnings("ignore", message=r"Glyph \d+ .*missing from", category=UserWarning)
         try:
-            code = super().main(args=args, prog_name=prog_name or "qroute", complete_var=complete_var,
-                                standalone_mode=False, windows_expand_args=windows_expand_args, **extra)
+            code = super().main(
+                args=args,
+                prog_name=prog_name or "qroute",
+                complete_var=complete_var,
+                standalone_mode=False,
+                windows_expand_args=windows_expand_args,
+                **extra,
+            )
         except typer.TyperException as exc:  # typer's own usage errors: bad option, missing argument
             code = _usage_error(exc)
         except typer.Abort:
@@ -138,8 +152,9 @@ def _version(value: bool) -> None:
 
 
 @app.callback()
-def _root(version: bool = typer.Option(False, "--version", "-V", callback=_version, is_eager=True,
-                                       help="Show the version and exit.")) -> None:
+def _root(
+    version: bool = typer.Option(False, "--version", "-V", callback=_version, is_eager=True, help="Show the version and exit."),
+) -> None:
     """Route planner for warehouse robots that learns its routes with tabular Q-learning."""
 
 

@@ -17,25 +17,37 @@ if TYPE_CHECKING:
     from qroute.output.terminal import Streams
 
 
-@app.command(epilog=examples("qroute check", "qroute check --min-optimal 0.99 --format json", "qroute check --scenarios den312d.map.scen",
-                             "qroute train site.yaml && qroute check || echo 'routes not optimal'"))
+@app.command(
+    epilog=examples(
+        "qroute check",
+        "qroute check --min-optimal 0.99 --format json",
+        "qroute check --scenarios den312d.map.scen",
+        "qroute train site.yaml && qroute check || echo 'routes not optimal'",
+    )
+)
 def check(
     model: Optional[Path] = ModelOption,
     min_optimal: float = typer.Option(1.0, "--min-optimal", help="Exit 1 when the optimal fraction is below this, in [0, 1]."),
     tolerance: Optional[float] = typer.Option(
-        None, help="A gap up to this still counts as optimal. [default: 0 without slip; half a move's reward under slip]", show_default=False),
+        None,
+        help="A gap up to this still counts as optimal. [default: 0 without slip; half a move's reward under slip]",
+        show_default=False,
+    ),
     worst: int = typer.Option(5, help="How many of the worst pairs to list."),
     fmt: ReportFormat = report_format_option(),
     scenarios: Optional[Path] = typer.Option(
-        None, "--scenarios", help="Instead: route every line of this MovingAI .scen file and compare with its optimal length.",
-        show_default=False),
+        None,
+        "--scenarios",
+        help="Instead: route every line of this MovingAI .scen file and compare with its optimal length.",
+        show_default=False,
+    ),
 ) -> None:
     """Compare the learned routes of every trained pair with the exact optimum."""
     from qroute.checking.optimality import check_model, default_tolerance
     from qroute.model.trained import load_model
     from qroute.output import formats, reports
-    from qroute.output.text import escape_text
     from qroute.output.terminal import ProgressBar
+    from qroute.output.text import escape_text
 
     out = streams()
     if scenarios is not None:
@@ -80,5 +92,7 @@ def _check_scenarios(out: Streams, trained: Model, path: Path, worst: int, fmt: 
     else:
         out.out.writelines(escape_text(line) + "\n" for line in reports.scenario_lines(report, out.arrow()))
     if report["matched"] < report["lines"]:
-        out.note(f"error: {report['lines'] - report['matched']:,} of {report['lines']:,} scenario lines were not routed at their optimal length")
+        out.note(
+            f"error: {report['lines'] - report['matched']:,} of {report['lines']:,} scenario lines were not routed at their optimal length"
+        )
         raise typer.Exit(ExitCode.FAILED)

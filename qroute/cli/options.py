@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from enum import Enum
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Iterable, Optional
+from typing import TYPE_CHECKING, Any, Optional
 
 import typer
 
@@ -81,10 +82,16 @@ def complete_location(ctx: typer.Context, incomplete: str) -> list[str]:
 
 
 ModelOption: Any = typer.Option(None, "--model", help=model_help(), show_default=False)
-ShownGoalOption: Any = typer.Option(None, "--goal", help="The goal. [default: the top-priority location, else the first trained goal]",
-                                    autocompletion=complete_location, show_default=False)
-ImageOption: Any = typer.Option(None, "--image", help="Also draw it into this PNG or SVG file (needs the plot extra: pip install 'qroute[plot]').",
-                                show_default=False)
+ShownGoalOption: Any = typer.Option(
+    None,
+    "--goal",
+    help="The goal. [default: the top-priority location, else the first trained goal]",
+    autocompletion=complete_location,
+    show_default=False,
+)
+ImageOption: Any = typer.Option(
+    None, "--image", help="Also draw it into this PNG or SVG file (needs the plot extra: pip install 'qroute[plot]').", show_default=False
+)
 
 
 def table_format_option(what: str = "table on a terminal, else csv") -> Any:
@@ -109,19 +116,19 @@ def image_path(image: Optional[Path], option: str = "--image", inputs: Iterable[
     return check_image_path(image, option, inputs)
 
 
-def drew(streams: "Streams", picture: "Picture") -> None:
+def drew(streams: Streams, picture: Picture) -> None:
     for note in picture.notes:
         streams.warn(note)
     streams.note(f"picture written to {picture.path}")
 
 
-def table_format(streams: "Streams", fmt: Optional[TableFormat]) -> TableFormat:
+def table_format(streams: Streams, fmt: Optional[TableFormat]) -> TableFormat:
     if fmt is not None:
         return fmt
     return TableFormat.table if streams.out_is_terminal else TableFormat.csv
 
 
-def shown_goal(trained: "Model", goal: Optional[str]) -> int:
+def shown_goal(trained: Model, goal: Optional[str]) -> int:
     """The goal a show-* command shows: the one named, else the top-priority trained one, else the first."""
     layout = trained.layout
     if goal is not None:
@@ -132,7 +139,7 @@ def shown_goal(trained: "Model", goal: Optional[str]) -> int:
     return int(trained.goals[0])
 
 
-def goal_or_default(layout: "Layout", goal: Optional[str]) -> int:
+def goal_or_default(layout: Layout, goal: Optional[str]) -> int:
     if goal is not None:
         return layout.index(goal)
     top = layout.top_priority

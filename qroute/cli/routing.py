@@ -9,8 +9,17 @@ from typing import TYPE_CHECKING, Any, Optional
 import typer
 
 from qroute.cli.app import app, examples, streams
-from qroute.cli.options import (ImageOption, ModelOption, PairsFormat, RouteFormat, complete_location, drew, goal_or_default,
-                                image_path, model_path)
+from qroute.cli.options import (
+    ImageOption,
+    ModelOption,
+    PairsFormat,
+    RouteFormat,
+    complete_location,
+    drew,
+    goal_or_default,
+    image_path,
+    model_path,
+)
 from qroute.errors import ExitCode, OptionError
 
 if TYPE_CHECKING:
@@ -18,20 +27,33 @@ if TYPE_CHECKING:
     from qroute.output.terminal import Streams
 
 
-@app.command(epilog=examples("qroute route L9 L1", "qroute route L9 L1 --via L3 --format json", "qroute route --pairs pairs.tsv --format csv",
-                             "qroute route Dock Packing --map"))
+@app.command(
+    epilog=examples(
+        "qroute route L9 L1",
+        "qroute route L9 L1 --via L3 --format json",
+        "qroute route --pairs pairs.tsv --format csv",
+        "qroute route Dock Packing --map",
+    )
+)
 def route(
     start: Optional[str] = typer.Argument(None, help="Where the robot starts.", autocompletion=complete_location, show_default=False),
-    goal: Optional[str] = typer.Argument(None, help="Where it goes. [default: the layout's top-priority location]",
-                                         autocompletion=complete_location, show_default=False),
-    via: Optional[list[str]] = typer.Option(None, "--via", help="A stop on the way (repeatable, in order).", autocompletion=complete_location,
-                                            show_default=False),
+    goal: Optional[str] = typer.Argument(
+        None, help="Where it goes. [default: the layout's top-priority location]", autocompletion=complete_location, show_default=False
+    ),
+    via: Optional[list[str]] = typer.Option(
+        None, "--via", help="A stop on the way (repeatable, in order).", autocompletion=complete_location, show_default=False
+    ),
     model: Optional[Path] = ModelOption,
     fmt: RouteFormat = typer.Option(RouteFormat.text, "--format", help="Output format."),
     pairs: Optional[str] = typer.Option(
-        None, "--pairs", help="Route every pair of this file ('-' for stdin): START<TAB>GOAL lines, or what --format csv, tsv or json writes.",
-        show_default=False),
-    pairs_format: PairsFormat = typer.Option(PairsFormat.auto, "--pairs-format", help="How --pairs is written; auto tells from its first line."),
+        None,
+        "--pairs",
+        help="Route every pair of this file ('-' for stdin): START<TAB>GOAL lines, or what --format csv, tsv or json writes.",
+        show_default=False,
+    ),
+    pairs_format: PairsFormat = typer.Option(
+        PairsFormat.auto, "--pairs-format", help="How --pairs is written; auto tells from its first line."
+    ),
     draw_map: bool = typer.Option(False, "--map", help="Draw the route over the grid (grid layouts)."),
     image: Optional[Path] = ImageOption,
 ) -> None:
@@ -106,8 +128,9 @@ def _route_batch(out: Streams, trained: Model, source: str, pairs_format: str, f
             records.append(formats.route_record(names, answer.route))
         else:
             out.note(f"error: {answer.error}")
-            records.append(formats.failed_route_record(names[answer.start], names[answer.goal], [names[s] for s in answer.stops],
-                                                       str(answer.error)))
+            records.append(
+                formats.failed_route_record(names[answer.start], names[answer.goal], [names[s] for s in answer.stops], str(answer.error))
+            )
     print_routes(out, records, fmt)
     if any(answer.route is None for answer in answers):
         raise typer.Exit(ExitCode.FAILED)

@@ -9,8 +9,20 @@ from typing import TYPE_CHECKING, Optional
 import typer
 
 from qroute.cli.app import app, examples, streams
-from qroute.cli.options import (ImageOption, ModelOption, PolicyFormat, ShownGoalOption, TableFormat, complete_location, drew,
-                                image_path, model_path, shown_goal, table_format, table_format_option)
+from qroute.cli.options import (
+    ImageOption,
+    ModelOption,
+    PolicyFormat,
+    ShownGoalOption,
+    TableFormat,
+    complete_location,
+    drew,
+    image_path,
+    model_path,
+    shown_goal,
+    table_format,
+    table_format_option,
+)
 from qroute.cli.training import RewardScheme
 from qroute.errors import OptionError
 
@@ -21,8 +33,12 @@ if TYPE_CHECKING:
 
 @app.command("show-qtable", epilog=examples("qroute show-qtable --goal L1", "qroute show-qtable --format csv > q.csv"))
 def show_qtable(
-    goal: Optional[str] = typer.Option(None, help="The goal to show. [default: all goals in csv/tsv/json; the top-priority one in a table]",
-                                       autocompletion=complete_location, show_default=False),
+    goal: Optional[str] = typer.Option(
+        None,
+        help="The goal to show. [default: all goals in csv/tsv/json; the top-priority one in a table]",
+        autocompletion=complete_location,
+        show_default=False,
+    ),
     model: Optional[Path] = ModelOption,
     fmt: Optional[TableFormat] = table_format_option(),
 ) -> None:
@@ -42,20 +58,33 @@ def show_qtable(
         trained.verify()  # every goal is shown: refuse a damaged one before printing any
     writer = formats.TableWriter(out.out, fmt.value, formats.long_columns(layout, "q"))
     for column in columns:
-        writer.rows(formats.long_rows(layout, int(trained.goals[column]), trained.q_column(column),
-                                      None if trained.rewards.terminal else float(trained.q_stay[column])))
+        writer.rows(
+            formats.long_rows(
+                layout,
+                int(trained.goals[column]),
+                trained.q_column(column),
+                None if trained.rewards.terminal else float(trained.q_stay[column]),
+            )
+        )
 
 
-@app.command("show-rewards", epilog=examples("qroute show-rewards --goal L6",
-                                             "qroute show-rewards --layout layouts/guitar.yaml --rewards living-penalty --format csv"))
+@app.command(
+    "show-rewards",
+    epilog=examples(
+        "qroute show-rewards --goal L6", "qroute show-rewards --layout layouts/guitar.yaml --rewards living-penalty --format csv"
+    ),
+)
 def show_rewards(
-    goal: Optional[str] = typer.Option(None, help="The goal whose rewards to show. [default: as show-qtable]", autocompletion=complete_location,
-                                       show_default=False),
+    goal: Optional[str] = typer.Option(
+        None, help="The goal whose rewards to show. [default: as show-qtable]", autocompletion=complete_location, show_default=False
+    ),
     model: Optional[Path] = ModelOption,
-    layout_file: Optional[Path] = typer.Option(None, "--layout", help="Show the rewards of this layout file instead of the model's.",
-                                               show_default=False),
-    rewards: Optional[RewardScheme] = typer.Option(None, help="With --layout: the reward scheme. [default: the layout's, else auto]",
-                                                   show_default=False),
+    layout_file: Optional[Path] = typer.Option(
+        None, "--layout", help="Show the rewards of this layout file instead of the model's.", show_default=False
+    ),
+    rewards: Optional[RewardScheme] = typer.Option(
+        None, help="With --layout: the reward scheme. [default: the layout's, else auto]", show_default=False
+    ),
     fmt: Optional[TableFormat] = table_format_option(),
 ) -> None:
     """Print the reward table the layout builds for a goal."""
@@ -69,7 +98,9 @@ def show_rewards(
 
         layout = load_layout(layout_file)
         goals = [layout.index(goal)] if goal is not None else list(range(layout.size))
-        plan = plan_training(layout, TrainingOptions(rewards=rewards.value if rewards else None, goals=tuple(layout.names[g] for g in goals)))
+        plan = plan_training(
+            layout, TrainingOptions(rewards=rewards.value if rewards else None, goals=tuple(layout.names[g] for g in goals))
+        )
         env = Environment(layout, plan.goals, plan.rewards, plan.slip)
         shown = layout.index(goal) if goal is not None else (layout.top_priority if layout.top_priority is not None else 0)
     else:
@@ -98,8 +129,9 @@ def show_rewards(
 def show_policy(
     goal: Optional[str] = ShownGoalOption,
     model: Optional[Path] = ModelOption,
-    fmt: Optional[PolicyFormat] = typer.Option(None, "--format", help="Output format. [default: map for a grid on a terminal, else csv]",
-                                               show_default=False),
+    fmt: Optional[PolicyFormat] = typer.Option(
+        None, "--format", help="Output format. [default: map for a grid on a terminal, else csv]", show_default=False
+    ),
     image: Optional[Path] = ImageOption,
 ) -> None:
     """Show the best move from every location toward a goal (on a terminal in colour: over a heat map of the values)."""
@@ -125,8 +157,9 @@ def show_policy(
             from qroute.model.trained import location_values
             from qroute.output.pictures.data import layout_hazards
 
-            out.console().print(render.value_heatmap(layout, location_values(trained, target), goal=target,
-                                                     hazards=layout_hazards(layout), marks=marks))
+            out.console().print(
+                render.value_heatmap(layout, location_values(trained, target), goal=target, hazards=layout_hazards(layout), marks=marks)
+            )
         else:
             out.console().print(render.grid_picture(layout, marks), end="")
     else:
@@ -154,9 +187,8 @@ def show_values(
     image: Optional[Path] = ImageOption,
 ) -> None:
     """Print V(s) = max_a Q(s, a) of every location for a goal (empty where the goal cannot be reached)."""
-    from qroute.model.trained import open_model
+    from qroute.model.trained import goal_values, open_model
     from qroute.output import formats
-    from qroute.model.trained import goal_values
     from qroute.output.pictures.data import layout_hazards
 
     out = streams()

@@ -49,56 +49,91 @@ class SlipTo(str, Enum):
 RewardsOption = typer.Option(None, help="Reward scheme. [default: the layout's, else auto]", show_default=False)
 
 
-@app.command(epilog=examples("qroute train layouts/guitar.yaml", "qroute train layouts/large-warehouse.yaml --goal Dock1 --goal Packing",
-                             "qroute train maze.map --slip 0.1 --episodes 5000", "qroute train den312d.map --moves 8 --scenarios den312d.map.scen"))
+@app.command(
+    epilog=examples(
+        "qroute train layouts/guitar.yaml",
+        "qroute train layouts/large-warehouse.yaml --goal Dock1 --goal Packing",
+        "qroute train maze.map --slip 0.1 --episodes 5000",
+        "qroute train den312d.map --moves 8 --scenarios den312d.map.scen",
+    )
+)
 def train(
     layout_file: Path = typer.Argument(..., metavar="LAYOUT", help="A YAML layout or a MovingAI .map file."),
     alpha: Optional[float] = typer.Option(None, help="Learning rate, in (0, 1]. [default: 0.9; 0.1 under slip]", show_default=False),
     gamma: Optional[float] = typer.Option(
-        None, help="Discount, in [0, 1]. [default: 0.75 for destination-bonus rewards, 1 for living-penalty]", show_default=False),
+        None, help="Discount, in [0, 1]. [default: 0.75 for destination-bonus rewards, 1 for living-penalty]", show_default=False
+    ),
     episodes: Optional[int] = typer.Option(
-        None, help="Training episodes. [default: sized from the layout, stopping once converged]", show_default=False),
+        None, help="Training episodes. [default: sized from the layout, stopping once converged]", show_default=False
+    ),
     epsilon: Optional[float] = typer.Option(
-        None, help="Exploration probability, in [0, 1]. [default: 1 for q-learning, 0.1 for sarsa]", show_default=False),
+        None, help="Exploration probability, in [0, 1]. [default: 1 for q-learning, 0.1 for sarsa]", show_default=False
+    ),
     seed: int = typer.Option(0, help="Seed of the random generator; the same seed gives the same model."),
-    goal: Optional[list[str]] = typer.Option(None, "--goal", help="Train for this goal (repeatable). [default: every location]", show_default=False),
+    goal: Optional[list[str]] = typer.Option(
+        None, "--goal", help="Train for this goal (repeatable). [default: every location]", show_default=False
+    ),
     model: Optional[str] = ModelOption,  # a str keeps a trailing '/', which is refused
     rewards: Optional[RewardScheme] = RewardsOption,
     method: Method = typer.Option(Method.q_learning, help="Learning (or planning) method."),
     explore: Explore = typer.Option(Explore.epsilon, help="Exploration rule: epsilon-greedy or softmax (Boltzmann)."),
     temperature: float = typer.Option(1.0, help="Softmax temperature."),
     decay: Optional[float] = typer.Option(
-        None, help="Epsilon or temperature is multiplied by this after every episode, in (0, 1]. "
-                   "[default: 1 for q-learning; for sarsa, down to 1/10,000 of the start over the episodes]", show_default=False),
+        None,
+        help="Epsilon or temperature is multiplied by this after every episode, in (0, 1]. "
+        "[default: 1 for q-learning; for sarsa, down to 1/10,000 of the start over the episodes]",
+        show_default=False,
+    ),
     slip: Optional[float] = typer.Option(
-        None, help="Probability that the robot makes another move than the one chosen, in [0, 1). [default: the layout's, else 0]",
-        show_default=False),
-    passable: str = typer.Option("", help="MovingAI map characters to read as floor (for maps with non-standard characters).",
-                                 show_default=False),
+        None,
+        help="Probability that the robot makes another move than the one chosen, in [0, 1). [default: the layout's, else 0]",
+        show_default=False,
+    ),
+    passable: str = typer.Option(
+        "", help="MovingAI map characters to read as floor (for maps with non-standard characters).", show_default=False
+    ),
     blocked: str = typer.Option("", help="MovingAI map characters to read as blocked.", show_default=False),
     moves: Optional[GridMoves] = typer.Option(
-        None, help="Grids: 4 moves per cell, or 8 with the diagonals (sqrt(2) long, no corner cutting). [default: the layout's, else 4]",
-        show_default=False),
+        None,
+        help="Grids: 4 moves per cell, or 8 with the diagonals (sqrt(2) long, no corner cutting). [default: the layout's, else 4]",
+        show_default=False,
+    ),
     slip_to: Optional[SlipTo] = typer.Option(
-        None, "--slip-to", help="Where a slipping robot goes: sides (a perpendicular heading, compass grids) or others (another move). "
-                                "[default: the layout's]", show_default=False),
-    scenarios: Optional[Path] = typer.Option(None, "--scenarios", help="Train the goals that this MovingAI .scen file's lines name.",
-                                             show_default=False),
-    bucket: Optional[list[int]] = typer.Option(None, "--bucket", help="With --scenarios: only this bucket's lines (repeatable).",
-                                               show_default=False),
+        None,
+        "--slip-to",
+        help="Where a slipping robot goes: sides (a perpendicular heading, compass grids) or others (another move). "
+        "[default: the layout's]",
+        show_default=False,
+    ),
+    scenarios: Optional[Path] = typer.Option(
+        None, "--scenarios", help="Train the goals that this MovingAI .scen file's lines name.", show_default=False
+    ),
+    bucket: Optional[list[int]] = typer.Option(
+        None, "--bucket", help="With --scenarios: only this bucket's lines (repeatable).", show_default=False
+    ),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No summary (errors and warnings are still shown)."),
     verbose: bool = typer.Option(False, "--verbose", "-v", help="The full convergence table in the summary."),
     curve: Optional[Path] = typer.Option(
-        None, "--curve", help="Draw the learning curve (TD error, greedy moves changed, pairs already optimal) into this PNG or SVG file.",
-        show_default=False),
+        None,
+        "--curve",
+        help="Draw the learning curve (TD error, greedy moves changed, pairs already optimal) into this PNG or SVG file.",
+        show_default=False,
+    ),
     workers: Optional[int] = typer.Option(
-        None, help="Train goal shards on a local Dask cluster of this many worker processes (needs qroute[dask]).", show_default=False),
+        None, help="Train goal shards on a local Dask cluster of this many worker processes (needs qroute[dask]).", show_default=False
+    ),
     scheduler: Optional[str] = typer.Option(
-        None, envvar="QROUTE_SCHEDULER", help="Train goal shards on the running Dask cluster at this address. [env: QROUTE_SCHEDULER]",
-        show_default=False, show_envvar=False),
+        None,
+        envvar="QROUTE_SCHEDULER",
+        help="Train goal shards on the running Dask cluster at this address. [env: QROUTE_SCHEDULER]",
+        show_default=False,
+        show_envvar=False,
+    ),
     shard_goals: Optional[int] = typer.Option(
-        None, help="Goals per shard on a Dask cluster. [default: 2 shards per worker, each within half a worker's memory]",
-        show_default=False),
+        None,
+        help="Goals per shard on a Dask cluster. [default: 2 shards per worker, each within half a worker's memory]",
+        show_default=False,
+    ),
 ) -> None:
     """Learn every route of a layout with Q-learning and save the model."""
     from qroute.layouts.layout import load_layout
@@ -114,8 +149,9 @@ def train(
     legend = _map_legend(passable, blocked)
     if curve is not None and method is Method.value_iteration:
         raise OptionError("--curve draws a learning curve; value iteration plans in sweeps and has none")
-    curve = image_path(curve, "--curve", [("the layout", layout_file), ("the model", model or default_model_path()),
-                                          ("the scenario file", scenarios)])
+    curve = image_path(
+        curve, "--curve", [("the layout", layout_file), ("the model", model or default_model_path()), ("the scenario file", scenarios)]
+    )
     cluster = _cluster_spec(workers, scheduler, shard_goals)
     target = model_target(model)  # refuses devices, folders, non-models, read-only files, missing folders
     with ProgressBar(out) as progress:
@@ -126,19 +162,40 @@ def train(
             # before anything proportional to the layout is built: would its training fit in memory?
             return check_memory(size, len(set(goal)) if goal else size.size, memory, Path(layout_file).stem)
 
-        layout = load_layout(layout_file, legend, check_size=None if cluster else early_check,
-                             moves=int(moves.value) if moves else None, slip_to=slip_to.value if slip_to else None)
+        layout = load_layout(
+            layout_file,
+            legend,
+            check_size=None if cluster else early_check,
+            moves=int(moves.value) if moves else None,
+            slip_to=slip_to.value if slip_to else None,
+        )
         if scenarios is not None:
             goal = _scenario_goals(out, layout, scenarios, bucket, goal)
         elif bucket:
             raise OptionError("--bucket picks lines of a scenario file: give it with --scenarios")
         options = TrainingOptions(
-            method=method.value, alpha=alpha, gamma=gamma, episodes=episodes, epsilon=epsilon, explore=explore.value,
-            temperature=temperature, decay=decay, seed=seed, rewards=rewards.value if rewards else None, slip=slip,
+            method=method.value,
+            alpha=alpha,
+            gamma=gamma,
+            episodes=episodes,
+            epsilon=epsilon,
+            explore=explore.value,
+            temperature=temperature,
+            decay=decay,
+            seed=seed,
+            rewards=rewards.value if rewards else None,
+            slip=slip,
             goals=tuple(goal) if goal else None,
         )
-        run = train_and_save(layout, options, target, memory=memory, cluster=cluster, progress=progress.core,
-                             announce=None if quiet else lambda plan: progress.note(reports.announcement(layout, plan)))
+        run = train_and_save(
+            layout,
+            options,
+            target,
+            memory=memory,
+            cluster=cluster,
+            progress=progress.core,
+            announce=None if quiet else lambda plan: progress.note(reports.announcement(layout, plan)),
+        )
     warning = reports.replaced_warning(run.replaced, run.model, target.path)
     if warning:
         out.warn(warning)

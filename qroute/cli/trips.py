@@ -5,14 +5,25 @@ from __future__ import annotations
 
 import math
 import sys
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable, Optional
+from typing import Any, Optional
 
 import typer
 
 from qroute.cli.app import app, examples, streams
-from qroute.cli.options import ModelOption, ReportFormat, TableFormat, complete_location, drew, image_path, model_path, \
-    report_format_option, table_format, table_format_option
+from qroute.cli.options import (
+    ModelOption,
+    ReportFormat,
+    TableFormat,
+    complete_location,
+    drew,
+    image_path,
+    model_path,
+    report_format_option,
+    table_format,
+    table_format_option,
+)
 from qroute.errors import OptionError, RouteError, shown
 
 
@@ -23,16 +34,25 @@ def simulate(
     trips: int = typer.Option(1000, help="How many trips."),
     seed: int = typer.Option(0, help="Seed of the random generator."),
     max_steps: Optional[int] = typer.Option(
-        None, "--max-steps", help="A trip that has not arrived after this many moves stops. [default: 20 x locations, at least 1,000]",
-        show_default=False),
+        None,
+        "--max-steps",
+        help="A trip that has not arrived after this many moves stops. [default: 20 x locations, at least 1,000]",
+        show_default=False,
+    ),
     model: Optional[Path] = ModelOption,
     fmt: ReportFormat = report_format_option(),
     log: Optional[str] = typer.Option(
-        None, "--log", help="Write every trip as CSV rows trip,location,reward to this file ('-': stdout, and the report goes to stderr).",
-        show_default=False),
+        None,
+        "--log",
+        help="Write every trip as CSV rows trip,location,reward to this file ('-': stdout, and the report goes to stderr).",
+        show_default=False,
+    ),
     image: Optional[Path] = typer.Option(
-        None, "--image", help="Draw how often the robots were in each location into this PNG or SVG file (needs the plot extra).",
-        show_default=False),
+        None,
+        "--image",
+        help="Draw how often the robots were in each location into this PNG or SVG file (needs the plot extra).",
+        show_default=False,
+    ),
 ) -> None:
     """Monte Carlo trips under the model's slip, following its learned policy."""
     import numpy as np
@@ -57,7 +77,9 @@ def simulate(
     trained.column(target)
     names = layout.names
     if not np.isfinite(shortest_distances(layout, np.array([target]), hops=True)[origin, 0]):
-        raise RouteError(f"no route from {names[origin]} to {names[target]}: {names[target]} cannot be reached from {names[origin]} in this layout")
+        raise RouteError(
+            f"no route from {names[origin]} to {names[target]}: {names[target]} cannot be reached from {names[origin]} in this layout"
+        )
     cap = max_steps or max(1000, 20 * layout.size)
     report_stream = out.err if log == "-" else out.out
 
@@ -88,11 +110,14 @@ def simulate(
         drew(out, draw_trips(image, trained, result, origin, target))
 
 
-@app.command("values", epilog=examples("qroute values trips.csv", "qroute simulate L9 L1 --log - | qroute values - --every-visit --format json"))
+@app.command(
+    "values", epilog=examples("qroute values trips.csv", "qroute simulate L9 L1 --log - | qroute values - --every-visit --format json")
+)
 def values_command(
     trips_log: str = typer.Argument(..., metavar="TRIPS", help="A trip log, CSV trip,location,reward ('-' for stdin)."),
-    first_visit: bool = typer.Option(True, "--first-visit/--every-visit",
-                                     help="Average the return after each location's first visit per trip, or after every visit."),
+    first_visit: bool = typer.Option(
+        True, "--first-visit/--every-visit", help="Average the return after each location's first visit per trip, or after every visit."
+    ),
     gamma: float = typer.Option(1.0, help="Discount of the returns, in [0, 1]."),
     fmt: Optional[TableFormat] = table_format_option(),
 ) -> None:
@@ -108,8 +133,10 @@ def values_command(
     values = monte_carlo_values(read_trip_log(read_input(trips_log, sys.stdin), label), gamma, first_visit)
     overflowed = [v.location for v in values if not math.isfinite(v.value)]
     if overflowed:
-        out.warn(f"the returns of {len(overflowed):,} locations (first: {shown(overflowed[0])}) overflow a float64; "
-                 "they are written as empty (null in JSON)")
+        out.warn(
+            f"the returns of {len(overflowed):,} locations (first: {shown(overflowed[0])}) overflow a float64; "
+            "they are written as empty (null in JSON)"
+        )
     fmt = table_format(out, fmt)
     if fmt is TableFormat.table:
         from qroute.output import render

@@ -16,10 +16,10 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from qroute.mdp.environment import Environment, Rewards
 from qroute.errors import OptionError, shown
 from qroute.layouts.layout import Layout, load_layout
 from qroute.learning.plan import TrainingOptions, plan_training
+from qroute.mdp.environment import Environment, Rewards
 
 RENDER_MODES = ("ansi", "rgb_array")
 ROBOT_RGB = (0, 229, 255)  # palette.START, cyan: the robot in rgb_array pictures
@@ -96,9 +96,20 @@ class QrouteEnv(gymnasium.Env):
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 4}
 
-    def __init__(self, layout: str | Path | Layout, goal: str | None = None, *, start: str | None = None,
-                 max_episode_steps: int | None = None, render_mode: str | None = None, rewards: str | Rewards | None = None,
-                 gamma: float | None = None, slip: float | None = None, moves: int | None = None, slip_to: str | None = None):
+    def __init__(
+        self,
+        layout: str | Path | Layout,
+        goal: str | None = None,
+        *,
+        start: str | None = None,
+        max_episode_steps: int | None = None,
+        render_mode: str | None = None,
+        rewards: str | Rewards | None = None,
+        gamma: float | None = None,
+        slip: float | None = None,
+        moves: int | None = None,
+        slip_to: str | None = None,
+    ):
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise OptionError(f"render_mode must be one of {', '.join(RENDER_MODES)}, got {shown(render_mode)}")
         if max_episode_steps is not None and (isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer))):
@@ -327,15 +338,15 @@ class QrouteEnv(gymnasium.Env):
         raster = np.repeat(np.repeat(picture, block, axis=0), block, axis=1)
         if block >= 6:  # a thin line between cells, so that floor cells can be counted
             lines = np.zeros((height * block, width * block), dtype=bool)
-            lines[block - 1::block, :] = True
-            lines[:, block - 1::block] = True
+            lines[block - 1 :: block, :] = True
+            lines[:, block - 1 :: block] = True
             lines &= np.repeat(np.repeat(cells >= 0, block, axis=0), block, axis=1)
             raster[lines] = (raster[lines] * 0.8).astype(np.uint8)
         r, c = (int(x[0]) for x in np.nonzero(cells == self.state))
         yy, xx = np.mgrid[0:block, 0:block]
         centre = (block - 1) / 2
         disk = (yy - centre) ** 2 + (xx - centre) ** 2 <= (0.36 * block) ** 2 + 0.25
-        cell = raster[r * block:(r + 1) * block, c * block:(c + 1) * block]
+        cell = raster[r * block : (r + 1) * block, c * block : (c + 1) * block]
         cell[disk] = ROBOT_RGB
         return np.ascontiguousarray(raster, dtype=np.uint8)
 

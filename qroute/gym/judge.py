@@ -17,17 +17,24 @@ from typing import Any
 
 import numpy as np
 
+from qroute.checking.optimality import RELATIVE_TOLERANCE
 from qroute.errors import OptionError, shown
 from qroute.mdp.exact import STAY, bellman_values, policy_values, shortest_distances
-from qroute.checking.optimality import RELATIVE_TOLERANCE
 
 
 class GreedyPolicy:
     """A trained model's greedy policy for one goal: ``policy(obs)`` -> action; ``actions`` holds
     the action of every location ((N,) int64, in ``QrouteEnv``'s numbering)."""
 
-    def __init__(self, actions: np.ndarray, goal: int, goal_name: str, values: np.ndarray | None = None,
-                 layout_name: str | None = None, layout_hash: str | None = None):
+    def __init__(
+        self,
+        actions: np.ndarray,
+        goal: int,
+        goal_name: str,
+        values: np.ndarray | None = None,
+        layout_name: str | None = None,
+        layout_hash: str | None = None,
+    ):
         self.actions = actions
         self.goal = goal
         self.goal_name = goal_name
@@ -57,7 +64,7 @@ def policy(model, goal: str) -> GreedyPolicy:
     actions = np.where(best >= 0, best - layout.indptr[:-1], 0).astype(np.int64)
     if not model.rewards.terminal:
         moves = layout.moves_from(goal_id)
-        best_q = q[moves.start:moves.stop].max(initial=-np.inf)
+        best_q = q[moves.start : moves.stop].max(initial=-np.inf)
         if float(model.q_stay[column]) >= best_q:
             actions[goal_id] = len(moves)  # QrouteEnv.stay_action
         else:
@@ -153,8 +160,9 @@ def evaluate(env, policy: Any) -> Evaluation:
     n = layout.size
     if isinstance(policy, GreedyPolicy):
         if policy.layout_hash is not None and policy.layout_hash != layout.content_hash:
-            raise OptionError(f"this policy was learned on layout {shown(policy.layout_name)}, not on this environment's "
-                              f"layout {shown(layout.name)}")
+            raise OptionError(
+                f"this policy was learned on layout {shown(policy.layout_name)}, not on this environment's layout {shown(layout.name)}"
+            )
         if policy.goal != base.goal or len(policy.actions) != n:
             raise OptionError(f"this policy heads for {shown(policy.goal_name)}, the environment for {shown(base.goal_name)}")
     actions = _actions(base, policy)
@@ -205,8 +213,9 @@ def evaluate(env, policy: Any) -> Evaluation:
     estimates = _estimates(base, policy)
     if estimates is not None:
         estimates[nowhere] = np.nan
-    return Evaluation(base.names, goal, values, optimal_values, actions, judged, optimal, tolerance,
-                      route_lengths, shortest_lengths, shortest, estimates)
+    return Evaluation(
+        base.names, goal, values, optimal_values, actions, judged, optimal, tolerance, route_lengths, shortest_lengths, shortest, estimates
+    )
 
 
 def _estimates(base, policy: Any) -> np.ndarray | None:
@@ -242,13 +251,17 @@ def _actions(base, policy: Any) -> np.ndarray:
         if table.shape[0] != n:
             raise OptionError(f"a table of actions for this environment has one action for each of its {n} states, got {table.shape[0]}")
         return np.array([_one_action(a, k, s) for s, a in enumerate(table.tolist())], dtype=np.int64)
-    raise OptionError(f"a policy is a table of actions (states,), a Q-table (states x actions) or a callable; got an array of {table.ndim} dimensions")
+    raise OptionError(
+        f"a policy is a table of actions (states,), a Q-table (states x actions) or a callable; got an array of {table.ndim} dimensions"
+    )
 
 
 def _one_action(action: Any, k: int, state: int) -> int:
-    if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)) and not (
-            isinstance(action, (float, np.floating)) and float(action).is_integer()) and not (
-            isinstance(action, np.ndarray) and action.shape == () and np.issubdtype(action.dtype, np.integer)):
+    if isinstance(action, (bool, np.bool_)) or (
+        not isinstance(action, (int, np.integer))
+        and not (isinstance(action, (float, np.floating)) and float(action).is_integer())
+        and not (isinstance(action, np.ndarray) and action.shape == () and np.issubdtype(action.dtype, np.integer))
+    ):
         raise OptionError(f"the policy's action at state {state} is {action!r}, not an action number 0..{k - 1}")
     a = int(action)
     if not 0 <= a < k:

@@ -8,8 +8,8 @@ order).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -60,12 +60,16 @@ def build_graph(spec: dict, where: Where) -> GraphMoves:
     for section, both_ways in (("adjacency", True), ("one_way", False)):
         for origin, targets in spec[section].items():
             if origin not in index:
-                raise LayoutError(f"{where((section, origin))}: {shown(section)} names unknown location {shown(origin)}{did_you_mean(origin, names)}")
+                raise LayoutError(
+                    f"{where((section, origin))}: {shown(section)} names unknown location {shown(origin)}{did_you_mean(origin, names)}"
+                )
             for target, distance in targets.items():
                 at = (section, origin, target) if distance is not None else (section, origin)
                 if target not in index:
-                    raise LayoutError(f"{where(at)}: {shown(section)} of {shown(origin)} names unknown location {shown(target)}"
-                                      f"{did_you_mean(target, names)}")
+                    raise LayoutError(
+                        f"{where(at)}: {shown(section)} of {shown(origin)} names unknown location {shown(target)}"
+                        f"{did_you_mean(target, names)}"
+                    )
                 if target == origin:
                     raise LayoutError(f"{where(at)}: {shown(origin)} lists a move to itself; a robot that stays put is not a move")
                 weighted = weighted or distance is not None

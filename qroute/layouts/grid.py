@@ -20,9 +20,8 @@ from __future__ import annotations
 import math
 import operator
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import Callable, Iterator
 
 import numpy as np
 
@@ -96,8 +95,9 @@ def grid_size(rows: list[str], where: Where) -> tuple[int, int]:
             raise LayoutError(f"{where(('grid', r))}: grid row {r} has {len(row)} cells, row 0 has {width}: every row must be as wide")
     height = len(rows)
     if height * width > MAX_CELLS:
-        raise LayoutError(f"{where(('grid',))}: the grid has {height:,} x {width:,} = {height * width:,} cells, "
-                          f"more than the {MAX_CELLS:,} qroute reads")
+        raise LayoutError(
+            f"{where(('grid',))}: the grid has {height:,} x {width:,} = {height * width:,} cells, more than the {MAX_CELLS:,} qroute reads"
+        )
     return height, width
 
 
@@ -140,7 +140,7 @@ def _allowed_steps(codes: np.ndarray, floor: np.ndarray, moves: int = 4) -> np.n
     steps = steps_of(moves)
 
     def into_floor(dr: int, dc: int) -> np.ndarray:
-        return padded[1 + dr:1 + dr + height, 1 + dc:1 + dc + width]
+        return padded[1 + dr : 1 + dr + height, 1 + dc : 1 + dc + width]
 
     allowed = np.empty((height, width, len(steps)), dtype=bool)
     for step, (dr, dc) in enumerate(steps):
@@ -198,8 +198,9 @@ def place_stations(stations: dict[str, list[int]], grid: Grid, where: Where) -> 
         if location < 0:
             raise LayoutError(f"{where(at)}: station {shown(name)} at [{r}, {c}] is on a blocked cell")
         if location in named:
-            raise LayoutError(f"{where(at)}: station {shown(name)} at [{r}, {c}] is on the cell of station {shown(named[location])}; "
-                              "a cell has one name")
+            raise LayoutError(
+                f"{where(at)}: station {shown(name)} at [{r}, {c}] is on the cell of station {shown(named[location])}; a cell has one name"
+            )
         named[location] = name
         placed[name] = location
     return placed
@@ -223,7 +224,7 @@ class GridNames(Sequence):
     A route needs a few names, so those are made one by one; a command that asks for many (a
     table of every move) gets them all made at once, after the first ``_FEW``."""
 
-    __slots__ = ("_cells", "_stations", "_asked", "_all")
+    __slots__ = ("_all", "_asked", "_cells", "_stations")
     _FEW = 64
 
     def __init__(self, location_cell: np.ndarray, station_at: dict[int, str]):

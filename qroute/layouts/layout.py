@@ -27,24 +27,36 @@ import hashlib
 import json
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
 from qroute.errors import LayoutError, OptionError, UnknownLocationError, shown
+from qroute.files.reading import MIB, read_text_file
 from qroute.layouts.graph import build_graph, count_graph
 from qroute.layouts.grid import Grid, GridNames, build_grid, count_grid, parse_cell_name, place_stations
-from qroute.files.reading import MIB, read_text_file
-from qroute.layouts.spec import DEFAULT_REWARDS, FRACTION, GRAPH_KEYS, GRID_KEYS, REWARD_SCHEMES
 from qroute.layouts.moves import MoveTable
+from qroute.layouts.spec import DEFAULT_REWARDS, FRACTION, GRAPH_KEYS, GRID_KEYS, REWARD_SCHEMES
 from qroute.layouts.suggest import did_you_mean
 
-__all__ = ["Layout", "LayoutSize", "build_layout", "estimate", "load_layout", "parse_layout_yaml", "read_spec",
-           "spec_hash", "Grid", "REWARD_SCHEMES", "DEFAULT_REWARDS", "MAX_LAYOUT_BYTES"]
+__all__ = [
+    "DEFAULT_REWARDS",
+    "MAX_LAYOUT_BYTES",
+    "REWARD_SCHEMES",
+    "Grid",
+    "Layout",
+    "LayoutSize",
+    "build_layout",
+    "estimate",
+    "load_layout",
+    "parse_layout_yaml",
+    "read_spec",
+    "spec_hash",
+]
 
 MAX_LAYOUT_BYTES = 64 * MIB
 
@@ -184,9 +196,13 @@ def spec_hash(spec: dict) -> str:
 # Reading files
 
 
-def load_layout(path: str | os.PathLike, legend: dict[str, str] | None = None,
-                check_size: Callable[[LayoutSize], object] | None = None, moves: int | None = None,
-                slip_to: str | None = None) -> Layout:
+def load_layout(
+    path: str | os.PathLike,
+    legend: dict[str, str] | None = None,
+    check_size: Callable[[LayoutSize], object] | None = None,
+    moves: int | None = None,
+    slip_to: str | None = None,
+) -> Layout:
     """Load a YAML layout or a MovingAI ``.map`` file, validated.
 
     ``legend`` maps map characters to ``"floor"`` or ``"blocked"``, overriding the MovingAI
@@ -281,6 +297,7 @@ def build_layout(spec: dict, source: str = "<layout>", where: Where | None = Non
         graph = build_graph(spec, where)
         grid, stations, names, index = None, {}, graph.names, graph.index
         indptr, targets, distances, weighted = graph.indptr, graph.targets, graph.distances, graph.weighted
+
     def resolve(name: str, at: tuple, what: str = "a priority") -> int:
         if grid is None:
             if name in index:
@@ -309,14 +326,17 @@ def build_layout(spec: dict, source: str = "<layout>", where: Where | None = Non
         raise LayoutError(f"{where(('slip',))}: slip is a probability and must be in [0, 1), got {shown(spec['slip'])}")
     slip_to = spec.get("slip_to", "sides" if headings else "others")
     if slip_to == "sides" and not headings:
-        raise LayoutError(f"{where(('slip_to',))}: slip_to: sides needs actions: compass (a robot slipping sideways into a wall "
-                          "stays where it is, so every cell needs every heading)")
+        raise LayoutError(
+            f"{where(('slip_to',))}: slip_to: sides needs actions: compass (a robot slipping sideways into a wall "
+            "stays where it is, so every cell needs every heading)"
+        )
     hazards = _hazards(spec.get("hazards", {}), resolve, priorities, where)
     if hazards:  # a trip ends there: no move leaves a hazard
         keep = ~np.isin(np.repeat(np.arange(len(indptr) - 1), np.diff(indptr)), list(hazards))
         targets, distances = targets[keep], distances[keep]
-        indptr = np.concatenate(([0], np.cumsum(np.bincount(np.repeat(np.arange(len(indptr) - 1), np.diff(indptr))[keep],
-                                                             minlength=len(indptr) - 1)))).astype(np.int64)
+        indptr = np.concatenate(
+            ([0], np.cumsum(np.bincount(np.repeat(np.arange(len(indptr) - 1), np.diff(indptr))[keep], minlength=len(indptr) - 1)))
+        ).astype(np.int64)
     if len(targets) == 0:
         if grid is not None:
             raise LayoutError(f"{where(('grid',))}: no floor cell of the grid has a floor neighbour to move to: there is nothing to learn")
@@ -342,8 +362,9 @@ def build_layout(spec: dict, source: str = "<layout>", where: Where | None = Non
     )
 
 
-def _hazards(given: dict[str, float], resolve: Callable[[str, tuple, str], int], priorities: dict[int, float],
-             where: Where) -> dict[int, float]:
+def _hazards(
+    given: dict[str, float], resolve: Callable[[str, tuple, str], int], priorities: dict[int, float], where: Where
+) -> dict[int, float]:
     """Location -> the reward of arriving at that hazard; never a destination with a priority."""
     hazards: dict[int, float] = {}
     for name, reward in given.items():
@@ -363,8 +384,10 @@ def _priorities(given: dict[str, float], resolve: Callable[[str, tuple], int], w
         at = ("priorities", name)
         location = resolve(name, at)
         if location in named:
-            raise LayoutError(f"{where(at)}: a priority names {shown(name)}, the same cell as {shown(named[location])}, "
-                              "which has a priority already; give each location one priority")
+            raise LayoutError(
+                f"{where(at)}: a priority names {shown(name)}, the same cell as {shown(named[location])}, "
+                "which has a priority already; give each location one priority"
+            )
         named[location] = name
         priorities[location] = float(value)
     return priorities
@@ -408,8 +431,10 @@ def with_moves(spec: dict, moves: int | None, source: str, slip_to: str | None =
             spec["moves"] = 8
     if slip_to is not None:
         if slip_to == "sides" and spec.get("actions") != "compass":
-            raise OptionError(f"--slip-to sides needs a grid with 'actions: compass' (a robot slipping sideways into a wall stays "
-                              f"where it is, so every cell needs every heading); {source} has none")
+            raise OptionError(
+                f"--slip-to sides needs a grid with 'actions: compass' (a robot slipping sideways into a wall stays "
+                f"where it is, so every cell needs every heading); {source} has none"
+            )
         spec["slip_to"] = slip_to
     return spec
 
@@ -443,8 +468,13 @@ def _check_spec(spec: dict, source: str) -> None:
     if not (isinstance(priorities, dict) and all(isinstance(k, str) and is_number(v) for k, v in priorities.items())):
         bad("'priorities' is not a mapping of names to numbers")
     rewards = spec["rewards"]
-    if not (isinstance(rewards, dict) and set(rewards) == set(DEFAULT_REWARDS) and rewards["scheme"] in REWARD_SCHEMES
-            and all(is_number(rewards[k]) for k in DEFAULT_REWARDS if k != "scheme") and rewards["living_penalty"] >= 0):
+    if not (
+        isinstance(rewards, dict)
+        and set(rewards) == set(DEFAULT_REWARDS)
+        and rewards["scheme"] in REWARD_SCHEMES
+        and all(is_number(rewards[k]) for k in DEFAULT_REWARDS if k != "scheme")
+        and rewards["living_penalty"] >= 0
+    ):
         bad("'rewards' is not a mapping of the reward keys to numbers")
     if kind == "grid":
         if not is_names(spec["grid"]):
@@ -459,22 +489,38 @@ def _check_spec(spec: dict, source: str) -> None:
         if not (isinstance(hazards, dict) and all(isinstance(k, str) and is_number(v) for k, v in hazards.items())):
             bad("'hazards' is not a mapping of names to numbers")
         stations = spec["stations"]
-        if not (isinstance(stations, dict) and all(
-                isinstance(k, str) and isinstance(v, list) and len(v) == 2
-                and all(isinstance(x, int) and not isinstance(x, bool) for x in v) for k, v in stations.items())):
+        if not (
+            isinstance(stations, dict)
+            and all(
+                isinstance(k, str)
+                and isinstance(v, list)
+                and len(v) == 2
+                and all(isinstance(x, int) and not isinstance(x, bool) for x in v)
+                for k, v in stations.items()
+            )
+        ):
             bad("'stations' is not a mapping of names to [row, column]")
         return
     if not is_names(spec.get("locations")):
         bad("'locations' is not a list of names")
     positions = spec.get("positions", {})
-    if not (isinstance(positions, dict) and all(
+    if not (
+        isinstance(positions, dict)
+        and all(
             isinstance(k, str) and k in spec["locations"] and isinstance(v, list) and len(v) == 2 and all(is_number(x) for x in v)
-            for k, v in positions.items())):
+            for k, v in positions.items()
+        )
+    ):
         bad("'positions' is not a mapping of location names to [x, y]")
     for section in ("adjacency", "one_way"):
         moves = spec[section]
-        if not (isinstance(moves, dict) and all(
-                isinstance(k, str) and isinstance(v, dict)
+        if not (
+            isinstance(moves, dict)
+            and all(
+                isinstance(k, str)
+                and isinstance(v, dict)
                 and all(isinstance(t, str) and (d is None or (is_number(d) and d > 0)) for t, d in v.items())
-                for k, v in moves.items())):
+                for k, v in moves.items()
+            )
+        ):
             bad(f"{shown(section)} is not a mapping of locations to neighbours")

@@ -31,7 +31,7 @@ class MoveTable:
         self.degrees = all_degrees
         self.stuck = np.flatnonzero(degrees == 0)  # locations with no move out
         first = np.where(degrees > 0, starts, 0)
-        self.dense: list[np.ndarray] = []                    # move id per location, padded
+        self.dense: list[np.ndarray] = []  # move id per location, padded
         self.sparse: list[tuple[np.ndarray, np.ndarray]] = []  # (locations, their j-th move)
         for j in range(int(degrees.max(initial=0))):
             has = degrees > j

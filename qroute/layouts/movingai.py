@@ -50,7 +50,9 @@ def parse_movingai(text: str, path: str, legend: dict[str, str], from_layout: st
             raise LayoutError(f"{path}:{number}: {key} must be positive, got {size[key]}")
     height, width = size["height"], size["width"]
     if height * width > MAX_CELLS:
-        raise LayoutError(f"{path}:2: the map has {height:,} x {width:,} = {height * width:,} cells, more than the {MAX_CELLS:,} qroute reads")
+        raise LayoutError(
+            f"{path}:2: the map has {height:,} x {width:,} = {height * width:,} cells, more than the {MAX_CELLS:,} qroute reads"
+        )
     body = lines[4:]
     while body and not body[-1].strip():
         body.pop()
@@ -79,9 +81,13 @@ def _translate(body: list[str], meaning: dict[str, str], path: str, from_layout:
         what = "water, passable only from water," if char == "W" else "not a standard MovingAI character and"
         raise LayoutError(
             f"{path}:{r + 5}: map character {shown(char)} at row {r}, column {c} is {what} has no meaning here; "
-            + ("remove it from the map" if not char.isprintable() or char.isspace()
-               else f"say what it means with 'passable: {char}' or 'blocked: {char}' in {from_layout}" if from_layout
-               else f"say what it means with --passable {char} or --blocked {char}")
+            + (
+                "remove it from the map"
+                if not char.isprintable() or char.isspace()
+                else f"say what it means with 'passable: {char}' or 'blocked: {char}' in {from_layout}"
+                if from_layout
+                else f"say what it means with --passable {char} or --blocked {char}"
+            )
         )
     drawn = np.frombuffer(b".#", dtype=np.uint8)[cell_kinds - 1]
     return [row.tobytes().decode("ascii") for row in drawn]

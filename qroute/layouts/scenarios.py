@@ -26,9 +26,9 @@ FIELDS = "bucket map width height start_x start_y goal_x goal_y optimal_length"
 
 @dataclass(frozen=True)
 class Problem:
-    line: int       # 1-based line number in the file
+    line: int  # 1-based line number in the file
     bucket: int
-    start: int      # locations of the layout
+    start: int  # locations of the layout
     goal: int
     optimal: float
 
@@ -79,8 +79,10 @@ def parse_scenario(text: str, path: str, layout: Layout, buckets: list[int] | No
         if len(parts) != 9:
             raise InputError(f"{path}:{number}: a scenario line has 9 fields ({FIELDS}), this one has {len(parts)}: {shown(raw.strip())}")
         bucket, map_name = _whole(parts[0], "bucket", path, number), parts[1]
-        w, h, sx, sy, gx, gy = (_whole(parts[i], name, path, number) for i, name in
-                                zip(range(2, 8), ("width", "height", "start_x", "start_y", "goal_x", "goal_y")))
+        w, h, sx, sy, gx, gy = (
+            _whole(parts[i], name, path, number)
+            for i, name in zip(range(2, 8), ("width", "height", "start_x", "start_y", "goal_x", "goal_y"))
+        )
         try:
             optimal = float(parts[8])
         except ValueError:
@@ -88,8 +90,10 @@ def parse_scenario(text: str, path: str, layout: Layout, buckets: list[int] | No
         if not (math.isfinite(optimal) and optimal >= 0):
             raise InputError(f"{path}:{number}: optimal_length must be a number, 0 or more, got {shown(parts[8])}")
         if (w, h) != (width, height):
-            raise InputError(f"{path}:{number}: the line says the map is {w} wide and {h} high, but {shown(layout.name)} is "
-                              f"{width} wide and {height} high")
+            raise InputError(
+                f"{path}:{number}: the line says the map is {w} wide and {h} high, but {shown(layout.name)} is "
+                f"{width} wide and {height} high"
+            )
         start = _location(layout, sx, sy, "start", path, number)
         goal = _location(layout, gx, gy, "goal", path, number)
         if Path(map_name).name != own_map:
@@ -97,11 +101,14 @@ def parse_scenario(text: str, path: str, layout: Layout, buckets: list[int] | No
         if buckets is None or bucket in buckets:
             scenario.problems.append(Problem(number, bucket, start, goal, optimal))
     for map_name, number in other_maps.items():
-        scenario.warnings.append(f"{path}:{number}: the scenario names the map {shown(map_name)}, not {shown(own_map)}, "
-                                 "the file this model was trained on")
+        scenario.warnings.append(
+            f"{path}:{number}: the scenario names the map {shown(map_name)}, not {shown(own_map)}, the file this model was trained on"
+        )
     if layout.spec.get("moves") != 8:
-        scenario.warnings.append(f"{path}: scenario lengths assume 8-connected octile moves, and {shown(layout.name)} has 4 moves "
-                                 "per cell (train it with --moves 8)")
+        scenario.warnings.append(
+            f"{path}: scenario lengths assume 8-connected octile moves, and {shown(layout.name)} has 4 moves "
+            "per cell (train it with --moves 8)"
+        )
     return scenario
 
 

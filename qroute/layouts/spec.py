@@ -20,8 +20,21 @@ if TYPE_CHECKING:  # reading a document needs no yaml; only yamlfile, which make
 REWARD_SCHEMES = ("auto", "destination-bonus", "living-penalty")
 DEFAULT_REWARDS = {"scheme": "auto", "move": 1.0, "goal": 999.0, "living_penalty": 1.0}
 GRAPH_KEYS = ("name", "locations", "adjacency", "one_way", "priorities", "rewards", "slip", "positions")
-GRID_KEYS = ("name", "grid", "map", "passable", "blocked", "stations", "priorities", "rewards", "slip", "moves", "actions", "slip_to",
-             "hazards")
+GRID_KEYS = (
+    "name",
+    "grid",
+    "map",
+    "passable",
+    "blocked",
+    "stations",
+    "priorities",
+    "rewards",
+    "slip",
+    "moves",
+    "actions",
+    "slip_to",
+    "hazards",
+)
 ACTIONS = ("moves", "compass")
 SLIP_TO = ("others", "sides")
 FRACTION = re.compile(r"(0|[1-9][0-9]{0,8})/([1-9][0-9]{0,8})")
@@ -50,8 +63,10 @@ def spec_from_document(doc: Document, base: Path, read_map) -> dict:
     if is_grid and "moves" in data:
         moves = data["moves"]
         if isinstance(moves, bool) or moves not in (4, 8):
-            raise LayoutError(f"{doc.where(('moves',))}: 'moves' must be 4 (north, east, south, west) or 8 (with the diagonals), "
-                              f"got {shown(doc.text(('moves',), moves))}")
+            raise LayoutError(
+                f"{doc.where(('moves',))}: 'moves' must be 4 (north, east, south, west) or 8 (with the diagonals), "
+                f"got {shown(doc.text(('moves',), moves))}"
+            )
         if moves == 8:  # 4 is the default and is left out of the spec
             spec["moves"] = 8
     spec["priorities"] = _priorities(doc)
@@ -65,7 +80,9 @@ def spec_from_document(doc: Document, base: Path, read_map) -> dict:
             if key in data:
                 value = data[key]
                 if not isinstance(value, str) or value not in choices:
-                    raise LayoutError(f"{doc.where((key,))}: {shown(key)} must be {' or '.join(choices)}, got {_kind(value, doc.text((key,), value))}")
+                    raise LayoutError(
+                        f"{doc.where((key,))}: {shown(key)} must be {' or '.join(choices)}, got {_kind(value, doc.text((key,), value))}"
+                    )
                 if value != choices[0]:  # the default is left out of the spec
                     spec[key] = value
         if "hazards" in data:
@@ -108,8 +125,11 @@ def _check_keys(doc: Document, is_grid: bool) -> None:
             why = "applies only to a grid layout (with 'grid:' or 'map:')"
         else:
             close = close_names(key, allowed, count=1) or close_names(key, GRAPH_KEYS + GRID_KEYS, count=1)
-            why = (f"is not a layout key; did you mean {shown(close[0])}?" if close
-                   else f"is not a layout key (known keys: {', '.join(sorted(allowed))})")
+            why = (
+                f"is not a layout key; did you mean {shown(close[0])}?"
+                if close
+                else f"is not a layout key (known keys: {', '.join(sorted(allowed))})"
+            )
         raise LayoutError(f"{doc.where((key,))}: {shown(key)} {why}")
 
 
@@ -219,8 +239,9 @@ def _slip(doc: Document) -> float | str:
 def _hazards(doc: Document) -> dict[str, float]:
     section = doc.value["hazards"]
     if not isinstance(section, dict) or not section:
-        raise LayoutError(f"{doc.where(('hazards',))}: 'hazards' must map cells or stations to the reward of arriving there, "
-                          "e.g. {r1c3: -1}")
+        raise LayoutError(
+            f"{doc.where(('hazards',))}: 'hazards' must map cells or stations to the reward of arriving there, e.g. {{r1c3: -1}}"
+        )
     return {str(key): read_number(doc, ("hazards", key), "a hazard's reward") for key in section}
 
 
@@ -237,7 +258,10 @@ def _rewards(doc: Document) -> dict[str, Any]:
             if value not in REWARD_SCHEMES:
                 close = close_names(str(doc.text(at, value)), REWARD_SCHEMES, count=1)
                 hint = f"; did you mean {shown(close[0])}?" if close else ""
-                raise LayoutError(f"{doc.where(at)}: reward scheme must be one of {', '.join(REWARD_SCHEMES)}, got {_kind(value, doc.text(at, value))}{hint}")
+                raise LayoutError(
+                    f"{doc.where(at)}: reward scheme must be one of {', '.join(REWARD_SCHEMES)}, "
+                    f"got {_kind(value, doc.text(at, value))}{hint}"
+                )
             rewards[key] = value
         elif key in DEFAULT_REWARDS:
             rewards[key] = read_number(doc, at, f"the {shown(key)} reward")
@@ -246,7 +270,9 @@ def _rewards(doc: Document) -> dict[str, Any]:
             hint = f"; did you mean {shown(close[0])}?" if close else f" (known: {', '.join(DEFAULT_REWARDS)})"
             raise LayoutError(f"{doc.where(at)}: {shown(key)} is not a reward key{hint}")
     if rewards["living_penalty"] < 0:
-        raise LayoutError(f"{doc.where(('rewards', 'living_penalty'))}: the living penalty is a cost per unit of distance and must be 0 or more")
+        raise LayoutError(
+            f"{doc.where(('rewards', 'living_penalty'))}: the living penalty is a cost per unit of distance and must be 0 or more"
+        )
     return rewards
 
 
@@ -271,8 +297,10 @@ def _grid_rows(doc: Document, base: Path, read_map) -> list[str]:
     mark = doc.marks.get(("grid",))
     if isinstance(grid, str):
         if mark is not None and _folded(mark, grid):
-            raise LayoutError(f"{doc.where(('grid',))}: without '|' after 'grid:', YAML folds the rows into one line; "
-                              "write 'grid: |' so that each row stays a line of its own")
+            raise LayoutError(
+                f"{doc.where(('grid',))}: without '|' after 'grid:', YAML folds the rows into one line; "
+                "write 'grid: |' so that each row stays a line of its own"
+            )
         rows = grid.split("\n")  # only newlines end a row: other line breaks are characters to refuse
         assert mark is not None  # read_yaml gives every value in the document a mark
         for i, row in enumerate(rows):

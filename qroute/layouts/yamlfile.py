@@ -17,8 +17,9 @@ it, and give a hint for the common mistakes.
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable, NamedTuple, NoReturn
+from typing import Any, NamedTuple, NoReturn
 
 import yaml
 
@@ -159,8 +160,10 @@ class _Composer:
             self.fail(event, "the file holds more than one YAML document ('---'); a layout is one document")
 
     def _too_many(self, event) -> NoReturn:
-        self.fail(event, f"the YAML holds more than {MAX_VALUES:,} values (an alias counts as often as it is used); "
-                         "a layout that large is refused")
+        self.fail(
+            event,
+            f"the YAML holds more than {MAX_VALUES:,} values (an alias counts as often as it is used); a layout that large is refused",
+        )
 
     def _count(self, event, size: int, levels: int) -> None:
         """Count ``size`` more values, nested ``levels`` collections below the open ones."""
@@ -251,8 +254,9 @@ class _Composer:
         if self.stack:
             self.stack[-1].levels = max(self.stack[-1].levels, frame.levels + 1)
         if frame.anchor is not None:
-            self.anchors[frame.anchor] = _Anchor(frame.value, frame.at, self.marks[frame.first_mark][1],
-                                                 self.total - frame.total_before, frame.levels)
+            self.anchors[frame.anchor] = _Anchor(
+                frame.value, frame.at, self.marks[frame.first_mark][1], self.total - frame.total_before, frame.levels
+            )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -302,14 +306,14 @@ def _resolve(text: str) -> Any:
 
 
 def _short_tag(tag: str) -> str:
-    return "!!" + tag[len(_STANDARD):] if tag.startswith(_STANDARD) else tag
+    return "!!" + tag[len(_STANDARD) :] if tag.startswith(_STANDARD) else tag
 
 
 def _construct(event, style: str | None, composer: _Composer) -> Any:
     tag, text = event.tag, event.value
     if tag is None or tag == "!":
         return _resolve(text) if style is None and tag is None else text
-    kind = tag[len(_STANDARD):] if tag.startswith(_STANDARD) else None
+    kind = tag[len(_STANDARD) :] if tag.startswith(_STANDARD) else None
     bad = None
     if kind == "str":
         return text
@@ -372,12 +376,12 @@ def syntax_message(exc: yaml.YAMLError, text: str, path: str) -> str:
     line, column = mark.line, mark.column  # 0-based here
     message = problem
     at_line = lines[line]
-    if at_line[column:column + 1] == "\t" or "'\\t'" in problem:
+    if at_line[column : column + 1] == "\t" or "'\\t'" in problem:
         message = "a tab: indent with spaces (YAML does not allow tabs for indentation)"
     elif "could not find expected ':'" in problem and context_mark is not None:
         line = context_mark.line
         column = _after_first_word(lines[line], context_mark.column)
-        message = f"a ':' is missing after {shown(lines[line][context_mark.column:column])}"
+        message = f"a ':' is missing after {shown(lines[line][context_mark.column : column])}"
     elif "mapping values are not allowed" in problem:
         start = _plain_scalar_start(lines, line)
         if start < line:
@@ -392,8 +396,10 @@ def syntax_message(exc: yaml.YAMLError, text: str, path: str) -> str:
         if context_mark is not None and line > context_mark.line:
             line = _last_content_line(lines, line)
             column = len(lines[line].rstrip())
-            message = (f"the '{'[' if closing == ']' else '{'}' opened on line {context_mark.line + 1} is not closed: "
-                       f"is a '{closing}' missing at the end of this line?")
+            message = (
+                f"the '{'[' if closing == ']' else '{'}' opened on line {context_mark.line + 1} is not closed: "
+                f"is a '{closing}' missing at the end of this line?"
+            )
         else:
             message = f"expected ',' or '{closing}' here"
     elif "while scanning a quoted scalar" in context and context_mark is not None:
@@ -406,10 +412,12 @@ def syntax_message(exc: yaml.YAMLError, text: str, path: str) -> str:
 
 def _character_message(char: str, text: str, path: str) -> str:
     """A character YAML does not allow anywhere (a control character, for example)."""
-    before = _LINE_BREAK.split(text[:max(text.find(char), 0)])
+    before = _LINE_BREAK.split(text[: max(text.find(char), 0)])
     line, column = len(before) - 1, len(before[-1])
-    return (f"{path}:{line + 1}:{column + 1}: not valid YAML: the character U+{ord(char):04X} is not allowed in YAML "
-            f"(a control character?); remove it\n" + _quote(_LINE_BREAK.split(text)[line], column))
+    return (
+        f"{path}:{line + 1}:{column + 1}: not valid YAML: the character U+{ord(char):04X} is not allowed in YAML "
+        f"(a control character?); remove it\n" + _quote(_LINE_BREAK.split(text)[line], column)
+    )
 
 
 def _after_first_word(text: str, start: int) -> int:
@@ -444,6 +452,6 @@ def _quote(text: str, column: int) -> str:
     start = 0
     if len(text) > _QUOTE_WIDTH:
         start = max(0, min(column - _QUOTE_WIDTH // 2, len(text) - _QUOTE_WIDTH))
-        text = text[start:start + _QUOTE_WIDTH]
+        text = text[start : start + _QUOTE_WIDTH]
     shown_text = "".join(ch if ch.isprintable() else " " for ch in text)
     return f"    {shown_text}\n    {' ' * (column - start)}^"

@@ -29,18 +29,19 @@ import signal
 import threading
 import time
 import warnings
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
-from typing import Any, Callable, Iterator, cast
+from typing import Any, cast
 
 import numpy as np
 
+from qroute.checking.optimality import CheckReport, check_model
 from qroute.errors import OptionError, QrouteError, ResourceError, shown
-from qroute.mdp.exact import shortest_distances
 from qroute.layouts.layout import Layout
 from qroute.learning.plan import Plan, RouteExtent, estimate_bytes, search_routes
 from qroute.learning.training import model_options, train
-from qroute.checking.optimality import CheckReport, check_model
+from qroute.mdp.exact import shortest_distances
 from qroute.model.records import TrainingRecord
 from qroute.model.store import ModelTarget, ModelWriter, model_metadata, signals_held
 
@@ -78,19 +79,19 @@ CLIENT_SHARD_COPIES = 3
 
 @dataclass
 class ShardResult:
-    first: int                 # position of its first goal in the plan's goals
-    rows: np.ndarray           # (k, M) float32, goal-major as the model file stores them
-    q_stay: np.ndarray         # (k,)
-    training: TrainingRecord   # learning.train's training record for these goals
+    first: int  # position of its first goal in the plan's goals
+    rows: np.ndarray  # (k, M) float32, goal-major as the model file stores them
+    q_stay: np.ndarray  # (k,)
+    training: TrainingRecord  # learning.train's training record for these goals
     check: CheckReport
-    seconds: float             # on the worker: training and check
+    seconds: float  # on the worker: training and check
     worker: str
 
 
 @dataclass
 class ClusterTraining:
-    training: dict             # the merged training record, as saved in the model
-    check: CheckReport         # every goal's check, merged
+    training: dict  # the merged training record, as saved in the model
+    check: CheckReport  # every goal's check, merged
     shards: int
     workers: int
 
@@ -125,14 +126,18 @@ def check_cluster_options(workers: int | None, scheduler: str | None, shard_goal
     if scheduler is not None and not scheduler.strip():
         raise OptionError("--scheduler needs the address of a running Dask scheduler (such as tcp://10.0.0.5:8786), got an empty one")
     if workers is not None and scheduler:
-        raise OptionError("--workers starts a local cluster and --scheduler uses a running one: give one of them"
-                          + (f" (${SCHEDULER_ENV} is set)" if os.environ.get(SCHEDULER_ENV) else ""))
+        raise OptionError(
+            "--workers starts a local cluster and --scheduler uses a running one: give one of them"
+            + (f" (${SCHEDULER_ENV} is set)" if os.environ.get(SCHEDULER_ENV) else "")
+        )
     if workers is not None and workers < 1:
         raise OptionError(f"--workers must be at least 1, got {workers}")
     if workers is not None and workers > max_workers():
         got = f"{workers:,}" if workers < 10**15 else f"a number of {len(str(workers))} digits"
-        raise OptionError(f"--workers must be at most {max_workers():,} on this machine ({WORKERS_PER_CPU} per CPU, "
-                          f"{WORKER_BYTES / 1e6:,.0f} MB of available memory each), got {got}")
+        raise OptionError(
+            f"--workers must be at most {max_workers():,} on this machine ({WORKERS_PER_CPU} per CPU, "
+            f"{WORKER_BYTES / 1e6:,.0f} MB of available memory each), got {got}"
+        )
     if shard_goals is not None and shard_goals < 1:
         raise OptionError(f"--shard-goals must be at least 1, got {shard_goals}")
     import_dask("--workers" if workers is not None else "--scheduler")
@@ -143,8 +148,9 @@ def shard_bounds(goal_count: int, shard_goals: int) -> list[tuple[int, int]]:
     return [(first, min(first + shard_goals, goal_count)) for first in range(0, goal_count, shard_goals)]
 
 
-def shard_size(layout: Layout, goal_count: int, workers: int, worker_memory: int | None,
-               client_memory: int | None = None, asked: int | None = None) -> int:
+def shard_size(
+    layout: Layout, goal_count: int, workers: int, worker_memory: int | None, client_memory: int | None = None, asked: int | None = None
+) -> int:
     """Goals per shard: ``asked`` (--shard-goals) if the shard fits a worker's memory limit and the
     client's memory, else a one-line error; by default the goals split into ``SHARDS_PER_WORKER``
     shards per worker at least, each of at most ``SHARD_Q_BYTES`` of Q-values, within
@@ -156,22 +162,30 @@ def shard_size(layout: Layout, goal_count: int, workers: int, worker_memory: int
     fits_client = int(client_memory * 0.5 // per_goal_client) if client_memory else None
     if fits_worker is not None and fits_worker < 1:
         assert worker_memory is not None  # fits_worker is None without it
-        raise ResourceError(f"one goal of '{layout.name}' needs about {(fixed + per_goal) / 1e6:,.0f} MB, "
-                            f"more than {SHARD_MEMORY_SHARE:.0%} of a worker's {worker_memory / 1e6:,.0f} MB")
+        raise ResourceError(
+            f"one goal of '{layout.name}' needs about {(fixed + per_goal) / 1e6:,.0f} MB, "
+            f"more than {SHARD_MEMORY_SHARE:.0%} of a worker's {worker_memory / 1e6:,.0f} MB"
+        )
     if fits_client is not None and fits_client < 1:
         assert client_memory is not None  # fits_client is None without it
-        raise ResourceError(f"one goal of '{layout.name}' has {4 * layout.move_count / 1e6:,.0f} MB of Q-values, more than this "
-                            f"machine's {client_memory / 1e6:,.0f} MB of free memory can pass on to the model file")
+        raise ResourceError(
+            f"one goal of '{layout.name}' has {4 * layout.move_count / 1e6:,.0f} MB of Q-values, more than this "
+            f"machine's {client_memory / 1e6:,.0f} MB of free memory can pass on to the model file"
+        )
     limits = [f for f in (fits_worker, fits_client) if f is not None]
     if asked is not None:
         size = min(asked, max(1, goal_count))
         needs, rows = fixed + per_goal * size, per_goal_client * size
         if worker_memory and needs > worker_memory:
-            raise OptionError(f"--shard-goals {asked:,}: a shard would need about {needs / 1e6:,.0f} MB, more than a worker's "
-                              f"{worker_memory / 1e6:,.0f} MB memory limit; give at most {fits_worker:,} (half a worker)")
+            raise OptionError(
+                f"--shard-goals {asked:,}: a shard would need about {needs / 1e6:,.0f} MB, more than a worker's "
+                f"{worker_memory / 1e6:,.0f} MB memory limit; give at most {fits_worker:,} (half a worker)"
+            )
         if client_memory and rows > client_memory:
-            raise OptionError(f"--shard-goals {asked:,}: the client would hold about {rows / 1e6:,.0f} MB of a shard's rows, more than "
-                              f"this machine's {client_memory / 1e6:,.0f} MB of free memory; give at most {min(limits):,}")
+            raise OptionError(
+                f"--shard-goals {asked:,}: the client would hold about {rows / 1e6:,.0f} MB of a shard's rows, more than "
+                f"this machine's {client_memory / 1e6:,.0f} MB of free memory; give at most {min(limits):,}"
+            )
         return size
     size = max(1, math.ceil(goal_count / max(1, workers * SHARDS_PER_WORKER)))
     return min([size, max(1, SHARD_Q_BYTES // (4 * max(1, layout.move_count))), *limits])
@@ -225,8 +239,13 @@ def _worker_name() -> str:
 
 
 @contextmanager
-def open_cluster(target: ModelTarget, workers: int | None = None, scheduler: str | None = None,
-                 shard_goals: int | None = None, client_memory: int | None = None) -> Iterator["Cluster"]:
+def open_cluster(
+    target: ModelTarget,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    shard_goals: int | None = None,
+    client_memory: int | None = None,
+) -> Iterator[Cluster]:
     """A Dask cluster for one training that will save to ``target``.
 
     ``workers``: start a local cluster of that many worker processes (closed on leaving, whatever
@@ -247,13 +266,19 @@ def open_cluster(target: ModelTarget, workers: int | None = None, scheduler: str
                 import dask
 
                 # silence Dask's own logging on the user's terminal; errors reach the user as one line
-                dask.config.set({"distributed.logging.distributed": "error", "logging.distributed": "error",
-                                 "distributed.scheduler.no-workers-timeout": NO_WORKERS_TIMEOUT})
+                dask.config.set(
+                    {
+                        "distributed.logging.distributed": "error",
+                        "logging.distributed": "error",
+                        "distributed.scheduler.no-workers-timeout": NO_WORKERS_TIMEOUT,
+                    }
+                )
                 # a SIGTERM while the cluster starts is acted on once it is up, so that it is closed whole
                 with signals_held(), _sigint_ignored():
                     try:
-                        local = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                                         dashboard_address=None, silence_logs=50)
+                        local = distributed.LocalCluster(
+                            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=50
+                        )
                     except (RuntimeError, OSError, TimeoutError) as exc:  # a worker killed while it started, say
                         left = "the model there was left as it was" if target.existed else "no model was saved"
                         reason = (str(exc).splitlines() or [type(exc).__name__])[0]
@@ -274,7 +299,9 @@ def open_cluster(target: ModelTarget, workers: int | None = None, scheduler: str
                 try:
                     client = distributed.Client(address, timeout="10s")
                 except (OSError, TimeoutError, ValueError, TypeError) as exc:
-                    raise OptionError(f"cannot reach the Dask scheduler at {shown(address)}: {(str(exc).splitlines() or [type(exc).__name__])[0]}") from None
+                    raise OptionError(
+                        f"cannot reach the Dask scheduler at {shown(address)}: {(str(exc).splitlines() or [type(exc).__name__])[0]}"
+                    ) from None
                 where = f"the Dask scheduler at {shown(address)}"
             with client:
                 yield Cluster(distributed, client, target, shard_goals, client_memory, where)
@@ -346,19 +373,31 @@ class Cluster:
         keep = routes_bytes <= (ROUTES_MEMORY_SHARE * self.cluster_memory if self.cluster_memory else 1e9)
         with self._failures():
             self._layouts = self._copies(layout, "layout")
-            self._routes = [self._client.submit(search_shard, self._layouts[i % len(self._layouts)], goals[first:stop], keep, pure=False,
-                                                key=self._key("search", first, stop), **self._place(i))
-                            for i, (first, stop) in enumerate(self._bounds)]
-            extents = [self._client.submit(route_extent, routes, pure=False, key=self._key("extent", first, stop))
-                       for routes, (first, stop) in zip(self._routes, self._bounds)]
+            self._routes = [
+                self._client.submit(
+                    search_shard,
+                    self._layouts[i % len(self._layouts)],
+                    goals[first:stop],
+                    keep,
+                    pure=False,
+                    key=self._key("search", first, stop),
+                    **self._place(i),
+                )
+                for i, (first, stop) in enumerate(self._bounds)
+            ]
+            extents = [
+                self._client.submit(route_extent, routes, pure=False, key=self._key("extent", first, stop))
+                for routes, (first, stop) in zip(self._routes, self._bounds)
+            ]
             self._wait_all(extents, progress and (lambda: progress(sum(f.done() for f in extents), len(extents))))
             extent = RouteExtent.longest(self._client.gather(extents))
             for future in extents:
                 future.release()
             return extent
 
-    def train(self, plan: Plan, progress: Callable[[int, int], None] | None = None,
-              saving: Callable[[], None] | None = None) -> "ClusterTraining":
+    def train(
+        self, plan: Plan, progress: Callable[[int, int], None] | None = None, saving: Callable[[], None] | None = None
+    ) -> ClusterTraining:
         """Train the searched shards of ``plan`` and save the model to the target. ``progress(
         finished_shards, shards)``; ``saving()`` once every row is in and the file is being finished."""
         if self._goals is None or not np.array_equal(plan.goals, self._goals):
@@ -375,8 +414,16 @@ class Cluster:
                 for i in range(len(results), min(len(bounds), len(results) + in_flight)):
                     if i not in self._shards:
                         first, stop = bounds[i]
-                        self._shards[i] = client.submit(train_shard, plans[i % len(plans)], first, stop, self._routes[i], pure=False,
-                                                        key=self._key("shard", first, stop), **self._place(i))
+                        self._shards[i] = client.submit(
+                            train_shard,
+                            plans[i % len(plans)],
+                            first,
+                            stop,
+                            self._routes[i],
+                            pure=False,
+                            key=self._key("shard", first, stop),
+                            **self._place(i),
+                        )
 
             def count_finished():  # the shards written, and those done that wait for their turn
                 if progress:
@@ -391,8 +438,16 @@ class Cluster:
                     self._wait_all([future], count_finished)
                     shard = future.result()
                     writer.write(shard.rows, shard.q_stay)
-                    results.append({"goals": len(shard.rows), "seconds": round(shard.seconds, 4), "episodes": shard.training["episodes"],
-                                    "converged": shard.training["converged"], "history": shard.training["history"], "worker": shard.worker})
+                    results.append(
+                        {
+                            "goals": len(shard.rows),
+                            "seconds": round(shard.seconds, 4),
+                            "episodes": shard.training["episodes"],
+                            "converged": shard.training["converged"],
+                            "history": shard.training["history"],
+                            "worker": shard.worker,
+                        }
+                    )
                     checks.append(shard.check)
                     del self._shards[i], shard
                     future.release()
@@ -422,8 +477,10 @@ class Cluster:
 
     def _copies(self, value, name: str) -> list:
         """A future of ``value`` on each worker, as the result of a task (see ``given``)."""
-        return [self._client.submit(given, value, pure=False, key=self._key(f"{name}{w}", 0, 0), **self._place(w))
-                for w in range(len(self._addresses))]
+        return [
+            self._client.submit(given, value, pure=False, key=self._key(f"{name}{w}", 0, 0), **self._place(w))
+            for w in range(len(self._addresses))
+        ]
 
     def _key(self, phase: str, first: int, stop: int) -> str:
         return f"qroute-{phase}-{first}-{stop}-{self._tag}"
@@ -446,7 +503,7 @@ class Cluster:
         run's one-line error (tasks placed on them would wait for ever, even for their successors)."""
         try:
             alive = set(self._client.scheduler_info()["workers"])
-        except Exception:  # noqa: BLE001 - the scheduler itself gone: Dask's own error follows
+        except Exception:
             return lost_since
         if len(self._addresses) < 2 or alive & set(self._addresses):  # (one worker: its tasks are not bound to it)
             return None
@@ -455,8 +512,9 @@ class Cluster:
             return now
         if now - lost_since >= LOST_WORKERS_SECONDS:
             left = "the model there was left as it was" if self._target.existed else "no model was saved"
-            raise ResourceError(f"every Dask worker the run started with died, and the cluster did not go on within "
-                                f"{LOST_WORKERS_SECONDS:g} s; {left}")
+            raise ResourceError(
+                f"every Dask worker the run started with died, and the cluster did not go on within {LOST_WORKERS_SECONDS:g} s; {left}"
+            )
         return lost_since
 
     @contextmanager
@@ -472,7 +530,9 @@ class Cluster:
                 raise
             left = "the model there was left as it was" if self._target.existed else "no model was saved"
             if isinstance(exc, self._distributed.KilledWorker):
-                raise ResourceError(f"a Dask worker died while {_shard_of(exc)}, more often than the cluster retries a shard; {left}") from None
+                raise ResourceError(
+                    f"a Dask worker died while {_shard_of(exc)}, more often than the cluster retries a shard; {left}"
+                ) from None
             first_line = str(exc).splitlines()[0] if str(exc) else ""
             if "cancel" in type(exc).__name__.lower():
                 raise ResourceError(f"the Dask cluster dropped a shard ({shown(first_line)}); {left}") from None
@@ -513,5 +573,11 @@ def merged_check(reports: list[CheckReport], worst: int = 5) -> CheckReport:
     pairs.sort(key=lambda p: -math.inf if p[2] is None else -p[2])
     never = any(r.worst_gap is None for r in reports)
     worst_gap = None if never else max((cast(float, r.worst_gap) for r in reports), default=0.0)  # none is None
-    return CheckReport(sum(r.pairs for r in reports), sum(r.optimal for r in reports), sum(r.unreachable for r in reports),
-                       worst_gap, pairs[:worst], reports[0].measure if reports else "hops")
+    return CheckReport(
+        sum(r.pairs for r in reports),
+        sum(r.optimal for r in reports),
+        sum(r.unreachable for r in reports),
+        worst_gap,
+        pairs[:worst],
+        reports[0].measure if reports else "hops",
+    )

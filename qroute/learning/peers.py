@@ -17,8 +17,8 @@ import time
 
 from qroute.errors import OptionError, shown
 
-HANDSHAKE_SECONDS = 10.0       # to connect and to read the scheduler's handshake, together
-HANDSHAKE_BYTES = 1 << 20      # a scheduler's handshake is a few hundred bytes
+HANDSHAKE_SECONDS = 10.0  # to connect and to read the scheduler's handshake, together
+HANDSHAKE_BYTES = 1 << 20  # a scheduler's handshake is a few hundred bytes
 
 
 def probe_scheduler(address: str, seconds: float | None = None, cap: int | None = None) -> None:
@@ -35,7 +35,9 @@ def probe_scheduler(address: str, seconds: float | None = None, cap: int | None 
             return
         host, port = parse_host_port(location)
     except (ValueError, TypeError) as exc:
-        raise OptionError(f"cannot reach the Dask scheduler at {shown(address)}: {(str(exc).splitlines() or [type(exc).__name__])[0]}") from None
+        raise OptionError(
+            f"cannot reach the Dask scheduler at {shown(address)}: {(str(exc).splitlines() or [type(exc).__name__])[0]}"
+        ) from None
     where = f"the Dask scheduler at {shown(address)}"
     deadline = time.monotonic() + seconds
     try:
@@ -46,18 +48,22 @@ def probe_scheduler(address: str, seconds: float | None = None, cap: int | None 
     with peer:
         announced = struct.unpack("<Q", _received(peer, 8, deadline, where, seconds))[0]
         if announced > cap:
-            raise OptionError(f"{where} announced a first message of {announced:,} bytes, more than the {cap:,} a Dask handshake "
-                              f"may have: it is not a Dask scheduler, or not one qroute can talk to")
+            raise OptionError(
+                f"{where} announced a first message of {announced:,} bytes, more than the {cap:,} a Dask handshake "
+                f"may have: it is not a Dask scheduler, or not one qroute can talk to"
+            )
         body = _received(peer, announced, deadline, where, seconds)
         try:
             from distributed.protocol.utils import unpack_frames
 
             _, buffers = unpack_frames(body, partial=True)
-        except Exception:  # noqa: BLE001 - any garbage in the frame is the same refusal
+        except Exception:
             raise OptionError(f"{where} answered with something that is not a Dask handshake") from None
         if sum(buffers) > cap:
-            raise OptionError(f"{where} announced a first message of {sum(buffers) + announced:,} bytes, more than the {cap:,} "
-                              f"a Dask handshake may have: it is not a Dask scheduler, or not one qroute can talk to")
+            raise OptionError(
+                f"{where} announced a first message of {sum(buffers) + announced:,} bytes, more than the {cap:,} "
+                f"a Dask handshake may have: it is not a Dask scheduler, or not one qroute can talk to"
+            )
 
 
 def _received(peer: socket.socket, count: int, deadline: float, where: str, seconds: float) -> bytes:

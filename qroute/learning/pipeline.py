@@ -10,8 +10,9 @@ says whether the model was replaced.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Callable
+from typing import TYPE_CHECKING, Any
 
 from qroute.checking.optimality import CheckReport, check_model
 from qroute.layouts.layout import Layout
@@ -50,9 +51,16 @@ class TrainingRun:
     cluster: ClusterTraining | None = None
 
 
-def train_and_save(layout: Layout, options: TrainingOptions, target: ModelTarget, *, memory: int | None = None,
-                   cluster: ClusterSpec | None = None, progress: Progress | None = None,
-                   announce: Callable[[Plan], None] | None = None) -> TrainingRun:
+def train_and_save(
+    layout: Layout,
+    options: TrainingOptions,
+    target: ModelTarget,
+    *,
+    memory: int | None = None,
+    cluster: ClusterSpec | None = None,
+    progress: Progress | None = None,
+    announce: Callable[[Plan], None] | None = None,
+) -> TrainingRun:
     """Plan, train, check and save to ``target``; ``announce`` is called with the plan before training.
 
     ``memory``: the bytes this process may use (``learning.memory.available_memory``), for the
@@ -91,8 +99,15 @@ def _train_here(plan: Plan, target: ModelTarget, progress: Progress | None) -> T
     return TrainingRun(trained, quality, replaced, time.perf_counter() - started)
 
 
-def _train_on_cluster(layout: Layout, options: TrainingOptions, target: ModelTarget, spec: ClusterSpec, memory: int | None,
-                      progress: Progress | None, announce: Callable[[Plan], None] | None) -> TrainingRun:
+def _train_on_cluster(
+    layout: Layout,
+    options: TrainingOptions,
+    target: ModelTarget,
+    spec: ClusterSpec,
+    memory: int | None,
+    progress: Progress | None,
+    announce: Callable[[Plan], None] | None,
+) -> TrainingRun:
     """Plan and train in goal shards on a Dask cluster, which saves the model."""
     from qroute.learning.cluster import open_cluster
 
@@ -101,6 +116,7 @@ def _train_on_cluster(layout: Layout, options: TrainingOptions, target: ModelTar
     replaced = peek_model(target.path) if target.existed else None
     _report(progress, "starting the Dask cluster" if spec.workers is not None else "connecting to the Dask cluster")
     with open_cluster(target, spec.workers, spec.scheduler, spec.shard_goals, client_memory=memory) as cluster:
+
         def searched(done: int, total: int) -> None:
             _report(progress, "planning", done, total, "shards")
 
@@ -109,8 +125,11 @@ def _train_on_cluster(layout: Layout, options: TrainingOptions, target: ModelTar
         if announce is not None:
             announce(plan)
         started = time.perf_counter()
-        run = cluster.train(plan, progress=lambda done, total: _report(progress, "training", done, total, "shards"),
-                            saving=lambda: _report(progress, "saving the model"))
+        run = cluster.train(
+            plan,
+            progress=lambda done, total: _report(progress, "training", done, total, "shards"),
+            saving=lambda: _report(progress, "saving the model"),
+        )
         seconds = time.perf_counter() - started
     with open_model(target.path) as trained:  # the saved model's record; no Q-values are read
         pass

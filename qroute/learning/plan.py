@@ -5,8 +5,8 @@ goals, the rewards, the episode budget and the memory it needs (``plan_training`
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -24,18 +24,18 @@ EXPLORATION = ("epsilon", "softmax")
 @dataclass(frozen=True)
 class TrainingOptions:
     method: str = "q-learning"
-    alpha: float | None = None       # None: 0.9, or 0.1 under slip
-    gamma: float | None = None       # None: the reward scheme's default
-    episodes: int | None = None      # None: sized from the layout, stopping once converged
-    epsilon: float | None = None     # None: 1.0 for Q-learning (every move tried), 0.1 for SARSA
+    alpha: float | None = None  # None: 0.9, or 0.1 under slip
+    gamma: float | None = None  # None: the reward scheme's default
+    episodes: int | None = None  # None: sized from the layout, stopping once converged
+    epsilon: float | None = None  # None: 1.0 for Q-learning (every move tried), 0.1 for SARSA
     explore: str = "epsilon"
     temperature: float = 1.0
-    decay: float | None = None       # epsilon or temperature is multiplied by this every episode;
-                                     # None: 1 for Q-learning; for SARSA, down to 1/10,000 over the budget
+    decay: float | None = None  # epsilon or temperature is multiplied by this every episode;
+    # None: 1 for Q-learning; for SARSA, down to 1/10,000 over the budget
     seed: int = 0
-    rewards: str | None = None       # None: the layout's scheme, "auto" unless it says
-    slip: float | None = None        # None: the layout's slip
-    alpha_decay: bool = True         # under slip, lower alpha as episodes go by (see step_size)
+    rewards: str | None = None  # None: the layout's scheme, "auto" unless it says
+    slip: float | None = None  # None: the layout's slip
+    alpha_decay: bool = True  # under slip, lower alpha as episodes go by (see step_size)
     goals: tuple[str, ...] | None = None
 
     def check(self) -> None:
@@ -69,23 +69,34 @@ class TrainingOptions:
     def _check_float32(self) -> None:
         """Values in range that training, in float32, could not use as given."""
         if self.alpha is not None and self.alpha < SMALLEST_ALPHA:
-            raise OptionError(f"--alpha must be at least {SMALLEST_ALPHA:.3g} (float32's precision: a smaller step cannot move a Q-value), got {shown_number(self.alpha)}")
+            raise OptionError(
+                f"--alpha must be at least {SMALLEST_ALPHA:.3g} (float32's precision: a smaller step cannot move a Q-value), "
+                f"got {shown_number(self.alpha)}"
+            )
         if self.gamma is not None and self.gamma < 1.0 and Q_DTYPE(self.gamma) == 1.0:
-            raise OptionError(f"--gamma {shown_number(self.gamma)} is 1 in float32, the Q-values' precision; use 1, or at most {np.format_float_positional(np.nextafter(Q_DTYPE(1), Q_DTYPE(0)))}")
+            raise OptionError(
+                f"--gamma {shown_number(self.gamma)} is 1 in float32, the Q-values' precision; use 1, "
+                f"or at most {np.format_float_positional(np.nextafter(Q_DTYPE(1), Q_DTYPE(0)))}"
+            )
         if not self.temperature <= LARGEST_TEMPERATURE:
             raise OptionError(f"--temperature must be at most {LARGEST_TEMPERATURE:g}, got {shown_number(self.temperature)}")
         if self.temperature < SMALLEST_TEMPERATURE:
-            raise OptionError(f"--temperature must be at least {SMALLEST_TEMPERATURE:g} (the lowest temperature training uses), got {shown_number(self.temperature)}")
+            raise OptionError(
+                f"--temperature must be at least {SMALLEST_TEMPERATURE:g} (the lowest temperature training uses), "
+                f"got {shown_number(self.temperature)}"
+            )
         for option, value in (("gamma", self.gamma), ("epsilon", self.epsilon), ("decay", self.decay), ("slip", self.slip)):
             if value is not None and 0.0 < value < SMALLEST_NORMAL:
                 zero = "" if option == "decay" else "0 or "
-                raise OptionError(f"--{option} must be {zero}at least {SMALLEST_NORMAL:.3g} (float32's smallest normal number), got {shown_number(value)}")
+                raise OptionError(
+                    f"--{option} must be {zero}at least {SMALLEST_NORMAL:.3g} (float32's smallest normal number), got {shown_number(value)}"
+                )
 
 
-SMALLEST_ALPHA = float(np.finfo(Q_DTYPE).eps)       # 2**-23: alpha * delta must be able to move a Q-value
-SMALLEST_NORMAL = float(np.finfo(Q_DTYPE).tiny)     # below it float32 keeps no precision (denormal) or 0
-SMALLEST_TEMPERATURE = 1e-6                         # training never cools below this
-LARGEST_TEMPERATURE = 1e30                          # (any finite value larger than every Q gap tries every move alike)
+SMALLEST_ALPHA = float(np.finfo(Q_DTYPE).eps)  # 2**-23: alpha * delta must be able to move a Q-value
+SMALLEST_NORMAL = float(np.finfo(Q_DTYPE).tiny)  # below it float32 keeps no precision (denormal) or 0
+SMALLEST_TEMPERATURE = 1e-6  # training never cools below this
+LARGEST_TEMPERATURE = 1e30  # (any finite value larger than every Q gap tries every move alike)
 
 
 @dataclass
@@ -118,14 +129,15 @@ class RouteExtent:
     distance: float | None
 
     @staticmethod
-    def longest(extents: list["RouteExtent"]) -> "RouteExtent":
+    def longest(extents: list[RouteExtent]) -> RouteExtent:
         """The extent of the goals of all ``extents`` together."""
         distances = [e.distance for e in extents if e.distance is not None]
         return RouteExtent(max((e.moves for e in extents), default=0), max(distances) if distances else None)
 
 
-def search_routes(layout: Layout, goals: np.ndarray, progress: Callable[[ProgressReport], None] | None = None,
-                  phase: str = "planning") -> tuple[np.ndarray, RouteExtent]:
+def search_routes(
+    layout: Layout, goals: np.ndarray, progress: Callable[[ProgressReport], None] | None = None, phase: str = "planning"
+) -> tuple[np.ndarray, RouteExtent]:
     """The exact shortest routes in moves to ``goals`` (N, G) and their extent."""
     hops = shortest_distances(layout, goals, hops=True, progress=progress, phase=phase)
     reachable = np.isfinite(hops)
@@ -138,9 +150,13 @@ def search_routes(layout: Layout, goals: np.ndarray, progress: Callable[[Progres
     return hops, RouteExtent(longest, longest_distance)
 
 
-def plan_training(layout: Layout, options: TrainingOptions, memory_limit: int | None = None,
-                  progress: Callable[[ProgressReport], None] | None = None,
-                  search: Callable[[np.ndarray], RouteExtent] | None = None) -> Plan:
+def plan_training(
+    layout: Layout,
+    options: TrainingOptions,
+    memory_limit: int | None = None,
+    progress: Callable[[ProgressReport], None] | None = None,
+    search: Callable[[np.ndarray], RouteExtent] | None = None,
+) -> Plan:
     """Check the options against the layout and decide the training (``Plan``), before any learning.
 
     Searches the exact shortest routes to every goal (phase "planning" of ``progress``), unless
@@ -178,8 +194,10 @@ def check_memory(layout, goals: int, memory_limit: int | None, name: str) -> int
     fixed = estimate_bytes(layout, 0)
     per_goal = max(1, estimate_bytes(layout, 1) - fixed)
     fits = (memory_limit - fixed) // per_goal
-    needs = (f"training {goals:,} goals on '{name}' ({layout.size:,} locations, {layout.move_count:,} moves) "
-             f"needs about {_gb(bytes_needed)} of memory, more than the {_gb(memory_limit)} available")
+    needs = (
+        f"training {goals:,} goals on '{name}' ({layout.size:,} locations, {layout.move_count:,} moves) "
+        f"needs about {_gb(bytes_needed)} of memory, more than the {_gb(memory_limit)} available"
+    )
     if fits < 1:
         raise ResourceError(f"{needs}; even one goal needs about {_gb(fixed + per_goal)}, so this layout is too large for this machine")
     raise ResourceError(f"{needs}; train at most about {fits:,} goals at a time with --goal")
@@ -217,5 +235,7 @@ def goal_ids(layout: Layout, names: tuple[str, ...] | None) -> np.ndarray:
     ids = dict.fromkeys(layout.index(name) for name in names)  # in order, each once
     for location in ids:
         if location in layout.hazards:
-            raise OptionError(f"goal {shown(layout.names[location])} is a hazard: a trip that arrives there ends, so it is never a destination")
+            raise OptionError(
+                f"goal {shown(layout.names[location])} is a hazard: a trip that arrives there ends, so it is never a destination"
+            )
     return np.array(list(ids), dtype=np.int64)

@@ -39,20 +39,22 @@ come from the plan's goals; and each goal freezes on its own.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
-from typing import Callable, cast
+from typing import cast
 
 import numpy as np
 
 from qroute.layouts.layout import Layout
 from qroute.layouts.moves import MoveTable
 from qroute.learning import draws
-from qroute.learning.plan import (SMALLEST_TEMPERATURE, Plan)
+from qroute.learning.plan import SMALLEST_TEMPERATURE, Plan
 from qroute.mdp.environment import Q_DTYPE, Environment, floor_value, route_values
 from qroute.mdp.exact import breadth_first_bands, value_iteration
 from qroute.model.records import ChunkRecord, ModelOptions, TrainingRecord
 from qroute.model.trained import Model
 from qroute.progress import REPORT_SECONDS, Chunk, ProgressReport
+
 
 def train(plan: Plan, progress: Callable[[ProgressReport], None] | None = None, columns: np.ndarray | None = None) -> Model:
     """Run the planned training and return the model (nothing is written to disk here).
@@ -85,10 +87,21 @@ def train(plan: Plan, progress: Callable[[ProgressReport], None] | None = None, 
 def model_options(plan: Plan) -> ModelOptions:
     """The options a model records: what was asked, with the defaults the plan chose filled in."""
     asked = plan.options
-    return ModelOptions(method=asked.method, alpha=plan.alpha, gamma=plan.rewards.gamma, episodes=asked.episodes, epsilon=plan.epsilon,
-                        explore=asked.explore, temperature=asked.temperature, decay=plan.decay, seed=asked.seed,
-                        rewards=plan.rewards.scheme, slip=plan.slip, alpha_decay=asked.alpha_decay,
-                        goals=[plan.layout.names[g] for g in plan.goals] if asked.goals else None)
+    return ModelOptions(
+        method=asked.method,
+        alpha=plan.alpha,
+        gamma=plan.rewards.gamma,
+        episodes=asked.episodes,
+        epsilon=plan.epsilon,
+        explore=asked.explore,
+        temperature=asked.temperature,
+        decay=plan.decay,
+        seed=asked.seed,
+        rewards=plan.rewards.scheme,
+        slip=plan.slip,
+        alpha_decay=asked.alpha_decay,
+        goals=[plan.layout.names[g] for g in plan.goals] if asked.goals else None,
+    )
 
 
 def goal_environment(plan: Plan, goals: np.ndarray, floor: float | np.floating | None = None) -> Environment:
@@ -103,12 +116,13 @@ def goal_environment(plan: Plan, goals: np.ndarray, floor: float | np.floating |
     return env
 
 
-OPTIMAL_SHARE_LOCATIONS = 2_000   # a learning curve's "pairs already optimal" is measured at every chunk's
-OPTIMAL_SHARE_PAIRS = 250_000     # end up to this many locations and (location, goal) pairs, without slip
+OPTIMAL_SHARE_LOCATIONS = 2_000  # a learning curve's "pairs already optimal" is measured at every chunk's
+OPTIMAL_SHARE_PAIRS = 250_000  # end up to this many locations and (location, goal) pairs, without slip
 
 
-def _optimal_share(plan: Plan, goals: np.ndarray, q_out: np.ndarray, stay_out: np.ndarray, active: np.ndarray,
-                   q: np.ndarray, q_stay: np.ndarray) -> float | None:
+def _optimal_share(
+    plan: Plan, goals: np.ndarray, q_out: np.ndarray, stay_out: np.ndarray, active: np.ndarray, q: np.ndarray, q_stay: np.ndarray
+) -> float | None:
     """The share of this run's pairs whose greedy route is already shortest, where that is cheap.
 
     ``q_out``/``stay_out`` hold every goal of the run (frozen goals' final values); ``q``/``q_stay``
@@ -224,9 +238,9 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
         q_stay = np.zeros(env.goal_count, Q_DTYPE)
     else:
         q, q_stay = env.new_q(optimistic=not explore_all_moves)
-    q_out, stay_out = q, q_stay          # frozen goals' values are kept here
+    q_out, stay_out = q, q_stay  # frozen goals' values are kept here
     run_goals = env.goals
-    active = np.arange(env.goal_count)   # the columns of q_out still learning, in q's order
+    active = np.arange(env.goal_count)  # the columns of q_out still learning, in q's order
     alpha = Q_DTYPE(plan.alpha)
     tolerance = _tolerance(env, plan)
     # With every move tried and no slip, an episode's own TD errors are the full check.
@@ -262,8 +276,9 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
                     made = env.executed(chosen, rng)
                     arrived = layout.targets[made]
                     if sarsa:
-                        next_values = _next_action_values(env, q, v, arrived, chosen, opts.explore, epsilon, temperature,
-                                                          draws.key(seed, episode, robot))
+                        next_values = _next_action_values(
+                            env, q, v, arrived, chosen, opts.explore, epsilon, temperature, draws.key(seed, episode, robot)
+                        )
                     else:
                         next_values = v[arrived]
                     if unknown_start:
@@ -304,7 +319,7 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
             done = episode_td <= tolerance
         elif check_convergence and full_check_needed and chunk_ends:
             done = _full_td_errors(env, q, q_stay) <= tolerance
-        if done is not None and done.any() or done is not None and not len(done):
+        if (done is not None and done.any()) or (done is not None and not len(done)):
             q_out[:, active[done]] = q[:, done]
             stay_out[active[done]] = q_stay[done]
             converged = bool(done.all())

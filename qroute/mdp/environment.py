@@ -96,8 +96,15 @@ def floor_value(terminal: bool, move_costs: float, goal_rewards: float) -> float
     return 0.0 if not terminal else -FLOOR_FACTOR * (move_costs + goal_rewards + 1.0)
 
 
-def choose_rewards(layout: Layout, scheme: str | None, gamma: float | None, longest_route: int, goal: float,
-                   goal_count: int = 1, longest_distance: float | None = None) -> Rewards:
+def choose_rewards(
+    layout: Layout,
+    scheme: str | None,
+    gamma: float | None,
+    longest_route: int,
+    goal: float,
+    goal_count: int = 1,
+    longest_distance: float | None = None,
+) -> Rewards:
     """The reward scheme and discount to train with, refusing any that cannot tell routes apart.
 
     ``scheme`` None or "auto": living-penalty when the layout gives distances; otherwise the seed's
@@ -118,7 +125,9 @@ def choose_rewards(layout: Layout, scheme: str | None, gamma: float | None, long
             raise OptionError("hazards end a trip with a reward of their own, which needs terminal rewards; use --rewards living-penalty")
         candidates = ["living-penalty"]
     if requested == "destination-bonus" and layout.weighted:
-        raise OptionError("destination-bonus rewards pay every move the same, so they would ignore this layout's distances; use --rewards living-penalty")
+        raise OptionError(
+            "destination-bonus rewards pay every move the same, so they would ignore this layout's distances; use --rewards living-penalty"
+        )
     longest_distance = float(longest_route) if longest_distance is None else float(longest_distance)
     problem = None
     for name in candidates:
@@ -126,7 +135,10 @@ def choose_rewards(layout: Layout, scheme: str | None, gamma: float | None, long
         if name == "destination-bonus" and g >= 1.0:
             if requested == "auto":
                 continue
-            raise OptionError("gamma = 1 makes destination-bonus values infinite (staying at the destination pays forever); use gamma below 1 or --rewards living-penalty")
+            raise OptionError(
+                "gamma = 1 makes destination-bonus values infinite (staying at the destination pays forever); "
+                "use gamma below 1 or --rewards living-penalty"
+            )
         rewards = Rewards(name, g, **params)
         problem = float32_problem(layout, rewards, goal_count, longest_distance)
         if problem is None and readable_hops(rewards, longest_route + 1) >= longest_route:
@@ -156,9 +168,11 @@ def float32_problem(layout: Layout, rewards: Rewards, goal_count: int, longest_d
     if not rewards.terminal:
         largest = (abs(rewards.move) + goal) / (1.0 - rewards.gamma) if rewards.gamma < 1 else math.inf
         if not largest <= F32_MAX:
-            return (f"{where}: rewards of {shown_number(abs(rewards.move))} per move and {shown_number(goal)} at the goal reach Q-values of "
-                    f"{largest:.3g} with gamma {shown_number(rewards.gamma)}, beyond float32's range ({F32_MAX:.3g}); use smaller rewards "
-                    f"or --rewards living-penalty")
+            return (
+                f"{where}: rewards of {shown_number(abs(rewards.move))} per move and {shown_number(goal)} at the goal reach Q-values of "
+                f"{largest:.3g} with gamma {shown_number(rewards.gamma)}, beyond float32's range ({F32_MAX:.3g}); use smaller rewards "
+                f"or --rewards living-penalty"
+            )
         return None
     penalty = rewards.living_penalty
     distances = np.asarray(layout.distances, dtype=np.float64)
@@ -167,16 +181,20 @@ def float32_problem(layout: Layout, rewards: Rewards, goal_count: int, longest_d
         total = costs + goal_count * goal
     limit = F32_MAX / FLOOR_FACTOR - 1.0
     if not total <= limit:
-        return (f"{where}: the moves' costs (their distances, {float(distances.sum()):.6g} in all, times the living penalty "
-                f"{shown_number(penalty)}) and the goal rewards ({goal_count * goal:.6g}) add up to {total:.6g}, more than float32 "
-                f"Q-values can hold: at most {limit:.6g}")
+        return (
+            f"{where}: the moves' costs (their distances, {float(distances.sum()):.6g} in all, times the living penalty "
+            f"{shown_number(penalty)}) and the goal rewards ({goal_count * goal:.6g}) add up to {total:.6g}, more than float32 "
+            f"Q-values can hold: at most {limit:.6g}"
+        )
     if len(distances) == 0:
         return None
     if penalty == 0:  # routes differ only by their discount (readable_hops checks it), or not at all
         if rewards.gamma < 1.0:
             return None
-        return (f"{where}: with no living penalty and gamma 1, every route to a goal is worth the goal reward, however long it is; "
-                f"use gamma below 1 (--gamma) or a living penalty")
+        return (
+            f"{where}: with no living penalty and gamma 1, every route to a goal is worth the goal reward, however long it is; "
+            f"use gamma below 1 (--gamma) or a living penalty"
+        )
     shortest = int(np.argmin(distances))
     cheapest = penalty * float(distances[shortest])
     reach = penalty * (longest_distance + float(distances.max()))  # a route, or one more move than it
@@ -186,10 +204,12 @@ def float32_problem(layout: Layout, rewards: Rewards, goal_count: int, longest_d
         step = _MARGIN_ULPS * float(np.spacing(Q_DTYPE(largest)))
         if step < penalty * close.gap:
             return None
-        return (f"{where}: two routes on this 8-connected grid may differ in length by only {close.gap:.3g} ({close.straight:,} straight "
-                f"moves against {close.diagonal:,} diagonal ones), and at the living penalty {shown_number(penalty)} that is too little for "
-                f"float32 to tell apart at route values of {largest:.6g} (it needs {step / penalty:.3g}); use a smaller goal reward "
-                f"(rewards.goal), a larger living penalty, or --moves 4")
+        return (
+            f"{where}: two routes on this 8-connected grid may differ in length by only {close.gap:.3g} ({close.straight:,} straight "
+            f"moves against {close.diagonal:,} diagonal ones), and at the living penalty {shown_number(penalty)} that is too little for "
+            f"float32 to tell apart at route values of {largest:.6g} (it needs {step / penalty:.3g}); use a smaller goal reward "
+            f"(rewards.goal), a larger living penalty, or --moves 4"
+        )
     if _MARGIN_ULPS * float(np.spacing(Q_DTYPE(largest))) < cheapest:
         return None
     # float32 tells values one move apart up to (not including) this magnitude, a power of 2
@@ -198,25 +218,38 @@ def float32_problem(layout: Layout, rewards: Rewards, goal_count: int, longest_d
         if layout.weighted:
             source = int(np.searchsorted(layout.indptr, shortest, side="right") - 1)
             move = f"the move {shown(layout.names[source])} -> {shown(layout.names[int(layout.targets[shortest])])}"
-            what = f"{move} is {shown_number(distances[shortest])} long, so at the living penalty {shown_number(penalty)} it costs {shown_number(cheapest)}"
+            what = (
+                f"{move} is {shown_number(distances[shortest])} long, so at the living penalty {shown_number(penalty)} "
+                f"it costs {shown_number(cheapest)}"
+            )
         else:
             what = f"every move costs the living penalty, {shown_number(penalty)}"
         need = _MARGIN_ULPS * float(np.spacing(Q_DTYPE(goal)))
-        return (f"{where}: {what}: too little for float32 to tell routes apart next to the goal reward {shown_number(goal)}; "
-                f"a move must cost more than {need:.3g} (64 float32 steps at {shown_number(goal)})")
+        return (
+            f"{where}: {what}: too little for float32 to tell routes apart next to the goal reward {shown_number(goal)}; "
+            f"a move must cost more than {need:.3g} (64 float32 steps at {shown_number(goal)})"
+        )
     longest_readable = (readable + goal) / penalty  # route values goal - penalty * length stay below readable
     if not layout.weighted:
-        return (f"{where}: this layout's longest route is {int(longest_distance):,} hops, too long for float32 Q-values to tell it "
-                f"from a route one hop longer: routes may be at most about {max(0, math.ceil(longest_readable) - 2):,} hops")
-    return (f"{where}: route values reach {largest:.6g} (the longest route is {shown_number(longest_distance)} long, the longest move "
-            f"{shown_number(distances.max())}), too large for float32 Q-values to tell routes apart by the shortest move "
-            f"({shown_number(distances[shortest])} long): the longest route plus the longest move may be at most about {longest_readable:.6g}")
+        return (
+            f"{where}: this layout's longest route is {int(longest_distance):,} hops, too long for float32 Q-values to tell it "
+            f"from a route one hop longer: routes may be at most about {max(0, math.ceil(longest_readable) - 2):,} hops"
+        )
+    return (
+        f"{where}: route values reach {largest:.6g} (the longest route is {shown_number(longest_distance)} long, the longest move "
+        f"{shown_number(distances.max())}), too large for float32 Q-values to tell routes apart by the shortest move "
+        f"({shown_number(distances[shortest])} long): the longest route plus the longest move may be at most about {longest_readable:.6g}"
+    )
 
 
 def _what_works(layout: Layout, rewards: Rewards, longest_route: int, goal_count: int, longest_distance: float) -> str:
     """Advice that really works for a layout whose routes ``rewards`` cannot tell apart."""
+
     def works(trial: Rewards) -> bool:
-        return float32_problem(layout, trial, goal_count, longest_distance) is None and readable_hops(trial, longest_route + 1) >= longest_route
+        return (
+            float32_problem(layout, trial, goal_count, longest_distance) is None
+            and readable_hops(trial, longest_route + 1) >= longest_route
+        )
 
     living = Rewards("living-penalty", 1.0, rewards.move, rewards.goal, rewards.living_penalty)
     if rewards.scheme == "living-penalty":
@@ -256,9 +289,13 @@ class Environment:
         # A location with no way out: worth nothing more (bonus) or less than any route (penalty).
         # Under the penalty, values of locations that cannot reach the goal are held at this floor
         # too, so they stay finite while gamma = 1 would push them down forever.
-        self.stuck_value = Q_DTYPE(floor_value(rewards.terminal, float(np.abs(self.move_reward.astype(np.float64)).sum()),
-                                               float(np.abs(self.goal_bonus.astype(np.float64)).sum())
-                                               + float(np.abs(self.hazard_reward.astype(np.float64)).sum())))
+        self.stuck_value = Q_DTYPE(
+            floor_value(
+                rewards.terminal,
+                float(np.abs(self.move_reward.astype(np.float64)).sum()),
+                float(np.abs(self.goal_bonus.astype(np.float64)).sum()) + float(np.abs(self.hazard_reward.astype(np.float64)).sum()),
+            )
+        )
 
     @property
     def goal_count(self) -> int:

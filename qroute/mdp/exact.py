@@ -7,18 +7,19 @@ learned policy with. They are planning algorithms, not learning: they read the l
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
-from qroute.mdp.environment import Environment
 from qroute.layouts.layout import Layout
+from qroute.mdp.environment import Environment
 from qroute.progress import SWEEPS_PER_REPORT, ProgressReport
 
 
-def shortest_distances(layout: Layout, goals: np.ndarray, hops: bool = False,
-                       progress: Callable[[ProgressReport], None] | None = None, phase: str = "planning") -> np.ndarray:
+def shortest_distances(
+    layout: Layout, goals: np.ndarray, hops: bool = False, progress: Callable[[ProgressReport], None] | None = None, phase: str = "planning"
+) -> np.ndarray:
     """Length of the shortest route from every location to every goal, (N, G); inf if none.
     float32 when counting hops (exact for routes of up to 2**24 moves), else float64.
 
@@ -44,8 +45,10 @@ def shortest_distances(layout: Layout, goals: np.ndarray, hops: bool = False,
     batch = max(1, SEARCH_BATCH // max(1, n + layout.move_count))
     dist = np.empty((n, g), dtype)
     for first in range(0, g, batch):
-        chunk = goals[first:first + batch]
-        dist[:, first:first + len(chunk)] = dijkstra(reverse, directed=True, unweighted=unweighted, indices=chunk).reshape(len(chunk), n).T
+        chunk = goals[first : first + batch]
+        dist[:, first : first + len(chunk)] = (
+            dijkstra(reverse, directed=True, unweighted=unweighted, indices=chunk).reshape(len(chunk), n).T
+        )
         if progress:
             progress(ProgressReport(first + len(chunk), g, phase=phase))
     return dist
@@ -58,9 +61,9 @@ SEARCH_BATCH = 1 << 22  # locations plus moves searched between two progress cal
 SMALL_SEARCH = 1 << 26
 # Costs, in seconds, that decide between a numpy breadth-first search of all goals at once (bit
 # sets, 64 goals a word) and scipy's search goal by goal; measured on the project machine.
-NUMPY_WORD_SECONDS = 4e-9        # per location or move, per 64 goals, per level
-NUMPY_LEVEL_SECONDS = 5e-5       # per level: the numpy calls themselves
-SCIPY_ENTRY_SECONDS = 1.6e-8     # per location or move, per goal
+NUMPY_WORD_SECONDS = 4e-9  # per location or move, per 64 goals, per level
+NUMPY_LEVEL_SECONDS = 5e-5  # per level: the numpy calls themselves
+SCIPY_ENTRY_SECONDS = 1.6e-8  # per location or move, per goal
 SCIPY_IMPORT_SECONDS = 0.3
 
 
@@ -234,8 +237,9 @@ def _reachable(env: Environment) -> np.ndarray:
     return np.isfinite(shortest_distances(env.layout, env.goals, hops=True))
 
 
-def bellman_values(env: Environment, tolerance: float = 1e-9, max_sweeps: int | None = None,
-                   progress: Callable[[ProgressReport], None] | None = None) -> tuple[np.ndarray, np.ndarray, int]:
+def bellman_values(
+    env: Environment, tolerance: float = 1e-9, max_sweeps: int | None = None, progress: Callable[[ProgressReport], None] | None = None
+) -> tuple[np.ndarray, np.ndarray, int]:
     """Solve the Bellman optimality equation under the environment's slip model.
 
     Q(s,a) = sum_s' P(s'|s,a) [R(s,a,s') + gamma V(s')], V(s) = max_a Q(s,a), by value iteration
@@ -252,16 +256,17 @@ def bellman_values(env: Environment, tolerance: float = 1e-9, max_sweeps: int | 
 class Solution:
     q: np.ndarray
     q_stay: np.ndarray
-    sweeps: int     # value iteration sweeps, plus one per policy improvement
-    ended: str      # "settled" (sweeps), "solved" (policy iteration reached a stable policy) or "sweep cap"
+    sweeps: int  # value iteration sweeps, plus one per policy improvement
+    ended: str  # "settled" (sweeps), "solved" (policy iteration reached a stable policy) or "sweep cap"
 
     @property
     def settled(self) -> bool:
         return self.ended != "sweep cap"
 
 
-def value_iteration(env: Environment, tolerance: float = 1e-9, max_sweeps: int | None = None,
-                    progress: Callable[[ProgressReport], None] | None = None) -> Solution:
+def value_iteration(
+    env: Environment, tolerance: float = 1e-9, max_sweeps: int | None = None, progress: Callable[[ProgressReport], None] | None = None
+) -> Solution:
     """``bellman_values`` with what ended it. Value iteration sweeps until its values settle; when
     they have not after ``ITERATE_BEFORE_SOLVING`` sweeps (a discount near 1 under slip) and the
     layout is small enough for direct solves, it goes on by policy iteration from its greedy
@@ -336,8 +341,13 @@ def _policy_iteration(env: Environment, q: np.ndarray, q_stay: np.ndarray, toler
 STAY = -1  # in a policy: stay put (at the destination under destination-bonus rewards, or stuck)
 
 
-def policy_values(env: Environment, policy: np.ndarray, tolerance: float = 1e-10, max_sweeps: int | None = None,
-                  progress: Callable[[ProgressReport], None] | None = None) -> np.ndarray:
+def policy_values(
+    env: Environment,
+    policy: np.ndarray,
+    tolerance: float = 1e-10,
+    max_sweeps: int | None = None,
+    progress: Callable[[ProgressReport], None] | None = None,
+) -> np.ndarray:
     """The exact value of following ``policy`` ((N, G) move ids, or STAY) from every location, (N, G).
 
     In float64 under the slip model. Under the living penalty, a location from which the policy
@@ -356,8 +366,9 @@ def policy_values(env: Environment, policy: np.ndarray, tolerance: float = 1e-10
     return _swept_policy_values(env, policy, tolerance, SWEEP_CAP if max_sweeps is None else max_sweeps, progress)
 
 
-def _swept_policy_values(env: Environment, policy: np.ndarray, tolerance: float, max_sweeps: int,
-                         progress: Callable[[ProgressReport], None] | None) -> np.ndarray:
+def _swept_policy_values(
+    env: Environment, policy: np.ndarray, tolerance: float, max_sweeps: int, progress: Callable[[ProgressReport], None] | None
+) -> np.ndarray:
     layout = env.layout
     n, g = layout.size, env.goal_count
     columns = np.arange(g)
@@ -414,12 +425,12 @@ def _policy_arrives(env: Environment, policy: np.ndarray) -> np.ndarray:
 # Bounded solvers: a direct sparse solve where the system is small enough, sweeps with a cap
 # elsewhere, and a word on what ended them (``ProgressReport.ended``).
 
-SWEEP_CAP = 20_000          # sweeps at most, of policy evaluation or value iteration, by default
-DIRECT_LOCATIONS = 5_000    # policy evaluation solves (I - gamma P) V = R directly up to this many locations
-DIRECT_UNKNOWNS = 1 << 22   # ... and this many locations x goals, in chunks of goals
-DIRECT_CHUNK = 1 << 16      # unknowns per sparse solve
+SWEEP_CAP = 20_000  # sweeps at most, of policy evaluation or value iteration, by default
+DIRECT_LOCATIONS = 5_000  # policy evaluation solves (I - gamma P) V = R directly up to this many locations
+DIRECT_UNKNOWNS = 1 << 22  # ... and this many locations x goals, in chunks of goals
+DIRECT_CHUNK = 1 << 16  # unknowns per sparse solve
 ITERATE_BEFORE_SOLVING = 2_000  # value iteration sweeps before it switches to policy iteration
-POLICY_ITERATIONS = 200     # improvements at most
+POLICY_ITERATIONS = 200  # improvements at most
 
 
 def direct_solvable(env: Environment) -> bool:
@@ -489,8 +500,10 @@ def _never_arrives_of(n: int, goals: np.ndarray, policy: np.ndarray, p) -> np.nd
     nxt = np.repeat(c, counts) * n + rows.indices
     start = n * g  # one extra node leading to every end, searched over the reversed moves
     end_nodes = np.flatnonzero(ends.T.ravel())
-    graph = csr_matrix((np.ones(len(node) + len(end_nodes)), (np.concatenate([nxt, np.full(len(end_nodes), start)]),
-                                                                np.concatenate([node, end_nodes]))), shape=(start + 1, start + 1))
+    graph = csr_matrix(
+        (np.ones(len(node) + len(end_nodes)), (np.concatenate([nxt, np.full(len(end_nodes), start)]), np.concatenate([node, end_nodes]))),
+        shape=(start + 1, start + 1),
+    )
     found = breadth_first_order(graph, start, directed=True, return_predecessors=False)
     arrives = np.zeros(start + 1, dtype=bool)
     arrives[found] = True
@@ -529,9 +542,9 @@ def _direct_policy_values(env: Environment, policy: np.ndarray, p=None) -> np.nd
         value[stays] = (stay_value / (1.0 - gamma))[stays]
     chunk = max(1, DIRECT_CHUNK // max(1, n))
     for first in range(0, g, chunk):
-        cols = columns[first:first + chunk]
+        cols = columns[first : first + chunk]
         k = len(cols)
-        sub_fixed = fixed[:, cols].T.ravel()         # unknown i = column j * n + location s
+        sub_fixed = fixed[:, cols].T.ravel()  # unknown i = column j * n + location s
         c = np.repeat(np.arange(k), n)
         free = np.flatnonzero(~sub_fixed)
         rhs = value[:, cols].T.ravel().copy()

@@ -21,9 +21,9 @@ SQRT2 = math.sqrt(2.0)
 
 @dataclass(frozen=True)
 class OctileGap:
-    gap: float      # the smallest difference between two route lengths
-    straight: int   # one route: this many straight moves
-    diagonal: int   # the other: this many diagonal moves
+    gap: float  # the smallest difference between two route lengths
+    straight: int  # one route: this many straight moves
+    diagonal: int  # the other: this many diagonal moves
 
 
 def smallest_octile_gap(longest: float) -> OctileGap:

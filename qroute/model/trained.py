@@ -19,26 +19,36 @@ from pathlib import Path
 
 import numpy as np
 
-from qroute.version import __version__
-from qroute.mdp.environment import Environment, Rewards
 from qroute.errors import RouteError
-from qroute.mdp.exact import shortest_distances
 from qroute.layouts.layout import Layout
+from qroute.mdp.environment import Environment, Rewards
+from qroute.mdp.exact import shortest_distances
 from qroute.model.location import MODEL_ENV, default_model_path  # noqa: F401 (part of this module's API)
+from qroute.model.records import ModelOptions, TrainingRecord
 from qroute.model.store import ModelFile, ModelTarget, ModelWriter, model_metadata
 from qroute.model.store.meta import ROW_DTYPE
-from qroute.model.records import ModelOptions, TrainingRecord
 from qroute.model.values import LocationValues, QTable
+from qroute.version import __version__
 
-
-_CACHED_ROWS = 8          # rows of a file-backed model kept after reading (a route with stops reads a few)
-_WRITE_CHUNK = 16 << 20   # bytes of rows handed to the writer at a time
+_CACHED_ROWS = 8  # rows of a file-backed model kept after reading (a route with stops reads a few)
+_WRITE_CHUNK = 16 << 20  # bytes of rows handed to the writer at a time
 
 
 class Model:
-    def __init__(self, layout: Layout, goals: np.ndarray, q: np.ndarray | None, q_stay: np.ndarray, rewards: Rewards,
-                 slip: float, options: ModelOptions, training: TrainingRecord | None = None, version: str = __version__, source: ModelFile | None = None,
-                 environment: Environment | None = None):
+    def __init__(
+        self,
+        layout: Layout,
+        goals: np.ndarray,
+        q: np.ndarray | None,
+        q_stay: np.ndarray,
+        rewards: Rewards,
+        slip: float,
+        options: ModelOptions,
+        training: TrainingRecord | None = None,
+        version: str = __version__,
+        source: ModelFile | None = None,
+        environment: Environment | None = None,
+    ):
         """``q``: (M, G) float32 Q(s, move) for each goal, or None with ``source``, the open file
         whose rows are read as asked. ``q_stay``: (G,) Q(goal, stay), 0 under living-penalty rewards.
         ``environment``: the one the model was trained in, when it is not the one its goals alone
@@ -50,7 +60,7 @@ class Model:
         self.q_stay = q_stay
         self.rewards = rewards
         self.slip = slip
-        self.options = options        # what the user asked for: method, alpha, episodes, epsilon, seed, ...
+        self.options = options  # what the user asked for: method, alpha, episodes, epsilon, seed, ...
         self.training: TrainingRecord = training if training is not None else {}  # what happened: episodes run, seconds, history
         self.version = version
         self.source = source
@@ -158,7 +168,7 @@ class Model:
         if self.source is not None:
             self.source.close()
 
-    def __enter__(self) -> "Model":
+    def __enter__(self) -> Model:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -205,8 +215,10 @@ def untrained_goal_message(model: Model, goal: int) -> str:
         goals = " ".join(f"--goal {shlex.quote(n)}" for n in [*trained, names[goal]])
         advice = f"qroute train {source} {goals}"
     else:
-        advice = (f"qroute train {source} with a --goal for each of the {len(trained):,} trained goals "
-                  f"('qroute info' lists them) and --goal {shlex.quote(names[goal])}")
+        advice = (
+            f"qroute train {source} with a --goal for each of the {len(trained):,} trained goals "
+            f"('qroute info' lists them) and --goal {shlex.quote(names[goal])}"
+        )
     return f"the model was not trained for goal '{names[goal]}' (trained: {listed}); to keep those and add it: {advice}"
 
 
@@ -214,8 +226,18 @@ def open_model(path: str | os.PathLike) -> Model:
     """The model at ``path``, checked, its Q-values read one goal at a time as they are asked for.
     A missing, corrupt, truncated, altered or foreign file is refused with one line (ModelError)."""
     source = ModelFile(path)
-    return Model(source.layout, source.goals, None, source.q_stay, source.rewards, source.slip, source.options,
-                 source.training, source.version, source=source)
+    return Model(
+        source.layout,
+        source.goals,
+        None,
+        source.q_stay,
+        source.rewards,
+        source.slip,
+        source.options,
+        source.training,
+        source.version,
+        source=source,
+    )
 
 
 def load_model(path: str | os.PathLike) -> Model:
@@ -251,16 +273,22 @@ def q_table(model: Model, goal: int) -> QTable:
     column = model.column(goal)
     layout = model.layout
     stay = None if model.rewards.terminal else float(model.q_stay[column])
-    return QTable(layout.names[goal], tuple(layout.names), layout.sources.copy(), layout.targets.copy(),
-                  model.q_column(column).astype(np.float64), stay)
+    return QTable(
+        layout.names[goal],
+        tuple(layout.names),
+        layout.sources.copy(),
+        layout.targets.copy(),
+        model.q_column(column).astype(np.float64),
+        stay,
+    )
 
 
-def reaches(layout: "Layout", goal: int) -> np.ndarray:
+def reaches(layout: Layout, goal: int) -> np.ndarray:
     """(N,) bool: which locations have a route to ``goal``."""
     return np.isfinite(shortest_distances(layout, np.array([goal]), hops=True)[:, 0])
 
 
-def location_values(model: "Model", goal: int) -> np.ndarray:
+def location_values(model: Model, goal: int) -> np.ndarray:
     """(N,) float64: V(s) for ``goal`` at every location, NaN where the goal cannot be reached."""
     column = model.column(goal)
     env = Environment(model.layout, model.goals[[column]], model.rewards, model.slip)

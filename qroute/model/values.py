@@ -4,8 +4,8 @@ answers; ``trained.Model.q_table`` and ``Model.values`` make them)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
-import numpy as np
 
+import numpy as np
 
 
 @dataclass(frozen=True)

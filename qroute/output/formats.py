@@ -17,11 +17,11 @@ from __future__ import annotations
 
 import json
 import math
-from typing import IO, TYPE_CHECKING, Any, Iterable, Iterator, Sequence
-
-from qroute.routing.pairs import ROUTE_JOIN, join_stops, split_stops  # noqa: F401 (the stops field, both ways)
+from collections.abc import Iterable, Iterator, Sequence
+from typing import IO, TYPE_CHECKING, Any
 
 from qroute.output.text import UNSAFE, escape_text
+from qroute.routing.pairs import ROUTE_JOIN, join_stops, split_stops  # noqa: F401 (the stops field, both ways)
 
 if TYPE_CHECKING:
     from qroute.layouts.layout import Layout
@@ -57,7 +57,7 @@ def text_number(value: float) -> str:
     return f"{float(value):.9g}"
 
 
-def route_record(names: Sequence[str], route: "Route") -> dict[str, Any]:
+def route_record(names: Sequence[str], route: Route) -> dict[str, Any]:
     """A route as machines read it; ``names`` are the layout's location names (a tuple is fastest)."""
     return {
         "start": names[route.start],

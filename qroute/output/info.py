@@ -11,8 +11,8 @@ import os
 from pathlib import Path
 from typing import Any, TypeGuard
 
-from qroute.model.trained import Model
 from qroute.model.store import FORMAT_VERSION
+from qroute.model.trained import Model
 
 _LISTED_GOALS = 12  # goals named in the text form; JSON lists them all
 
@@ -76,7 +76,11 @@ def info_lines(d: dict[str, Any]) -> list[str]:
         f"goals      {d['goal_count']:,}: {what}",
         f"trained    {d['written_at'] or '?'}: {ran} in {d['training_seconds'] or 0:.2f} s",
         f"rewards    {r['scheme']}, gamma {r['gamma']:.10g}"
-        + (f", goal {r['goal']:g}, move {r['move']:g}" if r["scheme"] == "destination-bonus" else f", goal {r['goal']:g}, living penalty {r['living_penalty']:g}"),
+        + (
+            f", goal {r['goal']:g}, move {r['move']:g}"
+            if r["scheme"] == "destination-bonus"
+            else f", goal {r['goal']:g}, living penalty {r['living_penalty']:g}"
+        ),
         f"slip       {d['slip']:g}",
         "options    " + ", ".join(f"{k} {_value(v)}" for k, v in o.items() if k not in ("method", "rewards", "slip", "gamma")),
     ]

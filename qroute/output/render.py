@@ -14,9 +14,9 @@ from rich.style import Style
 from rich.table import Table
 from rich.text import Text
 
-from qroute.output import palette
 from qroute.layouts.layout import Layout
 from qroute.model.trained import Model
+from qroute.output import palette
 from qroute.output.formats import HEADINGS, heading_names  # noqa: F401 (used by callers of render)
 from qroute.output.terminal import ARROWS, ASCII_ARROWS  # noqa: F401 (drawn with either)
 
@@ -260,8 +260,11 @@ def _heat_legend(low: float, high: float, decimals: int, label: str, goal: bool,
     for red, green, blue in palette.ramp_colours(np.linspace(0.0, 1.0, 12)):
         legend.append("  ", style=_style(None, palette.hex_colour(red, green, blue)))
     legend.append(f" {_fixed(high, decimals)}")
-    for shown_, char, colour, meaning in ((goal, "G", palette.GOAL, "goal"), (hazards, "X", palette.HAZARD, "hazard"),
-                                          (unreachable, "?", palette.NO_VALUE, "cannot reach the goal")):
+    for shown_, char, colour, meaning in (
+        (goal, "G", palette.GOAL, "goal"),
+        (hazards, "X", palette.HAZARD, "hazard"),
+        (unreachable, "?", palette.NO_VALUE, "cannot reach the goal"),
+    ):
         if shown_:
             legend.append("   ")
             legend.append(char, style=_style("#000000" if char == "?" else "#ffffff", colour, bold=True))

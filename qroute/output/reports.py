@@ -4,8 +4,9 @@ model checks, what simulated trips did. The command line prints them; nothing he
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import TYPE_CHECKING, Any
 
 from qroute.errors import shown
 from qroute.output.formats import json_number
@@ -48,17 +49,21 @@ def replaced_warning(replaced: dict[str, Any] | None, trained: Model, path: Path
         return None
     layout = replaced.get("layout")
     old = layout if isinstance(layout, dict) else {}
-    return (f"the model replaced at {path} was trained on another layout, {shown(old.get('name') or replaced.get('layout_source') or '?')} "
-            f"({shown(replaced.get('layout_source') or '?')}); its routes are gone")
+    return (
+        f"the model replaced at {path} was trained on another layout, {shown(old.get('name') or replaced.get('layout_source') or '?')} "
+        f"({shown(replaced.get('layout_source') or '?')}); its routes are gone"
+    )
 
 
 def shards_line(trained: Model, run: ClusterTraining) -> str:
     shards = trained.training["shards"]
     seconds = [s["seconds"] for s in shards]
     slowest = shards[trained.training["slowest_shard"]]
-    return (f"{plural(run.shards, 'shard')} on {plural(run.workers, 'worker')}: {min(seconds):.2f}-{max(seconds):.2f} s each; "
-            f"slowest shard: {plural(slowest['goals'], 'goal')}, {plural(slowest['episodes'], 'episode')} "
-            f"({'converged' if slowest['converged'] else 'budget used'})")
+    return (
+        f"{plural(run.shards, 'shard')} on {plural(run.workers, 'worker')}: {min(seconds):.2f}-{max(seconds):.2f} s each; "
+        f"slowest shard: {plural(slowest['goals'], 'goal')}, {plural(slowest['episodes'], 'episode')} "
+        f"({'converged' if slowest['converged'] else 'budget used'})"
+    )
 
 
 def training_summary(model: Model, quality: CheckReport, elapsed: float, path: Path, verbose: bool) -> list[str]:
@@ -78,8 +83,10 @@ def training_summary(model: Model, quality: CheckReport, elapsed: float, path: P
         for i, chunk in enumerate(shown_chunks):
             if len(shown_chunks) < len(history) and i == 3:
                 lines.append("  ...")
-            lines.append(f"  episodes {chunk['first']:>6,}-{chunk['last']:<6,} TD error {chunk['td_error']:<12.4g} "
-                         f"changed {100 * chunk['policy_changed']:.1f}%")
+            lines.append(
+                f"  episodes {chunk['first']:>6,}-{chunk['last']:<6,} TD error {chunk['td_error']:<12.4g} "
+                f"changed {100 * chunk['policy_changed']:.1f}%"
+            )
     what = "an optimal policy (exact Bellman values under slip)" if quality.measure == "value" else f"a shortest route ({quality.measure})"
     lines.append(
         f"{'optimal' if quality.measure == 'value' else 'shortest'} routes: {quality.optimal:,} of {quality.pairs:,} "
@@ -96,8 +103,10 @@ def undertrained_warning(quality: CheckReport, episodes: int | None) -> str | No
         return None
     share = floored_percent(quality.optimal_fraction)
     follow = "an optimal policy" if quality.measure == "value" else "a shortest route"
-    return (f"only {share:.1f}% of the trained pairs follow {follow} after {episodes:,} episodes; train with more --episodes "
-            "(or leave it out to size the training from the layout)")
+    return (
+        f"only {share:.1f}% of the trained pairs follow {follow} after {episodes:,} episodes; train with more --episodes "
+        "(or leave it out to size the training from the layout)"
+    )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -107,11 +116,15 @@ def undertrained_warning(quality: CheckReport, episodes: int | None) -> str | No
 def check_record(report: CheckReport, names: Sequence[str], tolerance: float) -> dict[str, Any]:
     """``qroute check --format json``."""
     return {
-        "optimal_fraction": report.optimal_fraction, "pairs": report.pairs, "optimal": report.optimal,
+        "optimal_fraction": report.optimal_fraction,
+        "pairs": report.pairs,
+        "optimal": report.optimal,
         "worst_gap": None if report.worst_gap is None else json_number(report.worst_gap),
-        "worst_pairs": [{"start": names[s], "goal": names[g], "gap": None if gap is None else json_number(gap)}
-                        for s, g, gap in report.worst_pairs],
-        "measure": report.measure, "tolerance": json_number(tolerance),
+        "worst_pairs": [
+            {"start": names[s], "goal": names[g], "gap": None if gap is None else json_number(gap)} for s, g, gap in report.worst_pairs
+        ],
+        "measure": report.measure,
+        "tolerance": json_number(tolerance),
     }
 
 
@@ -119,9 +132,11 @@ def check_lines(record: dict[str, Any], arrow: str) -> list[str]:
     """``qroute check`` as text, from its JSON record."""
     against = "the exact Bellman values under slip" if record["measure"] == "value" else f"shortest routes ({record['measure']})"
     gap = "never arrives" if record["worst_gap"] is None else f"{record['worst_gap']:.6g}"
-    lines = [f"optimal_fraction {record['optimal_fraction']:.6g} ({record['optimal']:,} of {record['pairs']:,} pairs optimal "
-             f"against {against}, tolerance {record['tolerance']:g})",
-             f"worst_gap {gap}"]
+    lines = [
+        f"optimal_fraction {record['optimal_fraction']:.6g} ({record['optimal']:,} of {record['pairs']:,} pairs optimal "
+        f"against {against}, tolerance {record['tolerance']:g})",
+        f"worst_gap {gap}",
+    ]
     for pair in record["worst_pairs"]:
         lines.append(f"  {pair['start']}{arrow}{pair['goal']}: gap {'never arrives' if pair['gap'] is None else pair['gap']}")
     return lines
@@ -130,10 +145,14 @@ def check_lines(record: dict[str, Any], arrow: str) -> list[str]:
 def scenario_lines(report: dict[str, Any], arrow: str) -> list[str]:
     """``qroute check --scenarios`` as text, from its JSON record (``checking.scenarios.scenario_report``)."""
     gap = "none routed" if report["worst_gap"] is None else f"{report['worst_gap']:.6g}"
-    lines = [f"matched {report['matched']:,} of {report['lines']:,} scenario lines (optimal length within 1e-6 relative)",
-             f"worst_gap {gap}"]
+    lines = [
+        f"matched {report['matched']:,} of {report['lines']:,} scenario lines (optimal length within 1e-6 relative)",
+        f"worst_gap {gap}",
+    ]
     for line in report["worst_lines"]:
-        lines.append(f"  line {line['line']}: {line['start']}{arrow}{line['goal']}: length {line['length']:.8g}, optimal {line['optimal']:.8g}")
+        lines.append(
+            f"  line {line['line']}: {line['start']}{arrow}{line['goal']}: length {line['length']:.8g}, optimal {line['optimal']:.8g}"
+        )
     if report["unroutable"]:
         first = report["unroutable"][0]
         lines.append(f"unroutable {len(report['unroutable']):,} lines (line {first['line']}: {first['error']})")
@@ -147,12 +166,19 @@ def scenario_lines(report: dict[str, Any], arrow: str) -> list[str]:
 def trips_record(stats: TripStats, hazards: bool) -> dict[str, Any]:
     """``qroute simulate --format json``; ``hazard_rate`` only where the layout has hazards."""
     return {
-        "trips": stats.trips, "success_rate": stats.success_rate, **({"hazard_rate": stats.hazard_rate} if hazards else {}),
-        "mean_steps": stats.mean_steps, "p95_steps": stats.p95_steps, "mean_return": json_number(stats.mean_return),
+        "trips": stats.trips,
+        "success_rate": stats.success_rate,
+        **({"hazard_rate": stats.hazard_rate} if hazards else {}),
+        "mean_steps": stats.mean_steps,
+        "p95_steps": stats.p95_steps,
+        "mean_return": json_number(stats.mean_return),
     }
 
 
 def trips_text(stats: TripStats, hazards: bool) -> str:
     """``qroute simulate`` as text (no final newline)."""
-    return (f"trips {stats.trips}\nsuccess_rate {stats.success_rate:.6g}\n" + (f"hazard_rate {stats.hazard_rate:.6g}\n" if hazards else "")
-            + f"mean_steps {stats.mean_steps:.6g}\np95_steps {stats.p95_steps:.6g}\nmean_return {stats.mean_return:.6g}")
+    return (
+        f"trips {stats.trips}\nsuccess_rate {stats.success_rate:.6g}\n"
+        + (f"hazard_rate {stats.hazard_rate:.6g}\n" if hazards else "")
+        + f"mean_steps {stats.mean_steps:.6g}\np95_steps {stats.p95_steps:.6g}\nmean_return {stats.mean_return:.6g}"
+    )

@@ -40,15 +40,24 @@ class Streams:
     no_color: bool
 
     @classmethod
-    def current(cls) -> "Streams":
+    def current(cls) -> Streams:
         return cls(sys.stdout, sys.stderr, _is_terminal(sys.stdout), _is_terminal(sys.stderr), bool(os.environ.get("NO_COLOR")))
 
-    def console(self, err: bool = False) -> "Console":
+    def console(self, err: bool = False) -> Console:
         stream, terminal = (self.err, self.err_is_terminal) if err else (self.out, self.out_is_terminal)
         plain = self.no_color or not terminal  # no ANSI codes at all: no colour, no bold
         # names are text, never markup ("[/]" is a name), and their control characters are escaped
-        return _safe_console()(file=stream, force_terminal=terminal, no_color=plain, color_system=None if plain else "auto",
-                               highlight=False, soft_wrap=not terminal, width=None if terminal else 10_000, markup=False, emoji=False)
+        return _safe_console()(
+            file=stream,
+            force_terminal=terminal,
+            no_color=plain,
+            color_system=None if plain else "auto",
+            highlight=False,
+            soft_wrap=not terminal,
+            width=None if terminal else 10_000,
+            markup=False,
+            emoji=False,
+        )
 
     def note(self, message: str) -> None:
         print(escape_lines(message), file=self.err)
@@ -121,7 +130,7 @@ class ProgressBar:
         self._task: TaskID | None = None
         self._phase: str | None = None
 
-    def __enter__(self) -> "ProgressBar":
+    def __enter__(self) -> ProgressBar:
         return self
 
     UNITS = {"planning": "goals", "training": "episodes", "value-iteration": "sweeps", "checking": "goals"}
@@ -137,11 +146,19 @@ class ProgressBar:
             return
         unit = self.UNITS.get(phase, "") if unit is None else unit
         if self._progress is None:
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress as Bar, SpinnerColumn, TextColumn, TimeElapsedColumn
+            from rich.progress import BarColumn, MofNCompleteColumn, SpinnerColumn, TextColumn, TimeElapsedColumn
+            from rich.progress import Progress as Bar
 
-            self._progress = Bar(SpinnerColumn(), TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                                 TextColumn("{task.fields[unit]}"), TimeElapsedColumn(),
-                                 console=self.streams.console(err=True), transient=True)
+            self._progress = Bar(
+                SpinnerColumn(),
+                TextColumn("{task.description}"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TextColumn("{task.fields[unit]}"),
+                TimeElapsedColumn(),
+                console=self.streams.console(err=True),
+                transient=True,
+            )
             self._progress.start()
         if phase != self._phase:
             if self._task is not None:

@@ -37,8 +37,8 @@ from typing import IO
 from qroute.errors import OptionError, StorageError, shown
 
 PATH_LIMIT = 200  # characters of a path shown in a message
-NAME_MAX = 255    # bytes of one path component, where the file system does not say
-PATH_MAX = 4096   # bytes of a whole path, likewise
+NAME_MAX = 255  # bytes of one path component, where the file system does not say
+PATH_MAX = 4096  # bytes of a whole path, likewise
 
 # An existing file with one of these extensions is taken for a layout and never replaced, whatever
 # it holds; so is a file of any name that starts like a MovingAI map or scenario file, or whose
@@ -65,8 +65,12 @@ def _where(option: str, path: str) -> str:
 
 
 def _file_kind(mode: int) -> str:
-    for test, name in ((stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character device"),
-                       (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket")):
+    for test, name in (
+        (stat.S_ISFIFO, "a FIFO (named pipe)"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISSOCK, "a socket"),
+    ):
         if test(mode):
             return name
     return "not a regular file"
@@ -115,8 +119,9 @@ def _identity(path: str | os.PathLike) -> tuple[int, int] | None:
     return info.st_dev, info.st_ino
 
 
-def check_output(path: str | os.PathLike, option: str, inputs: Iterable[tuple[str, str | os.PathLike | None]] = (),
-                 name: str = "a file name") -> OutputTarget:
+def check_output(
+    path: str | os.PathLike, option: str, inputs: Iterable[tuple[str, str | os.PathLike | None]] = (), name: str = "a file name"
+) -> OutputTarget:
     """Refuse, before any work, a place ``option`` must not write (module docstring).
 
     ``inputs``: (what, path) of every file the run reads or writes otherwise, for instance
@@ -178,7 +183,9 @@ def check_output(path: str | os.PathLike, option: str, inputs: Iterable[tuple[st
             read_only = os.statvfs(folder).f_flag & os.ST_RDONLY
         except OSError:
             read_only = False
-        raise OptionError(f"{where}: cannot write in {shown(str(folder), PATH_LIMIT)}: {'read-only file system' if read_only else 'permission denied'}")
+        raise OptionError(
+            f"{where}: cannot write in {shown(str(folder), PATH_LIMIT)}: {'read-only file system' if read_only else 'permission denied'}"
+        )
     return OutputTarget(option, Path(text), file, info is not None)
 
 
@@ -190,7 +197,10 @@ def _recheck(target: OutputTarget) -> None:
     except OSError:
         return
     if not stat.S_ISREG(info.st_mode):
-        raise OptionError(f"{where}: became {_file_kind(info.st_mode) if not stat.S_ISDIR(info.st_mode) else 'a directory'} while qroute worked; nothing was written")
+        raise OptionError(
+            f"{where}: became {_file_kind(info.st_mode) if not stat.S_ISDIR(info.st_mode) else 'a directory'} while qroute worked; "
+            "nothing was written"
+        )
     from qroute.model.store.reading import peek_model
 
     if (info.st_size and peek_model(target.file) is not None) or is_layout_file(target.file):

@@ -44,5 +44,7 @@ def route_pairs(model: Model, pairs: list[Pair], source: str, via: tuple[str, ..
                 results[i] = plan_route(model, a, b, stops)
             except RouteError as exc:
                 results[i] = exc
-    return [PairRoute(a, b, stops, result if isinstance(result, Route) else None, result if isinstance(result, RouteError) else None)
-            for (a, b, stops), result in zip(resolved, results)]
+    return [
+        PairRoute(a, b, stops, result if isinstance(result, Route) else None, result if isinstance(result, RouteError) else None)
+        for (a, b, stops), result in zip(resolved, results)
+    ]

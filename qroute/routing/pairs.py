@@ -18,8 +18,8 @@ from __future__ import annotations
 
 import csv
 import json
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
-from typing import Iterator, Sequence
 
 from qroute.errors import InputError, shown
 
@@ -55,7 +55,7 @@ def split_stops(field: str) -> list[str]:
 
 @dataclass(frozen=True)
 class Pair:
-    line: int               # where it stands in the input (1-based)
+    line: int  # where it stands in the input (1-based)
     start: str
     goal: str
     via: tuple[str, ...] = ()
@@ -76,7 +76,7 @@ def _physical_lines(text: str) -> Iterator[str]:
         if end < 0:
             yield text[start:]
             return
-        yield text[start:end + 1]
+        yield text[start : end + 1]
         start = end + 1
 
 
@@ -208,7 +208,9 @@ def _table_pairs(text: str, source: str, delimiter: str) -> Iterator[Pair]:
     columns = [h.strip().lstrip("\ufeff").lower() for h in header]
     missing = [c for c in ("start", "goal") if c not in columns]
     if missing:
-        raise InputError(f"{source}:{number}: the header must name 'start' and 'goal' columns; it lacks {', '.join(repr(m) for m in missing)}")
+        raise InputError(
+            f"{source}:{number}: the header must name 'start' and 'goal' columns; it lacks {', '.join(repr(m) for m in missing)}"
+        )
     at = {c: columns.index(c) for c in ("start", "goal", "via") if c in columns}
     for number, fields, quoted in records:
         if len(fields) != len(columns):

@@ -58,7 +58,9 @@ def _failure(model: Model, start: int, goal: int, path: list[int]) -> RouteError
     names = model.layout.names
     reachable = np.isfinite(shortest_distances(model.layout, np.array([goal]), hops=True)[start, 0])
     if not reachable:
-        return RouteError(f"no route from {names[start]} to {names[goal]}: {names[goal]} cannot be reached from {names[start]} in this layout")
+        return RouteError(
+            f"no route from {names[start]} to {names[goal]}: {names[goal]} cannot be reached from {names[start]} in this layout"
+        )
     episodes = model.training.get("episodes")
     more = f" (it ran {episodes} episodes)" if episodes else ""
     return RouteError(
@@ -72,7 +74,7 @@ def _distance(model: Model, stops: list[int]) -> float:
     total = 0.0
     for a, b in zip(stops, stops[1:]):
         moves = layout.moves_from(a)
-        total += float(layout.distances[moves.start + int(np.flatnonzero(layout.targets[moves.start:moves.stop] == b)[0])])
+        total += float(layout.distances[moves.start + int(np.flatnonzero(layout.targets[moves.start : moves.stop] == b)[0])])
     return total
 
 

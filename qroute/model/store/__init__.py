@@ -21,13 +21,25 @@ A model file is a numpy ``.npz`` archive whose members are stored uncompressed (
 """
 
 from qroute.model.store.meta import FORMAT, FORMAT_VERSION, content_hash, model_metadata
-from qroute.model.store.targets import ModelTarget, check_target, model_target, remove_stale_temp_files
 from qroute.model.store.reading import ModelFile, peek_model
 from qroute.model.store.signals import Interruption, interruption_error, interrupts_raised, signals_held
+from qroute.model.store.targets import ModelTarget, check_target, model_target, remove_stale_temp_files
 from qroute.model.store.writing import ModelWriter
 
 __all__ = [
-    "FORMAT", "FORMAT_VERSION", "Interruption", "ModelFile", "ModelTarget", "ModelWriter", "check_target",
-    "content_hash", "interruption_error", "interrupts_raised", "model_metadata", "model_target",
-    "peek_model", "remove_stale_temp_files", "signals_held",
+    "FORMAT",
+    "FORMAT_VERSION",
+    "Interruption",
+    "ModelFile",
+    "ModelTarget",
+    "ModelWriter",
+    "check_target",
+    "content_hash",
+    "interruption_error",
+    "interrupts_raised",
+    "model_metadata",
+    "model_target",
+    "peek_model",
+    "remove_stale_temp_files",
+    "signals_held",
 ]

@@ -12,14 +12,14 @@ import hashlib
 import json
 import math
 import re
-from collections.abc import Mapping
-from typing import Any, Callable
+from collections.abc import Callable, Mapping
+from typing import Any
 
 import numpy as np
 
-from qroute.mdp.environment import Rewards
 from qroute.errors import shown
 from qroute.layouts.layout import Layout
+from qroute.mdp.environment import Rewards
 
 FORMAT = "qroute-model"
 FORMAT_VERSION = 2
@@ -35,8 +35,13 @@ class MetadataError(Exception):
 def model_metadata(layout: Layout, rewards: Rewards, slip: float, options: Mapping[str, Any], training: Mapping[str, Any]) -> dict:
     """The metadata of a model to write (the writer adds the format, counts, time and hashes)."""
     return {
-        "layout": layout.spec, "layout_hash": layout.content_hash, "layout_source": layout.source,
-        "rewards": rewards.as_dict(), "slip": float(slip), "options": options, "training": training,
+        "layout": layout.spec,
+        "layout_hash": layout.content_hash,
+        "layout_source": layout.source,
+        "rewards": rewards.as_dict(),
+        "slip": float(slip),
+        "options": options,
+        "training": training,
     }
 
 
@@ -56,7 +61,11 @@ def canonical(meta: dict) -> bytes:
 def content_hash(meta: dict, goals: np.ndarray, q_stay: np.ndarray, digests: np.ndarray) -> str:
     """SHA-256 over the canonical metadata (without its content_hash) and the small members."""
     h = hashlib.sha256(canonical(meta))
-    for part in (np.ascontiguousarray(goals, MEMBERS["goals"]), np.ascontiguousarray(q_stay, ROW_DTYPE), np.ascontiguousarray(digests, np.uint8)):
+    for part in (
+        np.ascontiguousarray(goals, MEMBERS["goals"]),
+        np.ascontiguousarray(q_stay, ROW_DTYPE),
+        np.ascontiguousarray(digests, np.uint8),
+    ):
         # an ndarray is a buffer; numpy's stubs say so only for Python >= 3.12
         h.update(part)  # type: ignore[arg-type]
     return h.hexdigest()
@@ -82,8 +91,21 @@ def _chunks(v: Any) -> bool:
     return isinstance(v, list) and all(isinstance(c, dict) and _count(c.get("first")) and _count(c.get("last")) for c in v)
 
 
-_REQUIRED = ("qroute_version", "written_at", "layout", "layout_hash", "layout_source", "rewards", "slip", "options",
-             "training", "goal_count", "move_count", "location_count", "content_hash")
+_REQUIRED = (
+    "qroute_version",
+    "written_at",
+    "layout",
+    "layout_hash",
+    "layout_source",
+    "rewards",
+    "slip",
+    "options",
+    "training",
+    "goal_count",
+    "move_count",
+    "location_count",
+    "content_hash",
+)
 _TOP = {
     "qroute_version": lambda v: isinstance(v, str) and len(v) <= 64,
     "written_at": lambda v: isinstance(v, str) and len(v) <= 64,
@@ -102,17 +124,32 @@ _TOP = {
 _REWARDS = {
     "scheme": lambda v: v in ("destination-bonus", "living-penalty"),
     "gamma": lambda v: _number(v) and 0.0 <= v <= 1.0,
-    "move": _number, "goal": _number, "living_penalty": _number,
+    "move": _number,
+    "goal": _number,
+    "living_penalty": _number,
 }
 _OPTIONS = {  # fields a user asked for; unknown fields are kept as they are
-    "method": lambda v: isinstance(v, str), "explore": lambda v: isinstance(v, str), "rewards": _optional(lambda v: isinstance(v, str)),
-    "seed": _count, "episodes": _optional(_count), "alpha": _optional(_number), "gamma": _optional(_number),
-    "epsilon": _optional(_number), "decay": _optional(_number), "temperature": _optional(_number), "slip": _optional(_number),
-    "alpha_decay": lambda v: isinstance(v, bool), "goals": _optional(_names),
+    "method": lambda v: isinstance(v, str),
+    "explore": lambda v: isinstance(v, str),
+    "rewards": _optional(lambda v: isinstance(v, str)),
+    "seed": _count,
+    "episodes": _optional(_count),
+    "alpha": _optional(_number),
+    "gamma": _optional(_number),
+    "epsilon": _optional(_number),
+    "decay": _optional(_number),
+    "temperature": _optional(_number),
+    "slip": _optional(_number),
+    "alpha_decay": lambda v: isinstance(v, bool),
+    "goals": _optional(_names),
 }
 _TRAINING = {  # what a training did
-    "episodes": _optional(_count), "budget": _optional(_count), "converged": lambda v: isinstance(v, bool),
-    "seconds": _optional(lambda v: _number(v) and v >= 0), "longest_route": _optional(_count), "history": _chunks,
+    "episodes": _optional(_count),
+    "budget": _optional(_count),
+    "converged": lambda v: isinstance(v, bool),
+    "seconds": _optional(lambda v: _number(v) and v >= 0),
+    "longest_route": _optional(_count),
+    "history": _chunks,
 }
 
 

@@ -26,7 +26,7 @@ import numpy.lib.format as npy
 _LOCAL_HEADER = struct.Struct(zipfile.structFileHeader)  # type: ignore[attr-defined]  # a zipfile constant that typeshed does not list
 _LOCAL_SIGNATURE = b"PK\x03\x04"
 _NPY_HEADER_LIMIT = 10_000  # numpy's own default limit on a .npy header
-_READ_CHUNK = 1 << 30       # the most one pread asks for (Linux caps a read near 2 GiB)
+_READ_CHUNK = 1 << 30  # the most one pread asks for (Linux caps a read near 2 GiB)
 
 
 class ArchiveError(Exception):
@@ -37,10 +37,10 @@ class ArchiveError(Exception):
 class StoredArray:
     """Where one member's array lies in the file, from its checked headers."""
 
-    name: str                 # the member's name without ``.npy``
+    name: str  # the member's name without ``.npy``
     shape: tuple[int, ...]
     dtype: np.dtype
-    offset: int               # file offset of the array's first byte
+    offset: int  # file offset of the array's first byte
     nbytes: int
 
 
@@ -154,7 +154,7 @@ class ArchiveWriter:
         with self.begin(name, array.dtype, array.shape) as member:
             member.write(array)
 
-    def begin(self, name: str, dtype: np.dtype, shape: tuple[int, ...]) -> "_MemberWriter":
+    def begin(self, name: str, dtype: np.dtype, shape: tuple[int, ...]) -> _MemberWriter:
         """Start member ``name``: its headers are written; the caller writes the array's bytes."""
         dtype = np.dtype(dtype)
         header = io.BytesIO()
@@ -164,8 +164,22 @@ class ArchiveWriter:
         filename = f"{name}.npy".encode("ascii")
         offset = self._file.tell()
         extra = struct.pack("<HHQQ", 1, 16, size, size)
-        self._file.write(_LOCAL_HEADER.pack(_LOCAL_SIGNATURE, _ZIP64_VERSION, 0, 0, zipfile.ZIP_STORED, self._dos_time, self._dos_date,
-                                            0, 0xFFFFFFFF, 0xFFFFFFFF, len(filename), len(extra)))
+        self._file.write(
+            _LOCAL_HEADER.pack(
+                _LOCAL_SIGNATURE,
+                _ZIP64_VERSION,
+                0,
+                0,
+                zipfile.ZIP_STORED,
+                self._dos_time,
+                self._dos_date,
+                0,
+                0xFFFFFFFF,
+                0xFFFFFFFF,
+                len(filename),
+                len(extra),
+            )
+        )
         self._file.write(filename + extra + npy_header)
         return _MemberWriter(self, filename, offset, size, size - len(npy_header), zlib.crc32(npy_header))
 
@@ -181,14 +195,47 @@ class ArchiveWriter:
         start = self._file.tell()
         for filename, offset, size, crc in self._entries:
             extra = struct.pack("<HHQQQ", 1, 24, size, size, offset)
-            self._file.write(_CENTRAL_HEADER.pack(
-                b"PK\x01\x02", _ZIP64_VERSION, 3, _ZIP64_VERSION, 0, 0, zipfile.ZIP_STORED, self._dos_time, self._dos_date, crc,
-                0xFFFFFFFF, 0xFFFFFFFF, len(filename), len(extra), 0, 0, 0, 0o100644 << 16, 0xFFFFFFFF))
+            self._file.write(
+                _CENTRAL_HEADER.pack(
+                    b"PK\x01\x02",
+                    _ZIP64_VERSION,
+                    3,
+                    _ZIP64_VERSION,
+                    0,
+                    0,
+                    zipfile.ZIP_STORED,
+                    self._dos_time,
+                    self._dos_date,
+                    crc,
+                    0xFFFFFFFF,
+                    0xFFFFFFFF,
+                    len(filename),
+                    len(extra),
+                    0,
+                    0,
+                    0,
+                    0o100644 << 16,
+                    0xFFFFFFFF,
+                )
+            )
             self._file.write(filename + extra)
         end = self._file.tell()
         count = len(self._entries)
-        self._file.write(struct.pack(zipfile.structEndArchive64, b"PK\x06\x06", 44, _ZIP64_VERSION, _ZIP64_VERSION, 0, 0,  # type: ignore[attr-defined]  # a zipfile constant that typeshed does not list
-                                     count, count, end - start, start))
+        self._file.write(
+            struct.pack(
+                zipfile.structEndArchive64,  # type: ignore[attr-defined]  # a zipfile constant that typeshed does not list
+                b"PK\x06\x06",
+                44,
+                _ZIP64_VERSION,
+                _ZIP64_VERSION,
+                0,
+                0,
+                count,
+                count,
+                end - start,
+                start,
+            )
+        )
         self._file.write(struct.pack(zipfile.structEndArchive64Locator, b"PK\x06\x07", 0, end, 1))  # type: ignore[attr-defined]  # a zipfile constant that typeshed does not list
         self._file.write(struct.pack(zipfile.structEndArchive, b"PK\x05\x06", 0, 0, 0xFFFF, 0xFFFF, 0xFFFFFFFF, 0xFFFFFFFF, 0))  # type: ignore[attr-defined]  # a zipfile constant that typeshed does not list
 
@@ -222,7 +269,7 @@ class _MemberWriter:
             raise ValueError(f"the member lacks {self._left:,} bytes of its shape")
         self._archive._finished(self._filename, self._offset, self._size, self._crc)
 
-    def __enter__(self) -> "_MemberWriter":
+    def __enter__(self) -> _MemberWriter:
         return self
 
     def __exit__(self, kind, value, tb) -> None:

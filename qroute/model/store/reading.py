@@ -18,15 +18,15 @@ from typing import Any
 
 import numpy as np
 
-from qroute.version import __version__
-from qroute.mdp.environment import Rewards
 from qroute.errors import LayoutError, ModelError, shown
 from qroute.layouts.layout import build_layout, spec_hash
+from qroute.mdp.environment import Rewards
 from qroute.model.store.meta import FORMAT, FORMAT_VERSION, MEMBERS, ROW_DTYPE, MetadataError, all_different, check_metadata, content_hash
 from qroute.model.store.npz import ArchiveError, StoredArray, list_arrays, read_array, read_into
+from qroute.version import __version__
 
 _CHUNK_BYTES = 64 << 20  # ``verify`` reads rows in pieces of about this size
-_PIECE_BYTES = 8 << 20   # ... and ``read_rows`` in pieces of about this size, on
+_PIECE_BYTES = 8 << 20  # ... and ``read_rows`` in pieces of about this size, on
 _THREADS = min(4, os.cpu_count() or 1)  # this many threads
 
 
@@ -37,8 +37,13 @@ def place(path: str | os.PathLike) -> str:
 
 
 def file_kind(mode: int) -> str:
-    for test, name in ((stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"), (stat.S_ISFIFO, "a FIFO (named pipe)"),
-                       (stat.S_ISSOCK, "a socket"), (stat.S_ISDIR, "a directory")):
+    for test, name in (
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISFIFO, "a FIFO (named pipe)"),
+        (stat.S_ISSOCK, "a socket"),
+        (stat.S_ISDIR, "a directory"),
+    ):
         if test(mode):
             return name
     return "not a regular file"
@@ -55,7 +60,11 @@ def open_regular(path: Path) -> int:
     mode = os.fstat(fd).st_mode
     if not stat.S_ISREG(mode):
         os.close(fd)
-        raise ModelError(f"{place(path)}: is a directory, not a model file" if stat.S_ISDIR(mode) else f"{place(path)}: is {file_kind(mode)}, not a model file")
+        raise ModelError(
+            f"{place(path)}: is a directory, not a model file"
+            if stat.S_ISDIR(mode)
+            else f"{place(path)}: is {file_kind(mode)}, not a model file"
+        )
     return fd
 
 
@@ -143,15 +152,22 @@ class ModelFile:
             raise self._refuse("not a qroute model file")
         version = meta.get("format_version")
         if version == 1:
-            raise self._refuse(f"this model was written by qroute {_version_text(meta.get('qroute_version'))} in model format 1, "
-                               f"which qroute {__version__} does not read; train it again with 'qroute train LAYOUT'")
+            raise self._refuse(
+                f"this model was written by qroute {_version_text(meta.get('qroute_version'))} in model format 1, "
+                f"which qroute {__version__} does not read; train it again with 'qroute train LAYOUT'"
+            )
         if version != FORMAT_VERSION:
-            raise self._refuse(f"model format version {_version_text(version)} is not supported by qroute {__version__} "
-                               f"(it reads version {FORMAT_VERSION}); train the model again")
+            raise self._refuse(
+                f"model format version {_version_text(version)} is not supported by qroute {__version__} "
+                f"(it reads version {FORMAT_VERSION}); train the model again"
+            )
         if set(arrays) != set(MEMBERS):
             missing, extra = set(MEMBERS) - set(arrays), set(arrays) - set(MEMBERS)
-            raise self._refuse(f"not a qroute model file (it lacks {', '.join(sorted(missing))})" if missing
-                               else f"the model file holds members qroute never writes ({', '.join(sorted(extra))}); it was altered or damaged")
+            raise self._refuse(
+                f"not a qroute model file (it lacks {', '.join(sorted(missing))})"
+                if missing
+                else f"the model file holds members qroute never writes ({', '.join(sorted(extra))}); it was altered or damaged"
+            )
         self._read_small_members(arrays)
         try:
             layout_matches = spec_hash(meta["layout"]) == meta["layout_hash"]
@@ -194,8 +210,13 @@ class ModelFile:
         goals = self.goals
         g, m = self._q.shape
         consistent = (
-            m == layout.move_count and meta["move_count"] == m and meta["goal_count"] == g and meta["location_count"] == layout.size
-            and goals.min() >= 0 and goals.max() < layout.size and all_different(goals)
+            m == layout.move_count
+            and meta["move_count"] == m
+            and meta["goal_count"] == g
+            and meta["location_count"] == layout.size
+            and goals.min() >= 0
+            and goals.max() < layout.size
+            and all_different(goals)
         )
         if not consistent:
             raise self._refuse("the model's Q-values do not fit its layout; the file was altered or damaged")
@@ -225,9 +246,11 @@ class ModelFile:
         row_bytes = self.move_count * ROW_DTYPE.itemsize
         per_piece = max(1, _PIECE_BYTES // max(1, row_bytes))
         run_starts = np.flatnonzero(np.diff(unique, prepend=-2) != 1)
-        pieces = [(first, min(first + per_piece, stop))
-                  for start, stop in zip(run_starts.tolist(), np.append(run_starts[1:], len(unique)).tolist())
-                  for first in range(start, stop, per_piece)]
+        pieces = [
+            (first, min(first + per_piece, stop))
+            for start, stop in zip(run_starts.tolist(), np.append(run_starts[1:], len(unique)).tolist())
+            for first in range(start, stop, per_piece)
+        ]
 
         def read_piece(piece: tuple[int, int]) -> int | None:
             first, stop = piece
@@ -276,7 +299,7 @@ class ModelFile:
         if fd >= 0:
             os.close(fd)
 
-    def __enter__(self) -> "ModelFile":
+    def __enter__(self) -> ModelFile:
         return self
 
     def __exit__(self, *exc) -> None:

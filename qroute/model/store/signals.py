@@ -10,13 +10,15 @@ from __future__ import annotations
 
 import signal
 import threading
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from types import FrameType
-from typing import Any, Callable, Iterator
+from typing import Any
 
 from qroute.errors import Interrupted
-from qroute.model.store.targets import ModelTarget
 from qroute.model.store.reading import place
+from qroute.model.store.targets import ModelTarget
+
 
 class Interruption(KeyboardInterrupt):
     """SIGINT or SIGTERM while ``interrupts_raised`` is in force; ``signum`` says which."""
@@ -57,7 +59,8 @@ def signals_held() -> Iterator[None]:
     pending: list[int] = []
     # keyed by int: a recorded signum is an int (Signals is an IntEnum, so the lookup finds it)
     previous: dict[int, Callable[[int, FrameType | None], Any] | int | None] = {
-        s: signal.signal(s, lambda signum, frame: pending.append(signum)) for s in _HANDLED}
+        s: signal.signal(s, lambda signum, frame: pending.append(signum)) for s in _HANDLED
+    }
     try:
         yield
     finally:

@@ -67,15 +67,19 @@ def check_target(path: str | os.PathLike, create_folders: bool = False) -> Model
         if not stat.S_ISREG(info.st_mode):
             raise ModelError(f"{where}: is {file_kind(info.st_mode)}, not a regular file; qroute saves its model only to a regular file")
         if info.st_size and peek_model(file) is None:
-            raise ModelError(f"{where}: exists and is not a qroute model; qroute replaces only its own model files, "
-                             "so choose another --model path or remove that file")
+            raise ModelError(
+                f"{where}: exists and is not a qroute model; qroute replaces only its own model files, "
+                "so choose another --model path or remove that file"
+            )
         if not info.st_mode & 0o222 or not os.access(file, os.W_OK):
             raise ModelError(f"{where}: the model file is read-only; make it writable or choose another --model path")
     folder = file.parent
     if not folder.is_dir():
         if folder.exists() or not create_folders:
-            raise ModelError(f"{where}: the folder {place(folder)} does not exist; create it first "
-                             "(qroute creates folders only for its default model location)")
+            raise ModelError(
+                f"{where}: the folder {place(folder)} does not exist; create it first "
+                "(qroute creates folders only for its default model location)"
+            )
         while not folder.is_dir() and folder != folder.parent:
             folder = folder.parent
     if not os.access(folder, os.W_OK | os.X_OK):

@@ -16,15 +16,16 @@ from typing import BinaryIO
 
 import numpy as np
 
-from qroute.version import __version__
 from qroute.errors import LayoutError, ModelError, StorageError, shown
 from qroute.layouts.layout import Layout, build_layout
 from qroute.model.location import kept_mode
 from qroute.model.store.meta import FORMAT, FORMAT_VERSION, MEMBERS, ROW_DTYPE, MetadataError, all_different, check_metadata, content_hash
 from qroute.model.store.npz import ArchiveWriter
-from qroute.model.store.targets import ModelTarget, check_target, create_temp_file, release_temp_file, remove_stale_temp_files
 from qroute.model.store.reading import ModelFile, place
 from qroute.model.store.signals import signals_held
+from qroute.model.store.targets import ModelTarget, check_target, create_temp_file, release_temp_file, remove_stale_temp_files
+from qroute.version import __version__
+
 
 class ModelWriter:
     """Streams a model into ``target`` (a path, or a ``ModelTarget`` from ``check_target``).
@@ -45,8 +46,13 @@ class ModelWriter:
         self.metadata = dict(metadata)
         self.layout = layout if layout is not None else self._layout(metadata)
         g = len(self.goals)
-        if not (g and self.move_count == self.layout.move_count and self.goals.min() >= 0 and self.goals.max() < self.layout.size
-                and all_different(self.goals)):
+        if not (
+            g
+            and self.move_count == self.layout.move_count
+            and self.goals.min() >= 0
+            and self.goals.max() < self.layout.size
+            and all_different(self.goals)
+        ):
             raise ModelError(f"{self.where}: not saved: the goals or moves do not fit the layout")
         try:  # fail now, not after every row was streamed, if the metadata would not load
             check_metadata(self._final_metadata(content_hash="0" * 64))
@@ -64,7 +70,7 @@ class ModelWriter:
         except (KeyError, LayoutError) as exc:
             raise ModelError(f"{self.where}: not saved: the layout does not build ({exc})") from None
 
-    def __enter__(self) -> "ModelWriter":
+    def __enter__(self) -> ModelWriter:
         self._recheck()
         folder = self.target.file.parent
         try:
@@ -77,7 +83,9 @@ class ModelWriter:
             self._rows = self._archive.begin("q", ROW_DTYPE, (len(self.goals), self.move_count))
         except BaseException as exc:
             self._abort()
-            raise self._storage_error(exc) if isinstance(exc, OSError) else exc
+            if isinstance(exc, OSError):
+                raise self._storage_error(exc) from None
+            raise
         return self
 
     def write(self, rows, q_stay) -> None:
@@ -92,7 +100,8 @@ class ModelWriter:
             goal = self.layout.names[int(self.goals[first + int(np.flatnonzero(~finite)[0])])]
             raise ModelError(
                 f"{self.where}: not saved: the training gave Q-values that are not finite numbers for goal {shown(goal)} "
-                f"(rewards or distances beyond float32's range, about 3.4e38); the model there was left as it was")
+                f"(rewards or distances beyond float32's range, about 3.4e38); the model there was left as it was"
+            )
         for i, row in enumerate(rows):
             self.digests[first + i] = np.frombuffer(hashlib.sha256(row).digest(), dtype=np.uint8)
         self.q_stay[first : first + k] = q_stay
@@ -142,9 +151,16 @@ class ModelWriter:
 
     def _final_metadata(self, **extra) -> dict:
         meta = {k: v for k, v in self.metadata.items() if k != "content_hash"}
-        meta.update(format=FORMAT, format_version=FORMAT_VERSION, qroute_version=__version__,
-                    written_at=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-                    goal_count=len(self.goals), move_count=self.move_count, location_count=self.layout.size, **extra)
+        meta.update(
+            format=FORMAT,
+            format_version=FORMAT_VERSION,
+            qroute_version=__version__,
+            written_at=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+            goal_count=len(self.goals),
+            move_count=self.move_count,
+            location_count=self.layout.size,
+            **extra,
+        )
         return meta
 
     def _check_written(self) -> None:
@@ -154,7 +170,9 @@ class ModelWriter:
             with ModelFile(self._temp, label=self.target.path) as written:
                 written.verify()
         except ModelError as exc:
-            raise ModelError(f"{self.where}: not saved, as the written model would not load ({exc}); the model there was left as it was") from None
+            raise ModelError(
+                f"{self.where}: not saved, as the written model would not load ({exc}); the model there was left as it was"
+            ) from None
 
     def _recheck(self) -> None:
         """Check the target again (it may have changed during a long training); a symlink may point
@@ -185,5 +203,3 @@ class ModelWriter:
     def _storage_error(self, exc: OSError) -> StorageError:
         left = "the model there was left as it was" if self.target.existed else "no model was saved"
         return StorageError(f"{self.where}: cannot write the model: {exc.strerror or exc}; {left}")
-
-

@@ -20,12 +20,12 @@ import numpy as np
 from qroute.model.trained import location_values, reaches  # noqa: F401 (shown in pictures and heat maps)
 
 if TYPE_CHECKING:
+    from qroute.checking.montecarlo import Trips
     from qroute.layouts.layout import Layout
     from qroute.model.trained import Model
-    from qroute.checking.montecarlo import Trips
 
 
-def policy_next_hops(model: "Model", goal: int) -> np.ndarray:
+def policy_next_hops(model: Model, goal: int) -> np.ndarray:
     """(N,) int64: the greedy next location toward ``goal``; -1 at the goal and where it cannot be reached."""
     next_hops = model.next_hops_for(model.column(goal)).astype(np.int64)  # this goal only
     next_hops = np.where(reaches(model.layout, goal), next_hops, -1)
@@ -33,12 +33,12 @@ def policy_next_hops(model: "Model", goal: int) -> np.ndarray:
     return next_hops
 
 
-def visit_counts(layout: "Layout", trips: "Trips", goal: int) -> np.ndarray:
+def visit_counts(layout: Layout, trips: Trips, goal: int) -> np.ndarray:
     """(N,) int64: visits of every location over all simulated trips."""
     return trips.visits.astype(np.int64)
 
 
-def layout_hazards(layout: "Layout") -> dict[int, float]:
+def layout_hazards(layout: Layout) -> dict[int, float]:
     """The layout's hazards as {location id: reward}; {} when it has none (or no hazards at all yet)."""
     hazards = getattr(layout, "hazards", None)
     if not hazards:
@@ -47,7 +47,7 @@ def layout_hazards(layout: "Layout") -> dict[int, float]:
     return {_location(layout, k): float(v) for k, v in items}
 
 
-def _location(layout: "Layout", key) -> int:
+def _location(layout: Layout, key) -> int:
     if isinstance(key, (int, np.integer)) and not isinstance(key, bool):
         return int(key)
     return layout.index(key)

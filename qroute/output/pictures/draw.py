@@ -34,25 +34,41 @@ the map's box, and ``notes`` (one line each) on what was left out, for the CLI t
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from qroute.errors import OptionError
+from qroute.output.pictures.files import IMAGE_FORMATS, PAD, Picture, check_image_path, new_figure, prepare, save
 from qroute.output.pictures.graphimage import GRAPH_ARROW_LIMIT, LABEL_LIMIT, graph_image
 from qroute.output.pictures.gridimage import ARROW_LIMIT, MAP_PIXELS, MAX_BLOCK, RING_BLOCK, block_size, grid_image
-from qroute.output.pictures.files import IMAGE_FORMATS, PAD, Picture, check_image_path, new_figure, prepare, save
 
 if TYPE_CHECKING:
+    from qroute.checking.montecarlo import Trips
     from qroute.layouts.layout import Layout
     from qroute.model.trained import Model
-    from qroute.checking.montecarlo import Trips
     from qroute.routing.routes import Route
 
 __all__ = [
-    "ARROW_LIMIT", "GRAPH_ARROW_LIMIT", "IMAGE_FORMATS", "LABEL_LIMIT", "MAP_PIXELS", "MAX_BLOCK", "RING_BLOCK", "Picture",
-    "block_size", "check_image_path", "draw_curve", "draw_policy", "draw_route", "draw_trips", "draw_values",
-    "graph_image", "grid_image", "learning_curve",
+    "ARROW_LIMIT",
+    "GRAPH_ARROW_LIMIT",
+    "IMAGE_FORMATS",
+    "LABEL_LIMIT",
+    "MAP_PIXELS",
+    "MAX_BLOCK",
+    "RING_BLOCK",
+    "Picture",
+    "block_size",
+    "check_image_path",
+    "draw_curve",
+    "draw_policy",
+    "draw_route",
+    "draw_trips",
+    "draw_values",
+    "graph_image",
+    "grid_image",
+    "learning_curve",
 ]
 
 
@@ -60,15 +76,17 @@ __all__ = [
 # One call per command
 
 
-def draw_route(path, model: "Model", route: "Route", positions: Mapping[str, Sequence[float]] | None = None) -> Picture:
+def draw_route(path, model: Model, route: Route, positions: Mapping[str, Sequence[float]] | None = None) -> Picture:
     layout = model.layout
     title = f"{layout.name}: route {_name(layout, route.start)} to {_name(layout, route.goal)}, {route.hops} moves"
     if layout.grid is not None:
         return grid_image(path, layout, route=route.stops, via=route.via, goal=route.goal, title=title)
-    return graph_image(path, layout, positions=_positions(layout, positions), route=route.stops, via=route.via, goal=route.goal, title=title)
+    return graph_image(
+        path, layout, positions=_positions(layout, positions), route=route.stops, via=route.via, goal=route.goal, title=title
+    )
 
 
-def draw_policy(path, model: "Model", goal: int, positions: Mapping[str, Sequence[float]] | None = None) -> Picture:
+def draw_policy(path, model: Model, goal: int, positions: Mapping[str, Sequence[float]] | None = None) -> Picture:
     from qroute.model.trained import location_values
     from qroute.output.pictures.data import layout_hazards, policy_next_hops
 
@@ -76,12 +94,20 @@ def draw_policy(path, model: "Model", goal: int, positions: Mapping[str, Sequenc
     next_hops = policy_next_hops(model, goal)
     title = f"{layout.name}: best move toward {_name(layout, goal)}"
     if layout.grid is not None:
-        return grid_image(path, layout, values=location_values(model, goal), next_hops=next_hops, goal=goal,
-                          hazards=layout_hazards(layout), title=title, value_label=f"value V(s) for goal {_name(layout, goal)}")
+        return grid_image(
+            path,
+            layout,
+            values=location_values(model, goal),
+            next_hops=next_hops,
+            goal=goal,
+            hazards=layout_hazards(layout),
+            title=title,
+            value_label=f"value V(s) for goal {_name(layout, goal)}",
+        )
     return graph_image(path, layout, positions=_positions(layout, positions), next_hops=next_hops, goal=goal, title=title)
 
 
-def draw_values(path, model: "Model", goal: int, positions: Mapping[str, Sequence[float]] | None = None) -> Picture:
+def draw_values(path, model: Model, goal: int, positions: Mapping[str, Sequence[float]] | None = None) -> Picture:
     from qroute.model.trained import location_values
     from qroute.output.pictures.data import layout_hazards
 
@@ -94,7 +120,7 @@ def draw_values(path, model: "Model", goal: int, positions: Mapping[str, Sequenc
     return graph_image(path, layout, positions=_positions(layout, positions), values=values, goal=goal, title=title, value_label=label)
 
 
-def draw_trips(path, model: "Model", trips: "Trips", start: int, goal: int, positions: Mapping[str, Sequence[float]] | None = None) -> Picture:
+def draw_trips(path, model: Model, trips: Trips, start: int, goal: int, positions: Mapping[str, Sequence[float]] | None = None) -> Picture:
     from qroute.output.pictures.data import layout_hazards, visit_counts
 
     layout = model.layout
@@ -102,23 +128,27 @@ def draw_trips(path, model: "Model", trips: "Trips", start: int, goal: int, posi
     title = f"{layout.name}: {trips.stats.trips:,} trips {_name(layout, start)} to {_name(layout, goal)}, slip {model.slip:g}"
     if layout.grid is not None:
         return grid_image(path, layout, density=counts, start=start, goal=goal, hazards=layout_hazards(layout), title=title)
-    return graph_image(path, layout, positions=_positions(layout, positions), density=counts, route=None, start=start, goal=goal, title=title)
+    return graph_image(
+        path, layout, positions=_positions(layout, positions), density=counts, route=None, start=start, goal=goal, title=title
+    )
 
 
-def draw_curve(path, model: "Model") -> Picture:
+def draw_curve(path, model: Model) -> Picture:
     history = model.training.get("history") or []
     method = model.options.get("method", "")
-    return learning_curve(path, history, title=f"{model.layout.name}: learning curve ({method}, {model.training.get('episodes', '?')} episodes)")
+    return learning_curve(
+        path, history, title=f"{model.layout.name}: learning curve ({method}, {model.training.get('episodes', '?')} episodes)"
+    )
 
 
-def _positions(layout: "Layout", positions):
+def _positions(layout: Layout, positions):
     if positions:
         return positions
     given = layout.spec.get("positions") if isinstance(layout.spec, dict) else None
     return given if isinstance(given, dict) and given else None
 
 
-def _name(layout: "Layout", location: int) -> str:
+def _name(layout: Layout, location: int) -> str:
     """A location's station name if it has one (``Packing`` rather than ``r0c11``), else its name."""
     stations = [station for station, at in layout.stations.items() if at == location]
     name = stations[0] if stations else layout.names[location]
@@ -136,7 +166,10 @@ def learning_curve(path, history: Sequence[Mapping[str, Any] | Any], *, title: s
     path = prepare(path)
     chunks = [_chunk(c) for c in history]
     if not chunks:
-        raise OptionError("this model's training has no history to draw (value iteration solves a layout without learning it); train with --method q-learning or sarsa")
+        raise OptionError(
+            "this model's training has no history to draw (value iteration solves a layout without learning it); "
+            "train with --method q-learning or sarsa"
+        )
     episodes = np.array([c["last"] for c in chunks], dtype=np.float64)
     td = np.array([c["td_error"] for c in chunks], dtype=np.float64)
     changed = 100.0 * np.array([c["policy_changed"] for c in chunks], dtype=np.float64)
@@ -151,23 +184,57 @@ def learning_curve(path, history: Sequence[Mapping[str, Any] | Any], *, title: s
     positive = td > 0
     top.set_yscale("log")
     if positive.any():
-        top.plot(episodes[positive], td[positive], marker="o", markersize=3.5, color="#1f4e9c", lw=1.4,
-                 label="largest TD error in the chunk", gid="td-error")
+        top.plot(
+            episodes[positive],
+            td[positive],
+            marker="o",
+            markersize=3.5,
+            color="#1f4e9c",
+            lw=1.4,
+            label="largest TD error in the chunk",
+            gid="td-error",
+        )
         floor = float(td[positive].min()) / 10.0
     else:
         floor = 1e-6
         top.set_ylim(floor / 3, 1.0)
     if (~positive).any():
-        top.plot(episodes[~positive], np.full(int((~positive).sum()), floor), ls="", marker="v", color="#1f4e9c",
-                 markersize=6, label="TD error exactly 0", gid="td-error-zero")
+        top.plot(
+            episodes[~positive],
+            np.full(int((~positive).sum()), floor),
+            ls="",
+            marker="v",
+            color="#1f4e9c",
+            markersize=6,
+            label="TD error exactly 0",
+            gid="td-error-zero",
+        )
     top.set_ylabel("largest |TD error|")
     top.grid(True, which="major", color="#e0e0e0", lw=0.6)
     top.legend(loc="upper right", fontsize=9, frameon=False)
     top.tick_params(labelbottom=False)
-    bottom.plot(episodes, changed, marker="o", markersize=3.5, color="#c0392b", lw=1.4, label="greedy moves that changed in the chunk", gid="policy-changed")
+    bottom.plot(
+        episodes,
+        changed,
+        marker="o",
+        markersize=3.5,
+        color="#c0392b",
+        lw=1.4,
+        label="greedy moves that changed in the chunk",
+        gid="policy-changed",
+    )
     if has_optimal:
         shares = np.array([np.nan if v is None else 100.0 * float(v) for v in optimal])
-        bottom.plot(episodes, shares, marker="s", markersize=3.5, color="#2e7d32", lw=1.4, label="pairs already on an optimal route", gid="optimal-share")
+        bottom.plot(
+            episodes,
+            shares,
+            marker="s",
+            markersize=3.5,
+            color="#2e7d32",
+            lw=1.4,
+            label="pairs already on an optimal route",
+            gid="optimal-share",
+        )
     bottom.set_ylim(-3, 103)
     bottom.set_ylabel("share (%)")
     bottom.set_xlabel("episodes")
@@ -184,7 +251,9 @@ def _chunk(chunk: Mapping[str, Any] | Any) -> dict[str, float | None]:
     try:
         result: dict[str, float | None] = {key: float(chunk[key]) for key in ("first", "last", "td_error", "policy_changed")}
     except (KeyError, TypeError, ValueError):
-        raise OptionError("the model's training history is damaged (a chunk lacks first, last, td_error or policy_changed); train it again") from None
+        raise OptionError(
+            "the model's training history is damaged (a chunk lacks first, last, td_error or policy_changed); train it again"
+        ) from None
     share = chunk.get("optimal_share")
     result["optimal_share"] = None if share is None else float(share)
     return result

@@ -18,8 +18,8 @@ from qroute.errors import OptionError, shown
 
 IMAGE_FORMATS = {".png": "png", ".svg": "svg"}
 DPI = 100
-PAD = 10                    # pixels around the figure's parts
-PATH_LIMIT = 200            # characters of a file path shown in a message
+PAD = 10  # pixels around the figure's parts
+PATH_LIMIT = 200  # characters of a file path shown in a message
 MISSING = "drawing images needs matplotlib: pip install 'qroute[plot]'"
 
 
@@ -85,11 +85,11 @@ def save(fig, path: Path) -> None:
     metadata = {"Date": None} if fmt == "svg" else {"Software": None}
     file = Path(os.path.realpath(path))
     # svg.fonttype none: names stay <text> (searchable, small); a fixed salt: same file each run
-    with open_output(OutputTarget("--image", path, file, file.exists()), text=False, what="the picture") as f, \
-            matplotlib.rc_context({"svg.fonttype": "none", "svg.hashsalt": "qroute"}):
+    with (
+        open_output(OutputTarget("--image", path, file, file.exists()), text=False, what="the picture") as f,
+        matplotlib.rc_context({"svg.fonttype": "none", "svg.hashsalt": "qroute"}),
+    ):
         fig.savefig(f, format=fmt, dpi=DPI, metadata=metadata)
-
-
 
 
 def prepare(path: str | os.PathLike) -> Path:
@@ -107,7 +107,6 @@ def value_range(values: np.ndarray) -> tuple[float, float]:
     if low == high:
         return low - 0.5, high + 0.5
     return low, high
-
 
 
 def colour_bytes(rgba: np.ndarray) -> np.ndarray:

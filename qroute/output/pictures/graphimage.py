@@ -11,7 +11,8 @@ markers one group ``locations``. Above ``GRAPH_ARROW_LIMIT`` moves they are plai
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any, Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -21,13 +22,13 @@ from qroute.output.pictures.files import DPI, PAD, Picture, colour_bar, new_figu
 if TYPE_CHECKING:
     from qroute.layouts.layout import Layout
 
-GRAPH_ARROW_LIMIT = 1000    # graphs with more moves get lines instead of arrows
-LABEL_LIMIT = 300           # graphs with more locations get no names
+GRAPH_ARROW_LIMIT = 1000  # graphs with more moves get lines instead of arrows
+LABEL_LIMIT = 300  # graphs with more locations get no names
 
 
 def graph_image(
     path,
-    layout: "Layout",
+    layout: Layout,
     *,
     positions: Mapping[str, Sequence[float]] | None = None,
     route: Sequence[int] | None = None,
@@ -81,8 +82,11 @@ def graph_image(
         legend.append(Line2D([], [], color=palette.ROUTE, lw=3.0, label="route"))
     if policy_moves:
         legend.append(Line2D([], [], color=palette.POLICY, lw=2.2, label="best move"))
-    for ids, colour, marker in ((list(via), palette.VIA, "via stop"), ([] if start is None else [start], palette.START, "start"),
-                                ([] if goal is None else [goal], palette.GOAL, "goal")):
+    for ids, colour, marker in (
+        (list(via), palette.VIA, "via stop"),
+        ([] if start is None else [start], palette.START, "start"),
+        ([] if goal is None else [goal], palette.GOAL, "goal"),
+    ):
         if ids:
             face[ids] = np.array(palette.rgb(colour)) / 255.0
             legend.append(Line2D([], [], marker="o", ls="", markerfacecolor=colour, markeredgecolor="#404040", markersize=9, label=marker))
@@ -91,8 +95,17 @@ def graph_image(
         size = float(np.clip(marker_pt * 0.42, 5.0, 10.0))
         for i, name in enumerate(layout.names):
             red, green, blue = face[i] * 255.0
-            ax.text(points[i, 0], points[i, 1], name if len(name) <= 20 else name[:19] + "…", ha="center", va="center",
-                    fontsize=size, color=palette.readable_text_colour(red, green, blue), zorder=5, gid=f"label-{i}")
+            ax.text(
+                points[i, 0],
+                points[i, 1],
+                name if len(name) <= 20 else name[:19] + "…",
+                ha="center",
+                va="center",
+                fontsize=size,
+                color=palette.readable_text_colour(red, green, blue),
+                zorder=5,
+                gid=f"label-{i}",
+            )
     else:
         notes.append(f"location names are written up to {LABEL_LIMIT:,} locations; this layout has {n:,}")
     if layer is not None:
@@ -107,7 +120,7 @@ MARKER_COLOUR = "#e8e8e8"
 _STYLES = {"move": (MOVE_COLOUR, 1.1, 1), "policy": (palette.POLICY, 2.2, 2), "route": (palette.ROUTE, 3.0, 3)}
 
 
-def _draw_moves(ax, layout: "Layout", points: np.ndarray, route_moves: set, policy_moves: set, marker_pt: float) -> list[str]:
+def _draw_moves(ax, layout: Layout, points: np.ndarray, route_moves: set, policy_moves: set, marker_pt: float) -> list[str]:
     """Every allowed move: an arrow each (both ways: bent apart), or plain lines above the limit."""
     from matplotlib.collections import LineCollection
     from matplotlib.patches import FancyArrowPatch
@@ -122,9 +135,21 @@ def _draw_moves(ax, layout: "Layout", points: np.ndarray, route_moves: set, poli
         for s, t in moves:
             colour, width, z = _STYLES[kind((s, t))]
             bend = 0.12 if (t, s) in pairs else 0.0
-            ax.add_patch(FancyArrowPatch(tuple(points[s]), tuple(points[t]), arrowstyle="-|>", mutation_scale=8 + 3 * width,
-                                         connectionstyle=f"arc3,rad={bend}", shrinkA=marker_pt / 2 + 1, shrinkB=marker_pt / 2 + 2,
-                                         color=colour, linewidth=width, zorder=z, gid=f"move-{s}-{t}"))
+            ax.add_patch(
+                FancyArrowPatch(
+                    tuple(points[s]),
+                    tuple(points[t]),
+                    arrowstyle="-|>",
+                    mutation_scale=8 + 3 * width,
+                    connectionstyle=f"arc3,rad={bend}",
+                    shrinkA=marker_pt / 2 + 1,
+                    shrinkB=marker_pt / 2 + 2,
+                    color=colour,
+                    linewidth=width,
+                    zorder=z,
+                    gid=f"move-{s}-{t}",
+                )
+            )
         return []
     for name, (colour, width, z) in _STYLES.items():
         segments = [(points[s], points[t]) for s, t in moves if kind((s, t)) == name]
@@ -133,7 +158,7 @@ def _draw_moves(ax, layout: "Layout", points: np.ndarray, route_moves: set, poli
     return [f"moves are drawn as plain lines above {GRAPH_ARROW_LIMIT:,} moves; this layout has {layout.move_count:,}"]
 
 
-def _marker_faces(layout: "Layout", values, density, goal: int | None, value_label: str) -> tuple[np.ndarray, tuple[Any, Any, str] | None]:
+def _marker_faces(layout: Layout, values, density, goal: int | None, value_label: str) -> tuple[np.ndarray, tuple[Any, Any, str] | None]:
     """Every location's marker colour (N, 3) floats 0..1, and (norm, colormap, label) for the colour bar."""
     from matplotlib import colormaps
     from matplotlib.colors import LogNorm, Normalize

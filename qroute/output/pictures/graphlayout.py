@@ -18,7 +18,8 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import TYPE_CHECKING, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -31,7 +32,7 @@ SPRING_LIMIT = 400
 SPRING_ITERATIONS = 300
 
 
-def graph_positions(layout: "Layout", positions: Mapping[str, Sequence[float]] | None = None) -> np.ndarray:
+def graph_positions(layout: Layout, positions: Mapping[str, Sequence[float]] | None = None) -> np.ndarray:
     """(N, 2) float64 positions of the layout's locations in the unit square (see the module docstring)."""
     if positions:
         points = given_positions(layout, positions)
@@ -40,7 +41,7 @@ def graph_positions(layout: "Layout", positions: Mapping[str, Sequence[float]] |
     return fit_unit_square(points)
 
 
-def given_positions(layout: "Layout", positions: Mapping[str, Sequence[float]]) -> np.ndarray:
+def given_positions(layout: Layout, positions: Mapping[str, Sequence[float]]) -> np.ndarray:
     points = np.full((layout.size, 2), np.nan)
     for name, point in positions.items():
         location = layout.index(name)
@@ -165,7 +166,7 @@ def spring_positions(n: int, edges: np.ndarray, iterations: int = SPRING_ITERATI
         distance = np.sqrt((delta**2).sum(axis=-1))
         np.fill_diagonal(distance, 1.0)
         distance = np.maximum(distance, 1e-4)
-        push = (k * k / distance**2)
+        push = k * k / distance**2
         np.fill_diagonal(push, 0.0)
         shift = (delta * push[:, :, None]).sum(axis=1)
         along = points[a] - points[b]

@@ -11,22 +11,23 @@ the legend) are drawn over it on axes aligned with the raster.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any, Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from qroute.output import palette
 from qroute.errors import OptionError, shown
+from qroute.output import palette
 from qroute.output.pictures.files import DPI, PAD, Picture, colour_bar, colour_bytes, new_figure, prepare, save, value_range
 
 if TYPE_CHECKING:
     from qroute.layouts.layout import Layout
 
-ARROW_LIMIT = 64            # policy arrows on grids of at most this many rows and columns
-MAP_PIXELS = 1024           # the longer side of a grid map is drawn at most this many pixels ...
-MAX_BLOCK = 32              # ... with at most this many pixels per cell
-RING_BLOCK = 8              # maps drawn with smaller blocks get rings around start, goal and via stops
-MIN_WIDTH = 560             # pixels: room for the legend under a small map
+ARROW_LIMIT = 64  # policy arrows on grids of at most this many rows and columns
+MAP_PIXELS = 1024  # the longer side of a grid map is drawn at most this many pixels ...
+MAX_BLOCK = 32  # ... with at most this many pixels per cell
+RING_BLOCK = 8  # maps drawn with smaller blocks get rings around start, goal and via stops
+MIN_WIDTH = 560  # pixels: room for the legend under a small map
 
 
 def block_size(height: int, width: int) -> int:
@@ -36,7 +37,7 @@ def block_size(height: int, width: int) -> int:
 
 def grid_image(
     path,
-    layout: "Layout",
+    layout: Layout,
     *,
     values: np.ndarray | None = None,
     density: np.ndarray | None = None,
@@ -74,9 +75,12 @@ def grid_image(
     route_ids = np.array(list(route) if route is not None else [], dtype=np.int64)
     goal = int(route_ids[-1]) if goal is None and len(route_ids) else goal
     start = int(route_ids[0]) if len(route_ids) else start
-    marked = ((np.array(sorted(int(h) for h in hazards), dtype=np.int64), palette.HAZARD, "hazard"),
-              (np.array(list(via), dtype=np.int64), palette.VIA, "via stop"),
-              (_ids(start), palette.START, "start"), (_ids(goal), palette.GOAL, "goal"))
+    marked = (
+        (np.array(sorted(int(h) for h in hazards), dtype=np.int64), palette.HAZARD, "hazard"),
+        (np.array(list(via), dtype=np.int64), palette.VIA, "via stop"),
+        (_ids(start), palette.START, "start"),
+        (_ids(goal), palette.GOAL, "goal"),
+    )
     colours, legend, layer = _layer_colours(layout, values, density, marked, value_label)
     if (layout.grid.cell_location < 0).any():
         legend.insert(0, ("wall", palette.WALL))
@@ -98,7 +102,10 @@ def grid_image(
     notes = []
     arrows = next_hops is not None and max(height, width) <= ARROW_LIMIT
     if next_hops is not None and not arrows:
-        notes.append(f"policy arrows are drawn on maps up to {ARROW_LIMIT} x {ARROW_LIMIT} cells; this map is {height} x {width}, so they are left out")
+        notes.append(
+            f"policy arrows are drawn on maps up to {ARROW_LIMIT} x {ARROW_LIMIT} cells; "
+            f"this map is {height} x {width}, so they are left out"
+        )
     rings = [(ids, colour) for ids, colour, _ in marked[1:] if len(ids)] if block < RING_BLOCK else []
 
     map_w, map_h = width * block, height * block
@@ -132,8 +139,17 @@ def grid_image(
         from matplotlib.patches import Patch
 
         handles = [Patch(facecolor=colour, edgecolor="#606060", label=label) for label, colour in legend]
-        fig.legend(handles=handles, loc="lower center", ncols=columns, frameon=False, fontsize=9,
-                   bbox_to_anchor=(0.5, PAD / fig_h), handlelength=1.2, handleheight=1.0, columnspacing=1.4)
+        fig.legend(
+            handles=handles,
+            loc="lower center",
+            ncols=columns,
+            frameon=False,
+            fontsize=9,
+            bbox_to_anchor=(0.5, PAD / fig_h),
+            handlelength=1.2,
+            handleheight=1.0,
+            columnspacing=1.4,
+        )
     save(fig, path)
     return Picture(path, fig_w, fig_h, block, (left, top, map_w, map_h), tuple(notes))
 
@@ -142,8 +158,9 @@ def _ids(location: int | None) -> np.ndarray:
     return np.array([] if location is None else [location], dtype=np.int64)
 
 
-def _layer_colours(layout: "Layout", values, density, marked,
-                   value_label: str) -> tuple[np.ndarray, list[tuple[str, str]], tuple[Any, Any, str] | None]:
+def _layer_colours(
+    layout: Layout, values, density, marked, value_label: str
+) -> tuple[np.ndarray, list[tuple[str, str]], tuple[Any, Any, str] | None]:
     """Every location's colour (N, 3) uint8 from the values or visits (floor colour without
     either), the legend entries this adds, and (norm, colormap, label) for the colour bar."""
     from matplotlib import colormaps
@@ -174,7 +191,7 @@ def _layer_colours(layout: "Layout", values, density, marked,
     return colours, [], None
 
 
-def _raster(layout: "Layout", colours: np.ndarray, route_squares: np.ndarray, block: int) -> np.ndarray:
+def _raster(layout: Layout, colours: np.ndarray, route_squares: np.ndarray, block: int) -> np.ndarray:
     """The map as (height x block, width x block, 3) uint8 pixels: each cell a block of its
     location's colour (walls dark), ``route_squares`` cells with a route square in the middle."""
     assert layout.grid is not None  # grid_image refused a layout without a grid
@@ -185,19 +202,34 @@ def _raster(layout: "Layout", colours: np.ndarray, route_squares: np.ndarray, bl
     if route_squares.any():
         middle = np.zeros((block, block), dtype=bool)
         quarter = block // 4
-        middle[quarter:block - quarter, quarter:block - quarter] = True
+        middle[quarter : block - quarter, quarter : block - quarter] = True
         squares = floor & route_squares[np.maximum(cells, 0)]
         raster[np.kron(squares, middle).astype(bool)] = palette.rgb(palette.ROUTE)
     return raster
 
 
-def _policy_arrows(ax, layout: "Layout", next_hops: np.ndarray, block: int) -> None:
+def _policy_arrows(ax, layout: Layout, next_hops: np.ndarray, block: int) -> None:
     """One white, black-edged arrow per cell with a move, centred in the cell, 0.6 cells long."""
     assert layout.grid is not None  # grid_image refused a layout without a grid
     cells = layout.grid.location_cell
     moving = np.flatnonzero(next_hops >= 0)
     here, there = cells[moving], cells[next_hops[moving]]
     step = (there - here).astype(np.float64)
-    ax.quiver(here[:, 1], here[:, 0], step[:, 1], step[:, 0], angles="xy", scale_units="xy", scale=1 / 0.6,
-              pivot="middle", color="white", edgecolor="black", linewidth=0.4 if block >= 10 else 0.2,
-              width=0.12 / layout.grid.shape[1], headwidth=3.5, headlength=3.5, headaxislength=3.0, gid="policy-arrows")
+    ax.quiver(
+        here[:, 1],
+        here[:, 0],
+        step[:, 1],
+        step[:, 0],
+        angles="xy",
+        scale_units="xy",
+        scale=1 / 0.6,
+        pivot="middle",
+        color="white",
+        edgecolor="black",
+        linewidth=0.4 if block >= 10 else 0.2,
+        width=0.12 / layout.grid.shape[1],
+        headwidth=3.5,
+        headlength=3.5,
+        headaxislength=3.0,
+        gid="policy-arrows",
+    )
