@@ -36,43 +36,68 @@ class CheckFormat(str, Enum):
     json = "json"
 
 
-@app.command("fleet", epilog=examples("qroute fleet robots.txt", "printf 'L9 L1\\nL1 L9\\nL3 L7\\n' | qroute fleet -",
-                                      "qroute fleet --scenario random-32-32-10.scen --agents 100 --format result",
-                                      "qroute fleet robots.csv --time-limit 30 --seed 7 --format json --output plan.json"))
+@app.command(
+    "fleet",
+    epilog=examples(
+        "qroute fleet robots.txt",
+        "printf 'L9 L1\\nL1 L9\\nL3 L7\\n' | qroute fleet -",
+        "qroute fleet --scenario random-32-32-10.scen --agents 100 --format result",
+        "qroute fleet robots.csv --time-limit 30 --seed 7 --format json --output plan.json",
+    ),
+)
 def fleet_command(
     robots: Optional[str] = typer.Argument(
-        None, metavar="[ROBOTS]", help="START GOAL lines (csv/tsv with start, goal and an optional robot column; JSON lines); '-' for stdin.",
-        show_default=False),
-    scenario: Optional[Path] = typer.Option(None, "--scenario", help="Instead: the robots of this MovingAI .scen file (its first --agents lines).",
-                                            show_default=False),
-    agents: Optional[int] = typer.Option(None, "--agents", help="With --scenario: the first N lines are the robots. [default: every line]",
-                                         show_default=False),
+        None,
+        metavar="[ROBOTS]",
+        help="START GOAL lines (csv/tsv with start, goal and an optional robot column; JSON lines); '-' for stdin.",
+        show_default=False,
+    ),
+    scenario: Optional[Path] = typer.Option(
+        None, "--scenario", help="Instead: the robots of this MovingAI .scen file (its first --agents lines).", show_default=False
+    ),
+    agents: Optional[int] = typer.Option(
+        None, "--agents", help="With --scenario: the first N lines are the robots. [default: every line]", show_default=False
+    ),
     model: Optional[Path] = ModelOption,
-    fmt: FleetFormat = typer.Option(FleetFormat.text, "--format",
-                                    help="Output: text, json, csv (robot,t,location) or result (the LaCAM/PIBT result file, grids)."),
+    fmt: FleetFormat = typer.Option(
+        FleetFormat.text, "--format", help="Output: text, json, csv (robot,t,location) or result (the LaCAM/PIBT result file, grids)."
+    ),
     time_limit: float = typer.Option(10.0, "--time-limit", help="Seconds to plan and improve, in (0, 3600]."),
     seed: int = typer.Option(0, help="Seed of the planner's random generator; the same input and seed give the same plan."),
-    output: Optional[Path] = typer.Option(None, "--output", "-o", help="Write the plan to this file (atomically) instead of stdout.",
-                                          show_default=False),
+    output: Optional[Path] = typer.Option(
+        None, "--output", "-o", help="Write the plan to this file (atomically) instead of stdout.", show_default=False
+    ),
     image: Optional[Path] = typer.Option(
-        None, "--image", help="Draw the plan: .gif animates it (one frame per step), .png/.svg draws every path (needs the plot extra).",
-        show_default=False),
+        None,
+        "--image",
+        help="Draw the plan: .gif animates it (one frame per step), .png/.svg draws every path (needs the plot extra).",
+        show_default=False,
+    ),
 ) -> None:
     """Plan collision-free routes for a fleet of robots at once (LaCAM* with PIBT, guided by the model)."""
     fleet(streams(), robots, scenario, agents, model_path(model), fmt.value, time_limit, seed, output, image)
 
 
-@app.command("check-fleet", epilog=examples("qroute check-fleet plan.json",
-                                            "qroute fleet robots.txt --format csv | qroute check-fleet - --robots robots.txt",
-                                            "qroute check-fleet other-solver.txt --scenario random-32-32-10.scen --agents 100"))
+@app.command(
+    "check-fleet",
+    epilog=examples(
+        "qroute check-fleet plan.json",
+        "qroute fleet robots.txt --format csv | qroute check-fleet - --robots robots.txt",
+        "qroute check-fleet other-solver.txt --scenario random-32-32-10.scen --agents 100",
+    ),
+)
 def check_fleet_command(
     plan: str = typer.Argument(..., metavar="PLAN", help="A plan: qroute's json or csv, or a LaCAM/PIBT result file; '-' for stdin."),
     model: Optional[Path] = ModelOption,
-    scenario: Optional[Path] = typer.Option(None, "--scenario", help="The robots' starts and goals from this MovingAI .scen file.",
-                                            show_default=False),
-    agents: Optional[int] = typer.Option(None, "--agents", help="With --scenario: its first N lines. [default: as many as the plan has robots]",
-                                         show_default=False),
-    robots: Optional[str] = typer.Option(None, "--robots", help="The robots' starts and goals from this START GOAL file.", show_default=False),
+    scenario: Optional[Path] = typer.Option(
+        None, "--scenario", help="The robots' starts and goals from this MovingAI .scen file.", show_default=False
+    ),
+    agents: Optional[int] = typer.Option(
+        None, "--agents", help="With --scenario: its first N lines. [default: as many as the plan has robots]", show_default=False
+    ),
+    robots: Optional[str] = typer.Option(
+        None, "--robots", help="The robots' starts and goals from this START GOAL file.", show_default=False
+    ),
     fmt: CheckFormat = typer.Option(CheckFormat.text, "--format", help="Report: text or json."),
 ) -> None:
     """Check a fleet plan against the rules; name every violation; exit 1 if there is one."""
@@ -99,8 +124,8 @@ def load_instance(layout: Layout, robots: str | None, scenario: Path | None, age
     if scenario is not None:
         instance = robots_from_scenario(scenario, layout, agents)
     else:
-        label = "stdin" if robots == "-" else robots
         assert robots is not None  # check_robot_options refused neither
+        label = "stdin" if robots == "-" else robots
         instance = robots_from_pairs(read_input(robots, "robots file"), label, layout)
     return validate(instance)
 
@@ -122,15 +147,27 @@ def _untrained(exc: RouteError, scenario: Path | None, layout: Layout) -> RouteE
     import shlex
 
     source = shlex.quote(layout.source or "MAP")
-    return RouteError(f"{str(exc).split('; to keep')[0]}; train the scenario's goals: qroute train {source} --scenarios {shlex.quote(str(scenario))}")
+    return RouteError(
+        f"{str(exc).split('; to keep')[0]}; train the scenario's goals: qroute train {source} --scenarios {shlex.quote(str(scenario))}"
+    )
 
 
 # ----------------------------------------------------------------------------------------------
 # qroute fleet
 
 
-def fleet(out: Streams, robots: str | None, scenario: Path | None, agents: int | None, model_path: Path,
-          fmt: str, time_limit: float, seed: int, output: Path | None = None, image: Path | None = None) -> None:
+def fleet(
+    out: Streams,
+    robots: str | None,
+    scenario: Path | None,
+    agents: int | None,
+    model_path: Path,
+    fmt: str,
+    time_limit: float,
+    seed: int,
+    output: Path | None = None,
+    image: Path | None = None,
+) -> None:
     from qroute.fleet.planio import FORMATS, check_result_layout, write_plan
     from qroute.fleet.planner import guidance_for, plan_fleet
     from qroute.model.trained import open_model
@@ -198,10 +235,25 @@ def plan_record(planned):
     instance, metrics, search = planned.instance, planned.metrics, planned.search
     first = None if search.first_seconds is None else planned.guidance_seconds + search.first_seconds
     return PlanRecord(
-        layout=instance.layout, names=[r.name for r in instance.robots], starts=instance.starts, goals=instance.goals,
-        plan=planned.plan, arrivals=metrics.arrivals, soc=metrics.soc, makespan=metrics.makespan, sum_of_loss=metrics.sum_of_loss,
-        soc_lb=instance.soc_lb, makespan_lb=instance.makespan_lb, solved=True, optimal=search.optimal,
-        seconds=planned.total_seconds, first_seconds=first, nodes=search.nodes, seed=planned.seed, interrupted=search.interrupted)
+        layout=instance.layout,
+        names=[r.name for r in instance.robots],
+        starts=instance.starts,
+        goals=instance.goals,
+        plan=planned.plan,
+        arrivals=metrics.arrivals,
+        soc=metrics.soc,
+        makespan=metrics.makespan,
+        sum_of_loss=metrics.sum_of_loss,
+        soc_lb=instance.soc_lb,
+        makespan_lb=instance.makespan_lb,
+        solved=True,
+        optimal=search.optimal,
+        seconds=planned.total_seconds,
+        first_seconds=first,
+        nodes=search.nodes,
+        seed=planned.seed,
+        interrupted=search.interrupted,
+    )
 
 
 def _ratio(value: int, bound: int) -> str:
@@ -210,28 +262,37 @@ def _ratio(value: int, bound: int) -> str:
 
 def summary(planned, record) -> str:
     search = planned.search
-    state = ("proven optimal (sum of loss)" if search.optimal else "interrupted" if search.interrupted
-             else "improvement budget spent, not proven optimal" if search.finished
-             else "time limit reached, not proven optimal")
-    return (f"fleet: {len(record.names):,} robots, solved ({state}); soc {record.soc:,} (lower bound {record.soc_lb:,}, "
-            f"{_ratio(record.soc, record.soc_lb)}), makespan {record.makespan:,} (lower bound {record.makespan_lb:,}, "
-            f"{_ratio(record.makespan, record.makespan_lb)}), sum of loss {record.sum_of_loss:,}; first solution in "
-            f"{record.first_seconds:.3f} s, total {record.seconds:.3f} s, {search.nodes:,} configurations searched, "
-            f"{len(search.improvements):,} plan{'s' if len(search.improvements) != 1 else ''} found")
+    state = (
+        "proven optimal (sum of loss)"
+        if search.optimal
+        else "interrupted"
+        if search.interrupted
+        else "improvement budget spent, not proven optimal"
+        if search.finished
+        else "time limit reached, not proven optimal"
+    )
+    return (
+        f"fleet: {len(record.names):,} robots, solved ({state}); soc {record.soc:,} (lower bound {record.soc_lb:,}, "
+        f"{_ratio(record.soc, record.soc_lb)}), makespan {record.makespan:,} (lower bound {record.makespan_lb:,}, "
+        f"{_ratio(record.makespan, record.makespan_lb)}), sum of loss {record.sum_of_loss:,}; first solution in "
+        f"{record.first_seconds:.3f} s, total {record.seconds:.3f} s, {search.nodes:,} configurations searched, "
+        f"{len(search.improvements):,} plan{'s' if len(search.improvements) != 1 else ''} found"
+    )
 
 
 # ----------------------------------------------------------------------------------------------
 # qroute check-fleet
 
 
-def check_fleet(out: Streams, plan_file: str, model_path: Path, scenario: Path | None, agents: int | None,
-                robots: str | None, fmt: str) -> None:
+def check_fleet(
+    out: Streams, plan_file: str, model_path: Path, scenario: Path | None, agents: int | None, robots: str | None, fmt: str
+) -> None:
     from collections import Counter
 
     from qroute.fleet.planio import read_plan
-    from qroute.output import formats
     from qroute.fleet.rules import Rules, metrics, padded
     from qroute.model.trained import open_model
+    from qroute.output import formats
 
     if fmt not in ("text", "json"):
         raise OptionError(f"--format must be text or json, got {shown(fmt)}")
@@ -268,9 +329,17 @@ def check_fleet(out: Streams, plan_file: str, model_path: Path, scenario: Path |
         if v.other is not None:
             detail = detail.replace("another robot", f"robot {names[v.other]}")
         rows.append({"robot": names[v.robot], "t": v.t, "kind": v.kind, "detail": detail})
-    report = {"valid": not violations, "robots": found.robots, "steps": len(plan) - 1, "arrived": found.arrived,
-              "soc": found.soc, "makespan": found.makespan, "sum_of_loss": found.sum_of_loss,
-              "violations": dict(counts), "problems": rows}
+    report = {
+        "valid": not violations,
+        "robots": found.robots,
+        "steps": len(plan) - 1,
+        "arrived": found.arrived,
+        "soc": found.soc,
+        "makespan": found.makespan,
+        "sum_of_loss": found.sum_of_loss,
+        "violations": dict(counts),
+        "problems": rows,
+    }
     for note in notes:
         out.warn(note)
     if fmt == "json":
@@ -279,8 +348,10 @@ def check_fleet(out: Streams, plan_file: str, model_path: Path, scenario: Path |
         stream = out.out
         for row in rows:
             stream.write(f"{row['robot']} t={row['t']}: {row['kind']}: {row['detail']}\n")
-        stream.write(f"{'valid' if not violations else 'invalid'} plan: {found.robots:,} robots, {len(plan) - 1:,} steps, "
-                  f"{found.arrived:,} at their goals; soc {found.soc:,}, makespan {found.makespan:,}, sum of loss {found.sum_of_loss:,}\n")
+        stream.write(
+            f"{'valid' if not violations else 'invalid'} plan: {found.robots:,} robots, {len(plan) - 1:,} steps, "
+            f"{found.arrived:,} at their goals; soc {found.soc:,}, makespan {found.makespan:,}, sum of loss {found.sum_of_loss:,}\n"
+        )
     if violations:
         listed = ", ".join(f"{kind} {counts[kind]:,}" for kind in sorted(counts))
         out.note(f"error: the plan breaks the rules: {len(violations):,} violation{'s' if len(violations) != 1 else ''} ({listed})")

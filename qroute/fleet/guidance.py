@@ -54,7 +54,7 @@ class Guidance:
         columns = [model.column(g) for g in missing]  # the "untrained goal" advice first, as route gives it
         chunk = max(1, CHUNK_BYTES // max(1, 4 * self.layout.move_count))
         for first in range(0, len(missing), chunk):
-            self._build(np.array(missing[first:first + chunk], dtype=np.int64), np.array(columns[first:first + chunk]))
+            self._build(np.array(missing[first : first + chunk], dtype=np.int64), np.array(columns[first : first + chunk]))
 
     def _build(self, goals: np.ndarray, columns: np.ndarray) -> None:
         model, layout = self.model, self.layout

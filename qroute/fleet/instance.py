@@ -36,8 +36,8 @@ class Robot:
 class Instance:
     layout: Layout
     robots: list[Robot]
-    source: str                         # the robots' file (for messages)
-    scenario: str | None = None         # the .scen file when the robots come from one
+    source: str  # the robots' file (for messages)
+    scenario: str | None = None  # the .scen file when the robots come from one
     warnings: list[str] = field(default_factory=list)
     distances: np.ndarray | None = None  # (R,) exact hop distance start -> goal, set by ``validate``
     goal_distances: tuple | None = None  # (distinct goals, (N, G) exact hops to each), set by ``validate``
@@ -78,8 +78,14 @@ def robots_from_pairs(text: str, source: str, layout: Layout) -> Instance:
         name = names[i] if names and names[i] else default_name(i)
         if pair.via:
             raise InputError(f"{source}:{pair.line}: robot {shown(name)}: a fleet robot has a start and a goal, no 'via' stops")
-        robots.append(Robot(name, _location(layout, pair.start, source, pair.line, name, "start"),
-                            _location(layout, pair.goal, source, pair.line, name, "goal"), pair.line))
+        robots.append(
+            Robot(
+                name,
+                _location(layout, pair.start, source, pair.line, name, "start"),
+                _location(layout, pair.goal, source, pair.line, name, "goal"),
+                pair.line,
+            )
+        )
     if not robots:
         raise InputError(f"{source}: no robots (expected START GOAL lines, csv/tsv with start and goal columns, or JSON lines)")
     return Instance(layout, robots, source)
@@ -146,8 +152,10 @@ def validate(instance: Instance) -> Instance:
             at = getattr(robot, what)
             other = seen.get(at)
             if other is not None:
-                raise InputError(f"{instance.where(robot)} has the same {what} as robot {shown(other.name)}"
-                                 f"{f' (line {other.line})' if other.line else ''}: {names[at]}")
+                raise InputError(
+                    f"{instance.where(robot)} has the same {what} as robot {shown(other.name)}"
+                    f"{f' (line {other.line})' if other.line else ''}: {names[at]}"
+                )
             seen[at] = robot
     named: dict[str, Robot] = {}
     for robot in robots:

@@ -26,12 +26,12 @@ import numpy as np
 
 from qroute.fleet.pibt import Pibt
 
-RESTART_RATE = 0.001
-MEMORY_BUDGET = 1 << 30  # bytes of configurations kept (about 10 per robot per node): the search stops there  # LaCAM*'s random restarts from the initial node, after a known configuration
+RESTART_RATE = 0.001  # LaCAM*'s random restarts from the initial node, after a known configuration
+MEMORY_BUDGET = 1 << 30  # bytes of configurations kept (about 10 per robot per node): the search stops there
 
 
 class Node:
-    __slots__ = ("key", "parent", "neighbors", "g", "h", "f", "prio", "order", "tree")
+    __slots__ = ("f", "g", "h", "key", "neighbors", "order", "parent", "prio", "tree")
 
     def __init__(self, key: bytes, parent, g: int, h: int, prio: np.ndarray, order: np.ndarray):
         self.key = key
@@ -42,29 +42,39 @@ class Node:
         self.f = g + h
         self.prio = prio
         self.order = order
-        self.tree = deque([None])  # low-level nodes: (parent, robot, location, depth); None = no constraint
+        self.tree: deque[tuple | None] = deque([None])  # low-level nodes: (parent, robot, location, depth); None = no constraint
 
 
 @dataclass
 class SearchResult:
-    plan: np.ndarray | None            # (T + 1, R) locations, or None
-    optimal: bool = False               # the stack ran empty with a plan: optimal for the sum of loss
-    unsolvable: bool = False            # the stack ran empty without one
-    interrupted: bool = False           # Ctrl-C
-    nodes: int = 0                      # high-level configurations generated
+    plan: np.ndarray | None  # (T + 1, R) locations, or None
+    optimal: bool = False  # the stack ran empty with a plan: optimal for the sum of loss
+    unsolvable: bool = False  # the stack ran empty without one
+    interrupted: bool = False  # Ctrl-C
+    nodes: int = 0  # high-level configurations generated
     first_seconds: float | None = None  # time to the first plan
     seconds: float = 0.0
     improvements: list = field(default_factory=list)  # (seconds, sum of loss) of each better plan
-    best_attempt: int = 0               # robots at their goals in the best configuration seen
-    deadline: float | None = None       # the deadline once the first plan moved it closer (improve_seconds)
-    finished: bool = False              # the improvement ended by itself (its budget spent), not by the clock
-    out_of_memory: bool = False         # the search stopped at MEMORY_BUDGET
+    best_attempt: int = 0  # robots at their goals in the best configuration seen
+    deadline: float | None = None  # the deadline once the first plan moved it closer (improve_seconds)
+    finished: bool = False  # the improvement ended by itself (its budget spent), not by the clock
+    out_of_memory: bool = False  # the search stopped at MEMORY_BUDGET
 
 
 class Lacam:
-    def __init__(self, layout, starts: np.ndarray, goals: np.ndarray, ranks: np.ndarray, columns: np.ndarray,
-                 bounds: np.ndarray, bound_columns: np.ndarray, learned_steps: np.ndarray, rng: np.random.Generator,
-                 steps_table: np.ndarray | None = None):
+    def __init__(
+        self,
+        layout,
+        starts: np.ndarray,
+        goals: np.ndarray,
+        ranks: np.ndarray,
+        columns: np.ndarray,
+        bounds: np.ndarray,
+        bound_columns: np.ndarray,
+        learned_steps: np.ndarray,
+        rng: np.random.Generator,
+        steps_table: np.ndarray | None = None,
+    ):
         """``ranks``/``columns``: the guidance rows and each robot's row; ``bounds`` (N, G) exact hop
         distances with ``bound_columns`` (the lower bounds, for pruning only); ``learned_steps`` (R,)
         the greedy walk's length from each start, for the initial priorities; ``steps_table`` (G, N)
@@ -112,8 +122,14 @@ class Lacam:
 
     # ------------------------------------------------------------------------------------------
 
-    def search(self, deadline: float, on_plan=None, stop_at_first: bool = False, nodes_after_first: int | None = None,
-               improve_seconds: float | None = None) -> SearchResult:
+    def search(
+        self,
+        deadline: float,
+        on_plan=None,
+        stop_at_first: bool = False,
+        nodes_after_first: int | None = None,
+        improve_seconds: float | None = None,
+    ) -> SearchResult:
         """Search until ``deadline`` (perf_counter), the proof of optimality, or Ctrl-C.
         ``on_plan(result)`` hears of every better plan. ``nodes_after_first``: stop once so many
         configurations more than at the first plan are known (the search is left unfinished)."""
@@ -158,6 +174,7 @@ class Lacam:
                         if goal_node is not None and to.f < goal_node.f:
                             stack.append(to)
             if better_goal:
+                assert goal_node is not None  # better_goal: some node was goal_node
                 improved(goal_node)
 
         try:
@@ -198,13 +215,14 @@ class Lacam:
                     options = options[options >= 0]
                     for u in rng.permutation(options).tolist():
                         node.tree.append((low, robot, u, depth + 1))
-                constraints = []
+                constraints: list[tuple[int, int]] = []
                 while low is not None:
                     constraints.append((low[1], low[2]))
                     low = low[0]
                 constraints.reverse()
-                nxt = self.pibt.generate(config, node.order.tolist(), self.ranks, self.columns, constraints,
-                                         self.steps_table, self.goal_list)
+                nxt = self.pibt.generate(
+                    config, node.order.tolist(), self.ranks, self.columns, constraints, self.steps_table, self.goal_list
+                )
                 if nxt is None:
                     continue
                 new = np.asarray(nxt, dtype=np.int32)

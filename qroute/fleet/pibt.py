@@ -15,6 +15,7 @@ whatever goals the rank rows say, so a lifelong run can call it step after step 
 from __future__ import annotations
 
 import sys
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -65,8 +66,15 @@ class Pibt:
         keys[c < 0] = np.inf
         return np.take_along_axis(c, np.argsort(keys, axis=1), axis=1).tolist()
 
-    def step(self, positions: np.ndarray, ranks: np.ndarray, columns: np.ndarray, priorities: np.ndarray,
-             steps: np.ndarray | None = None, goals: np.ndarray | None = None) -> np.ndarray:
+    def step(
+        self,
+        positions: np.ndarray,
+        ranks: np.ndarray,
+        columns: np.ndarray,
+        priorities: np.ndarray,
+        steps: np.ndarray | None = None,
+        goals: np.ndarray | None = None,
+    ) -> np.ndarray:
         """The next configuration from ``positions``, robots taken in decreasing ``priorities``;
         ``ranks``/``columns`` (and ``steps``/``goals`` for the swap operation) say each robot's
         current goal, so a lifelong run passes new rows as goals change. Never fails without
@@ -75,9 +83,16 @@ class Pibt:
         nxt = self.generate(positions, order, ranks, columns, (), steps, None if goals is None else np.asarray(goals).tolist())
         return np.asarray(nxt, dtype=positions.dtype)
 
-    def generate(self, q_from_np: np.ndarray, order: list[int], ranks: np.ndarray, columns: np.ndarray,
-                 constraints: list[tuple[int, int]] = (), steps: np.ndarray | None = None,
-                 goals: list[int] | None = None) -> list[int] | None:
+    def generate(
+        self,
+        q_from_np: np.ndarray,
+        order: list[int],
+        ranks: np.ndarray,
+        columns: np.ndarray,
+        constraints: Sequence[tuple[int, int]] = (),
+        steps: np.ndarray | None = None,
+        goals: list[int] | None = None,
+    ) -> list[int] | None:
         """The next configuration (a list, one location per robot), or None when the constraints fail.
 
         With ``steps`` ((G, N) learned walk lengths, rows as ``ranks``) and ``goals``, on layouts
@@ -85,12 +100,19 @@ class Pibt:
         that must pass each other in a corridor do so: the first backs off, pulling the other
         along, until a side location lets them swap."""
         cands = self.sorted_candidates(q_from_np, ranks, columns)
-        swapping = steps is not None and self.two_way
+        swapping = steps is not None and goals is not None and self.two_way  # the swap needs both
         if swapping:
+            assert steps is not None and goals is not None  # swapping is only set with both
             nbrs = self.neighbours
             rows = self._rows.get(id(steps))
             if rows is None:  # one memoryview per goal row: quick scalar reads
-                rows = self._rows[id(steps)] = (steps, [memoryview(np.ascontiguousarray(r, dtype=np.int32)) for r in steps])
+                rows = self._rows[id(steps)] = (
+                    steps,
+                    [
+                        memoryview(np.ascontiguousarray(r, dtype=np.int32))  # type: ignore[arg-type]
+                        for r in steps
+                    ],
+                )  # numpy's stubs give ndarray __buffer__ only for Python >= 3.12
             rows = rows[1]
             by_robot = [rows[c] for c in columns.tolist()]
             roomy = self.roomy
@@ -119,8 +141,7 @@ class Pibt:
                         break
                     v_pusher, v_puller = v_puller, nxt
                 d_puller = by_robot[puller]
-                return d_puller[v_pusher] < d_puller[v_puller] and \
-                    (d_pusher[v_pusher] == 0 or d_pusher[v_puller] < d_pusher[v_pusher])
+                return d_puller[v_pusher] < d_puller[v_puller] and (d_pusher[v_pusher] == 0 or d_pusher[v_puller] < d_pusher[v_pusher])
 
             def swap_possible(v_pusher: int, v_puller: int) -> bool:
                 origin = v_pusher
@@ -152,6 +173,7 @@ class Pibt:
                     if swap_required(k, i, here, best) and swap_possible(best, here):
                         return k
                 return -1
+
         q_from = q_from_np.tolist()
         occ_now, occ_next = self.occ_now, self.occ_next
         q_to = [-1] * len(q_from)

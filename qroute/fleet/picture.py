@@ -29,7 +29,9 @@ def check_fleet_image(path: Path, inputs: Iterable[tuple[str, Any]] = ()) -> Pat
 
     path = Path(path)
     if path.suffix.lower() not in (".gif", ".png", ".svg"):
-        raise OptionError(f"--image {shown(str(path), PATH_LIMIT)}: the picture's format is told by its extension, .gif (animated), .png or .svg")
+        raise OptionError(
+            f"--image {shown(str(path), PATH_LIMIT)}: the picture's format is told by its extension, .gif (animated), .png or .svg"
+        )
     if path.suffix.lower() != ".gif":
         return check_image_path(path, "--image", inputs)
     check_output(path, "--image", inputs, name="a file name ending in .gif, .png or .svg")
@@ -82,14 +84,16 @@ def draw_fleet(path: Path, record) -> Path:
     plan = np.asarray(record.plan)
     robots = plan.shape[1]
     colours = colormaps["hsv"](np.linspace(0, 1, robots, endpoint=False) if robots else [])
-    width, height = (layout.grid.shape[1], layout.grid.shape[0]) if layout.grid is not None else (np.ptp(xy[:, 0]) + 1, np.ptp(xy[:, 1]) + 1)
+    width, height = (
+        (layout.grid.shape[1], layout.grid.shape[0]) if layout.grid is not None else (np.ptp(xy[:, 0]) + 1, np.ptp(xy[:, 1]) + 1)
+    )
     scale = SIZE / max(width, height)
     fig = Figure(figsize=(max(2.0, width * scale / 100), max(2.0, height * scale / 100)), dpi=100, facecolor="white")
-    ax = fig.add_axes([0.02, 0.02, 0.96, 0.96])
+    ax = fig.add_axes((0.02, 0.02, 0.96, 0.96))
     _floor(ax, layout, xy)
     goal_xy = xy[record.goals]
     dot = max(4.0, min(80.0, (scale * 0.6) ** 2))
-    ax.scatter(goal_xy[:, 0], goal_xy[:, 1], s=dot, marker="s", facecolors="none", edgecolors=colours, linewidths=1.2, zorder=3)
+    ax.scatter(goal_xy[:, 0], goal_xy[:, 1], s=dot, marker="s", facecolors="none", edgecolors=colours, linewidths=1.2, zorder=3)  # type: ignore[arg-type]  # matplotlib's stubs take no (R, 4) colour array
     if path.suffix.lower() != ".gif":
         from qroute.output.pictures.files import save
 
@@ -104,8 +108,16 @@ def draw_fleet(path: Path, record) -> Path:
 
     frames = min(len(plan), MAX_FRAMES)
     dots = ax.scatter(xy[plan[0]][:, 0], xy[plan[0]][:, 1], s=dot, color=colours, zorder=4)
-    label = ax.text(0.01, 0.99, "t=0", transform=ax.transAxes, va="top", ha="left", fontsize=9,
-                    bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "none"})
+    label = ax.text(
+        0.01,
+        0.99,
+        "t=0",
+        transform=ax.transAxes,
+        va="top",
+        ha="left",
+        fontsize=9,
+        bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "none"},
+    )
 
     def frame(t: int):
         dots.set_offsets(xy[plan[t]])

@@ -16,12 +16,15 @@ import json
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO
+from typing import IO, TYPE_CHECKING
 
 import numpy as np
 
 from qroute.errors import InputError, OptionError, QrouteError, shown
 from qroute.output.formats import TableWriter, write_json
+
+if TYPE_CHECKING:
+    from qroute.layouts.layout import Layout
 
 FORMATS = ("text", "json", "csv", "result")
 
@@ -29,11 +32,12 @@ FORMATS = ("text", "json", "csv", "result")
 @dataclass
 class PlanRecord:
     """What every writer needs: robots, the plan, metrics and bounds, how it was found."""
-    layout: object
+
+    layout: Layout
     names: list[str]
     starts: np.ndarray
     goals: np.ndarray
-    plan: np.ndarray            # (T + 1, R)
+    plan: np.ndarray  # (T + 1, R)
     arrivals: list[int | None]
     soc: int
     makespan: int
@@ -87,14 +91,34 @@ def text_plan(record: PlanRecord, arrow: str = " → ") -> str:
 
 def json_record(record: PlanRecord) -> dict:
     names = record.layout.names
-    robots = [{"name": n, "start": names[int(record.starts[i])], "goal": names[int(record.goals[i])],
-               "path": [names[v] for v in _own_path(record, i)], "arrival": record.arrivals[i]}
-              for i, n in enumerate(record.names)]
-    return {"solver": record.solver, "layout": record.layout.name, "solved": record.solved, "optimal": record.optimal,
-            "interrupted": record.interrupted, "robots": robots,
-            "soc": record.soc, "soc_lb": record.soc_lb, "makespan": record.makespan, "makespan_lb": record.makespan_lb,
-            "sum_of_loss": record.sum_of_loss, "sum_of_loss_lb": record.soc_lb,
-            "first_solution_seconds": record.first_seconds, "seconds": record.seconds, "nodes": record.nodes, "seed": record.seed}
+    robots = [
+        {
+            "name": n,
+            "start": names[int(record.starts[i])],
+            "goal": names[int(record.goals[i])],
+            "path": [names[v] for v in _own_path(record, i)],
+            "arrival": record.arrivals[i],
+        }
+        for i, n in enumerate(record.names)
+    ]
+    return {
+        "solver": record.solver,
+        "layout": record.layout.name,
+        "solved": record.solved,
+        "optimal": record.optimal,
+        "interrupted": record.interrupted,
+        "robots": robots,
+        "soc": record.soc,
+        "soc_lb": record.soc_lb,
+        "makespan": record.makespan,
+        "makespan_lb": record.makespan_lb,
+        "sum_of_loss": record.sum_of_loss,
+        "sum_of_loss_lb": record.soc_lb,
+        "first_solution_seconds": record.first_seconds,
+        "seconds": record.seconds,
+        "nodes": record.nodes,
+        "seed": record.seed,
+    }
 
 
 def check_result_layout(layout) -> None:
@@ -105,6 +129,7 @@ def check_result_layout(layout) -> None:
 def result_text(record: PlanRecord) -> str:
     layout = record.layout
     check_result_layout(layout)
+    assert layout.grid is not None  # check_result_layout refused a layout without a grid
     cells = layout.grid.location_cell
     xy = [f"({c},{r})," for r, c in cells.tolist()]
     header = [
@@ -112,9 +137,12 @@ def result_text(record: PlanRecord) -> str:
         f"map_file={Path(layout.source).name if layout.source else layout.name}",
         f"solver={record.solver}",
         f"solved={int(record.solved)}",
-        f"soc={record.soc}", f"soc_lb={record.soc_lb}",
-        f"makespan={record.makespan}", f"makespan_lb={record.makespan_lb}",
-        f"sum_of_loss={record.sum_of_loss}", f"sum_of_loss_lb={record.soc_lb}",
+        f"soc={record.soc}",
+        f"soc_lb={record.soc_lb}",
+        f"makespan={record.makespan}",
+        f"makespan_lb={record.makespan_lb}",
+        f"sum_of_loss={record.sum_of_loss}",
+        f"sum_of_loss_lb={record.soc_lb}",
         f"comp_time={round(record.seconds * 1000)}",
         f"seed={record.seed}",
         "starts=" + "".join(xy[v] for v in record.starts.tolist()),
@@ -133,11 +161,11 @@ def result_text(record: PlanRecord) -> str:
 class ReadPlan:
     fmt: str
     names: list[str]
-    paths: list[list[int]]                   # -1 where a step names no floor location
-    starts: np.ndarray | None = None         # what the file says (json, result), else None
+    paths: list[list[int]]  # -1 where a step names no floor location
+    starts: np.ndarray | None = None  # what the file says (json, result), else None
     goals: np.ndarray | None = None
     unknown: dict = field(default_factory=dict)  # (t, robot) -> the text that named no floor location
-    header: dict = field(default_factory=dict)   # a result file's key=value lines
+    header: dict = field(default_factory=dict)  # a result file's key=value lines
 
 
 def detect_plan_format(text: str) -> str:
@@ -174,7 +202,11 @@ def _read_json(text: str, source: str, layout) -> ReadPlan:
     try:
         obj = json.loads(text)
     except (json.JSONDecodeError, RecursionError) as exc:
-        raise InputError(f"{source}: not a JSON plan: {exc.msg} at line {exc.lineno}" if hasattr(exc, "msg") else f"{source}: not a JSON plan") from None
+        raise InputError(
+            f"{source}: not a JSON plan: {exc.msg} at line {exc.lineno}"
+            if isinstance(exc, json.JSONDecodeError)
+            else f"{source}: not a JSON plan"
+        ) from None
     robots = obj.get("robots") if isinstance(obj, dict) else None
     if not isinstance(robots, list) or not robots:
         raise InputError(f"{source}: a JSON plan is an object with a non-empty 'robots' list")
@@ -226,7 +258,9 @@ def _read_csv(text: str, source: str, layout) -> ReadPlan:
             plan.names.append(name)
             plan.paths.append([])
         if int(t_text) != len(plan.paths[i]):
-            raise InputError(f"{source}:{number}: robot {shown(name)}: expected t={len(plan.paths[i])} (its steps in order from 0), got {t_text}")
+            raise InputError(
+                f"{source}:{number}: robot {shown(name)}: expected t={len(plan.paths[i])} (its steps in order from 0), got {t_text}"
+            )
         plan.paths[i].append(_location(layout, where, plan, int(t_text), i))
     if not plan.names:
         raise InputError(f"{source}: the plan has no rows")
@@ -266,7 +300,7 @@ def _read_result(text: str, source: str, layout) -> ReadPlan:
         plan.header[key.strip()] = value.strip()
     if at >= len(lines):
         raise InputError(f"{source}: no 'solution=' line: not a result file")
-    steps = []
+    steps: list[list[int]] = []
     for number in range(at + 2, len(lines) + 1):
         line = lines[number - 1].strip()
         if not line:

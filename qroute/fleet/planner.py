@@ -29,10 +29,10 @@ def lacam_nodes_after_first(robots: int) -> int:
 class FleetPlan:
     instance: Instance
     search: SearchResult
-    metrics: Metrics | None      # of the best plan, None without one
+    metrics: Metrics | None  # of the best plan, None without one
     seed: int
     time_limit: float
-    guidance_seconds: float      # reading the goals' rows from the model
+    guidance_seconds: float  # reading the goals' rows from the model
     total_seconds: float
 
     @property
@@ -57,6 +57,7 @@ def refine(instance: Instance, guide: Guidance, result: SearchResult, search: La
         if on_plan is not None:
             on_plan(result)
 
+    assert result.plan is not None  # plan_fleet refines only a found plan
     try:
         refiner.run(result.plan, deadline, on_better=better, rounds=LNS_ROUNDS_PER_ROBOT * len(instance.robots))
         result.finished = refiner.finished
@@ -72,8 +73,15 @@ def guidance_for(model, instance: Instance) -> tuple[Guidance, np.ndarray, np.nd
     return guidance, ranks, columns
 
 
-def plan_fleet(model, instance: Instance, time_limit: float, seed: int, on_plan=None,
-               guidance: tuple | None = None, improve_seconds: float | None = None) -> FleetPlan:
+def plan_fleet(
+    model,
+    instance: Instance,
+    time_limit: float,
+    seed: int,
+    on_plan=None,
+    guidance: tuple | None = None,
+    improve_seconds: float | None = None,
+) -> FleetPlan:
     """Plan ``instance`` (validated) with LaCAM* for at most ``time_limit`` seconds.
     ``on_plan(search_result)`` hears of every better plan; ``improve_seconds`` (benchmarks) ends the
     improvement that long after the first plan, if the time limit has not ended it before."""
@@ -81,6 +89,7 @@ def plan_fleet(model, instance: Instance, time_limit: float, seed: int, on_plan=
     guide, ranks, columns = guidance if guidance is not None else guidance_for(model, instance)
     steps = np.array([guide.steps(int(r.goal))[r.start] for r in instance.robots], dtype=np.int64)
     guidance_seconds = time.perf_counter() - started
+    assert instance.goal_distances is not None  # set by validate: plan_fleet takes a validated instance
     bound_goals, dist = instance.goal_distances
     bounds = np.where(np.isfinite(dist), dist, 0).astype(np.int32)
     bound_columns = np.searchsorted(bound_goals, instance.goals)
@@ -89,8 +98,9 @@ def plan_fleet(model, instance: Instance, time_limit: float, seed: int, on_plan=
     steps_table = np.stack([np.minimum(guide.steps(int(g)), 1 << 30).astype(np.int32) for g in distinct.tolist()])
     search = Lacam(instance.layout, instance.starts, instance.goals, ranks, columns, bounds, bound_columns, steps, rng, steps_table)
     deadline = started + time_limit
-    result = search.search(deadline, on_plan=on_plan, nodes_after_first=lacam_nodes_after_first(len(instance.robots)),
-                           improve_seconds=improve_seconds)
+    result = search.search(
+        deadline, on_plan=on_plan, nodes_after_first=lacam_nodes_after_first(len(instance.robots)), improve_seconds=improve_seconds
+    )
     if result.deadline is not None:
         deadline = result.deadline
     if result.plan is not None and not (result.optimal or result.interrupted) and time.perf_counter() < deadline:

@@ -136,8 +136,8 @@ class Refiner:
         steps = max(len(p) for p in paths)
         out = np.empty((steps, len(paths)), dtype=np.int64)
         for i, p in enumerate(paths):
-            out[:len(p), i] = p
-            out[len(p):, i] = p[-1]
+            out[: len(p), i] = p
+            out[len(p) :, i] = p[-1]
         return out
 
     def _astar(self, i: int, start: int, occ: dict, parked: dict, reserved: int, horizon: int, deadline: float) -> list[int] | None:
@@ -148,12 +148,13 @@ class Refiner:
         if h is None:
             h = self._h[i] = self.steps[i].tolist()
         last = -1  # the last time another robot is on this robot's goal: it may end only after
+        key: int | None  # a space-time key t*n + v; None ends the parent chain
         for key in range(goal, reserved * n + goal, n):
             if key in occ:
                 last = key // n
         floor = last + 1  # no arrival before the goal is free for good
         queue = [(max(h[start], floor), 0, start)]
-        parent = {start: None}  # key t*n + v -> previous key
+        parent: dict[int, int | None] = {start: None}  # key t*n + v -> previous key
         seen = {start}
         pops = 0
         while queue:

@@ -27,8 +27,8 @@ KINDS = ("wrong start", "blocked", "jump", "vertex", "edge", "goal not reached")
 @dataclass(frozen=True)
 class Violation:
     kind: str
-    robot: int        # index of the robot
-    t: int            # the time step (for a move, the step it arrives at)
+    robot: int  # index of the robot
+    t: int  # the time step (for a move, the step it arrives at)
     detail: str
     other: int | None = None  # the other robot of a vertex or edge conflict
 
@@ -36,7 +36,7 @@ class Violation:
 @dataclass(frozen=True)
 class Metrics:
     robots: int
-    arrived: int          # robots that end at their goal
+    arrived: int  # robots that end at their goal
     soc: int
     makespan: int
     sum_of_loss: int
@@ -48,8 +48,8 @@ def padded(paths: list[list[int]]) -> np.ndarray:
     steps = max((len(p) for p in paths), default=1)
     out = np.empty((steps, len(paths)), dtype=np.int64)
     for i, p in enumerate(paths):
-        out[:len(p), i] = p
-        out[len(p):, i] = p[-1] if p else -1
+        out[: len(p), i] = p
+        out[len(p) :, i] = p[-1] if p else -1
     return out
 
 
@@ -90,8 +90,7 @@ class Rules:
         found = (at < len(self.moves)) & (self.moves[np.minimum(at, len(self.moves) - 1)] == keys)
         return (frm == to) | found
 
-    def check(self, plan: np.ndarray, starts: np.ndarray | None, goals: np.ndarray | None,
-              limit: int | None = None) -> list[Violation]:
+    def check(self, plan: np.ndarray, starts: np.ndarray | None, goals: np.ndarray | None, limit: int | None = None) -> list[Violation]:
         """Every violation of a (T + 1, R) plan (locations, -1 where a step names no floor
         location), in time order; ``starts``/``goals`` None: not checked. ``limit``: stop after so many."""
         plan = np.asarray(plan, dtype=np.int64)
@@ -123,6 +122,7 @@ class Rules:
             sb = b[order]
             same = np.flatnonzero((sb[1:] == sb[:-1]) & (sb[1:] >= 0))
             seen: dict[int, int] = {}
+            j: int | None  # a robot; below also index.get's None
             for k in same.tolist():
                 j, i = int(order[k]), int(order[k + 1])
                 root = seen.setdefault(j, j)
@@ -136,7 +136,9 @@ class Rules:
                 for k, i in zip((b[moving] * self.n + a[moving]).tolist(), moving.tolist()):
                     j = index.get(k)
                     if j is not None and i < j:
-                        out.append(Violation("edge", i, t, f"swaps places with another robot along {names[a[i]]} <-> {names[b[i]]}", other=j))
+                        out.append(
+                            Violation("edge", i, t, f"swaps places with another robot along {names[a[i]]} <-> {names[b[i]]}", other=j)
+                        )
             if full():
                 return out[:limit]
         if goals is not None:

@@ -83,7 +83,7 @@ def parse_result(text: str) -> tuple[dict, list[list[tuple[int, int]]]]:
     for line in lines[:at]:
         key, value = line.split("=", 1)
         header[key] = value
-    for t, line in enumerate(lines[at + 1:]):
+    for t, line in enumerate(lines[at + 1 :]):
         m = re.fullmatch(r"(\d+):((?:\(\d+,\d+\),)*)", line)
         assert m and int(m.group(1)) == t, line
         steps.append([(int(x), int(y)) for x, y in re.findall(r"\((\d+),(\d+)\)", m.group(2))])

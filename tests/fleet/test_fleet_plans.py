@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import GUITAR, ROOT
 from fleetcheck import guitar_graph, json_robots, map_graph, parse_result, validate
+from helpers import GUITAR, ROOT
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -51,8 +51,12 @@ def small_map(run, tmp_path, model_path):
     """SMALL_MAP trained for every floor cell, and a scenario of 6 robots on it."""
     map_path = write_map(tmp_path / "small.map", SMALL_MAP)
     assert run(["train", map_path, "-q"]).exit_code == 0
-    scen = write_scen(tmp_path / "small.scen", "small.map", SMALL_MAP,
-                      [((0, 0), (7, 4)), ((7, 4), (0, 0)), ((3, 1), (0, 4)), ((0, 4), (3, 0)), ((6, 2), (1, 2)), ((1, 2), (7, 3))])
+    scen = write_scen(
+        tmp_path / "small.scen",
+        "small.map",
+        SMALL_MAP,
+        [((0, 0), (7, 4)), ((7, 4), (0, 0)), ((3, 1), (0, 4)), ((0, 4), (3, 0)), ((6, 2), (1, 2)), ((1, 2), (7, 3))],
+    )
     return map_path, scen
 
 
@@ -108,8 +112,22 @@ def test_result_file_parses_back(run, small_map):
     result = run(["fleet", "--scenario", scen, "--agents", "6", "--format", "result", "--time-limit", "5"])
     assert result.exit_code == 0, result.stderr
     header, steps = parse_result(result.stdout)
-    keys = ["agents", "map_file", "solver", "solved", "soc", "soc_lb", "makespan", "makespan_lb", "sum_of_loss",
-            "sum_of_loss_lb", "comp_time", "seed", "starts", "goals"]
+    keys = [
+        "agents",
+        "map_file",
+        "solver",
+        "solved",
+        "soc",
+        "soc_lb",
+        "makespan",
+        "makespan_lb",
+        "sum_of_loss",
+        "sum_of_loss_lb",
+        "comp_time",
+        "seed",
+        "starts",
+        "goals",
+    ]
     assert list(header) == keys
     assert header["agents"] == "6" and header["map_file"] == "small.map" and header["solved"] == "1"
     assert int(header["makespan"]) == len(steps) - 1
@@ -119,8 +137,10 @@ def test_result_file_parses_back(run, small_map):
     assert header["goals"] == "".join(f"({x},{y})," for x, y in goals)
     assert steps[0] == starts and steps[-1] == goals
     graph = map_graph(SMALL_MAP)
-    robots = [{"start": f"r{sy}c{sx}", "goal": f"r{gy}c{gx}", "path": [f"r{y}c{x}" for x, y in (s[i] for s in steps)]}
-              for i, ((sx, sy), (gx, gy)) in enumerate(zip(starts, goals))]
+    robots = [
+        {"start": f"r{sy}c{sx}", "goal": f"r{gy}c{gx}", "path": [f"r{y}c{x}" for x, y in (s[i] for s in steps)]}
+        for i, ((sx, sy), (gx, gy)) in enumerate(zip(starts, goals))
+    ]
     assert validate(graph, robots) == []
     arrivals = [next(t for t in range(len(steps)) if all(s[i] == goals[i] for s in steps[t:])) for i in range(6)]
     assert int(header["soc"]) == sum(arrivals)
@@ -149,7 +169,7 @@ GRIDS = st.lists(st.lists(st.sampled_from(".....@"), min_size=5, max_size=7), mi
 @settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(rows=GRIDS, robots=st.integers(2, 6), seed=st.integers(0, 1000))
 def test_random_grids_get_plans_that_follow_the_rules(run, tmp_path, rows, robots, seed):
-    rows = ["".join(r[:len(rows[0])]).ljust(len(rows[0]), ".") for r in rows]
+    rows = ["".join(r[: len(rows[0])]).ljust(len(rows[0]), ".") for r in rows]
     graph = map_graph(rows)
     if graph.number_of_nodes() == 0:
         return
@@ -193,9 +213,14 @@ def test_ctrl_c_prints_the_best_plan_so_far(tmp_path):
     subprocess.run([sys.executable, "-m", "qroute", "train", str(map_path), "-q"], env=env, check=True)
     # a run started in the background by a non-interactive shell inherits SIGINT ignored; Python
     # then installs no Ctrl-C handler, so the child gets the default disposition back first
-    proc = subprocess.Popen([sys.executable, "-m", "qroute", "fleet", str(robots), "--time-limit", "120"], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "qroute", "fleet", str(robots), "--time-limit", "120"],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     time.sleep(10)  # the first plan comes within a second or two; the improvement runs on
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=120)  # generous: the machine may be shared and loaded
@@ -219,7 +244,10 @@ def test_pictures_of_the_plan(run, trained_guitar, tmp_path, suffix, magic):
 def test_a_picture_format_qroute_cannot_write_is_refused_before_planning(run, trained_guitar, tmp_path):
     result = run(["fleet", "-", "--image", tmp_path / "fleet.bmp"], input=GUITAR_THREE)
     assert result.exit_code == 2 and result.stdout == ""
-    assert result.stderr == f"error: --image '{tmp_path / 'fleet.bmp'}': the picture's format is told by its extension, .gif (animated), .png or .svg\n"
+    assert (
+        result.stderr
+        == f"error: --image '{tmp_path / 'fleet.bmp'}': the picture's format is told by its extension, .gif (animated), .png or .svg\n"
+    )
 
 
 def test_pibt_steps_one_at_a_time_with_changing_goals(run, small_map, model_path):
