@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -32,10 +33,18 @@ def qroute_command() -> list[str]:
     return [str(script)] if script.exists() else [sys.executable, "-m", "qroute"]
 
 
-def timed(argv: list[str], env: dict) -> float:
+CPU: dict[str, list[float]] = {}  # CPU seconds (user + system) of each case's runs: steadier than wall time on a busy machine
+
+
+def timed(argv: list[str], env: dict, name: str | None = None) -> float:
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     started = time.perf_counter()
     subprocess.run(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, check=True)
-    return time.perf_counter() - started
+    wall = time.perf_counter() - started
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if name is not None:
+        CPU.setdefault(name, []).append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
+    return wall
 
 
 def main() -> None:
@@ -65,11 +74,12 @@ def main() -> None:
         times: dict[str, list[float]] = {name: [] for name in cases}
         for _ in range(args.runs):
             for name, (argv, case_env) in cases.items():
-                times[name].append(timed(argv, case_env))
+                times[name].append(timed(argv, case_env, name))
     median = {name: statistics.median(t) for name, t in times.items()}
     print(f"start-up, median of {args.runs} interleaved runs ({os.cpu_count()} cores, Python {sys.version.split()[0]}):")
     for name, t in times.items():
-        print(f"  {name:<28} {1000 * median[name]:7.1f} ms   (min {1000 * min(t):.1f}, max {1000 * max(t):.1f})")
+        cpu = statistics.median(CPU[name])
+        print(f"  {name:<28} {1000 * median[name]:7.1f} ms   (min {1000 * min(t):.1f}, max {1000 * max(t):.1f}; CPU {1000 * cpu:.1f} ms)")
     floor = median["python -c 'import numpy'"]
     route = median["qroute route L9 L1"]
     print(f"route over the numpy floor: +{1000 * (route - floor):.1f} ms (target +60 ms): {'met' if route - floor <= 0.060 else 'NOT met'}")
