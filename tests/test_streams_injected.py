@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import io
 
+from helpers import GUITAR
 from typer.testing import CliRunner
 
-from helpers import GUITAR
 from qroute.cli import app
 from qroute.output.terminal import Streams
 
