@@ -66,7 +66,14 @@ def test_api_routes_match_the_command_line(tmp_path):
     model = qroute.train(qroute.load_layout(GUITAR), save_to=tmp_path / "m.npz")
     result = invoke(["route", "L9", "L1", "--model", tmp_path / "m.npz"])
     assert str(qroute.route(model, "L9", "L1")).split(" -> ") == result.stdout.strip().split(" → ")
-    assert model.training["check"] == {"pairs": 72, "optimal": 72, "unreachable": 0, "measure": "hops"}
+    assert model.training["check"] == {
+        "pairs": 72,
+        "optimal": 72,
+        "unreachable": 0,
+        "measure": "hops",
+        "yardstick": "shortest",
+        "never_arrive": 0,
+    }
 
 
 def test_values_equal_show_values(tmp_path):

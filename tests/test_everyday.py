@@ -343,7 +343,14 @@ def test_info_json_lists_every_goal_stations_first(run):
     assert info["goals"][:3] == ["Packing", "Dock", "Charger"]  # the stations, in the order trained
     assert info["all_locations_are_goals"] is True
     assert info["rewards"]["scheme"] == "destination-bonus" and info["slip"] == 0
-    assert info["check"] == {"pairs": 2256, "optimal": 2256, "unreachable": 0, "measure": "hops"}
+    assert info["check"] == {
+        "pairs": 2256,
+        "optimal": 2256,
+        "unreachable": 0,
+        "measure": "hops",
+        "yardstick": "shortest",
+        "never_arrive": 0,
+    }
     assert info["layout_hash"] == __import__("qroute.layouts.layout", fromlist=["load_layout"]).load_layout(SMALL).content_hash
 
 

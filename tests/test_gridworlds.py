@@ -95,7 +95,7 @@ def test_aima_policy_is_the_books(run, tmp_path):
 @pytest.mark.parametrize("method", ["q-learning", "sarsa"])
 def test_aima_learned_by_default_passes_check(method, run, tmp_path):
     model = trained(run, tmp_path, AIMA, "--method", method)
-    result = run(["check", "--model", model])
+    result = run(["check", "--model", model, "--yardstick", "optimal"])  # SARSA's default yardstick is arrival
     assert result.exit_code == 0, result.output
     assert result.stdout.startswith("optimal_fraction 1 (90 of 90 pairs optimal against the exact Bellman values under slip")
 

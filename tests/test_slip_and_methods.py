@@ -435,11 +435,11 @@ def test_policy_values_is_the_exact_solution_for_the_greedy_policy(layout_path, 
 # ----------------------------------------------------------------------------------------------
 # 6. qroute check
 
-CHECK_KEYS = {"optimal_fraction", "pairs", "optimal", "worst_gap", "worst_pairs", "measure", "tolerance"}
+CHECK_KEYS = {"optimal_fraction", "pairs", "optimal", "worst_gap", "worst_pairs", "measure", "tolerance", "yardstick", "never_arrive"}
 
 
-def check_json(run, model):
-    result = run(["check", "--format", "json", "--model", model])
+def check_json(run, model, *args):
+    result = run(["check", "--format", "json", "--model", model, *args])
     assert result.stdout.endswith("\n") and result.stdout.count("\n") == 1
     return result, json.loads(result.stdout)
 
@@ -474,8 +474,10 @@ def test_check_passes_for_default_trainings(run, tmp_path, layout, args):
     model = tmp_path / "m.npz"
     trained = run(["train", layout, *args, "--model", model])
     assert trained.exit_code == 0, trained.stderr
-    result, report = check_json(run, model)
-    assert set(report) == CHECK_KEYS
+    # judged by the shortest route (the optimal value under slip) even where the default yardstick is arrival (SARSA)
+    yardstick = "optimal" if "--slip" in args else "shortest"
+    result, report = check_json(run, model, "--yardstick", yardstick)
+    assert set(report) == CHECK_KEYS and report["yardstick"] == yardstick and report["never_arrive"] == 0
     expected_pairs = 72 if layout == GUITAR else 48 * 47
     assert report["pairs"] == expected_pairs
     assert report["measure"] == ("value" if "--slip" in args else "hops")

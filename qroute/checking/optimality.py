@@ -5,6 +5,8 @@ For every trained (start, goal) pair with start != goal that the layout connects
   the layout gives distances); the gap is how much longer it is, None if it never arrives;
 - with slip, the exact value of following the greedy policy is compared with the exact optimal
   (Bellman) value; the gap is how much value the policy loses.
+A pair is good by the model's yardstick (``default_yardstick``): a gap within the tolerance
+("shortest", or "optimal" under slip), or for SARSA's on-policy routes a route that arrives ("arrival").
 """
 
 from __future__ import annotations
@@ -30,6 +32,8 @@ class CheckReport:
     worst_gap: float | None  # the largest gap; None when some pair never arrives
     worst_pairs: list[tuple[int, int, float | None]]  # (start, goal, gap), worst first
     measure: str  # what a gap counts: "hops", "distance" or "value"
+    yardstick: str = "shortest"  # what counts as good: "shortest", "optimal" (under slip) or "arrival"
+    never_arrive: int = 0  # pairs whose greedy route never arrives
 
     @property
     def optimal_fraction(self) -> float:
@@ -37,7 +41,26 @@ class CheckReport:
 
     def record(self) -> CheckRecord:
         """What the model's training record keeps of this check (``training["check"]``)."""
-        return {"pairs": self.pairs, "optimal": self.optimal, "unreachable": self.unreachable, "measure": self.measure}
+        return {
+            "pairs": self.pairs,
+            "optimal": self.optimal,
+            "unreachable": self.unreachable,
+            "measure": self.measure,
+            "yardstick": self.yardstick,
+            "never_arrive": self.never_arrive,
+        }
+
+
+YARDSTICKS = ("shortest", "optimal", "arrival")
+
+
+def default_yardstick(model: Model) -> str:
+    """What a pair is judged by: SARSA learns the value of the exploring policy it follows, whose
+    routes keep a safe distance from costly mistakes, so its routes are judged by whether they
+    arrive; other methods by the shortest route, or under slip the optimal (Bellman) value."""
+    if model.options.get("method") == "sarsa":
+        return "arrival"
+    return "optimal" if model.slip > 0 else "shortest"
 
 
 def default_tolerance(model: Model) -> float:
@@ -55,6 +78,7 @@ def check_model(
     tolerance: float | None = None,
     hops: np.ndarray | None = None,
     progress: Callable[[ProgressReport], None] | None = None,
+    yardstick: str | None = None,
 ) -> CheckReport:
     """Compare the greedy policy with the exact optimum for every trained pair (module docstring).
 
@@ -63,6 +87,9 @@ def check_model(
     location to every trained goal, if already known (training computes it). ``progress``: see
     ``qroute.progress`` (phases "checking", and "value-iteration" under slip)."""
     tolerance = default_tolerance(model) if tolerance is None else tolerance
+    yardstick = default_yardstick(model) if yardstick is None else yardstick
+    if yardstick != "arrival":  # within the tolerance of the optimum: the shortest route, or the Bellman value under slip
+        yardstick = "optimal" if model.slip > 0 else "shortest"
     layout = model.layout
     goals = model.goals
     n, g = layout.size, len(goals)
@@ -102,7 +129,8 @@ def check_model(
     at_goal[goals[picked], np.arange(len(picked))] = True
     pairs = reachable[:, picked] & ~at_goal
     allowed = tolerance + RELATIVE_TOLERANCE * np.maximum(1.0, np.abs(np.where(np.isfinite(best), best, 0.0)))
-    bad = pairs & ~(gap <= allowed)
+    looping = pairs & ~np.isfinite(gap)
+    bad = looping if yardstick == "arrival" else pairs & ~(gap <= allowed)
     gap = np.where(pairs, np.maximum(gap, 0.0), -1.0)  # -1: not a pair
     flat_bad = np.flatnonzero(bad)
     order = flat_bad[np.argsort(-gap.ravel()[flat_bad], kind="stable")[:worst]]
@@ -114,7 +142,16 @@ def check_model(
     largest = float(gap.max(initial=0.0))
     worst_gap = None if not np.isfinite(largest) else largest
     starts = n - len(layout.hazards)  # a trip never starts in a hazard: not a pair without a route
-    return CheckReport(pair_count, pair_count - len(flat_bad), starts * g - pair_count - g, worst_gap, worst_pairs, measure)
+    return CheckReport(
+        pair_count,
+        pair_count - len(flat_bad),
+        starts * g - pair_count - g,
+        worst_gap,
+        worst_pairs,
+        measure,
+        yardstick,
+        int(np.count_nonzero(looping)),
+    )
 
 
 def loose_columns(model: Model, best: np.ndarray) -> np.ndarray:

@@ -27,7 +27,9 @@ if TYPE_CHECKING:
 )
 def check(
     model: Optional[Path] = ModelOption,
-    min_optimal: float = typer.Option(1.0, "--min-optimal", help="Exit 1 when the optimal fraction is below this, in [0, 1]."),
+    min_optimal: float = typer.Option(
+        1.0, "--min-optimal", help="Exit 1 when the optimal fraction (the share of pairs that meet the yardstick) is below this, in [0, 1]."
+    ),
     tolerance: Optional[float] = typer.Option(
         None,
         help="A gap up to this still counts as optimal. [default: 0 without slip; half a move's reward under slip]",
@@ -35,15 +37,24 @@ def check(
     ),
     worst: int = typer.Option(5, help="How many of the worst pairs to list."),
     fmt: ReportFormat = report_format_option(),
+    yardstick: Optional[str] = typer.Option(
+        None,
+        help="What a pair is judged by: shortest (or optimal under slip: within the tolerance of the optimum) or arrival "
+        "(its route arrives). [default: arrival for sarsa models, else shortest or optimal]",
+        show_default=False,
+    ),
     scenarios: Optional[Path] = typer.Option(
         None,
         "--scenarios",
         help="Instead: route every line of this MovingAI .scen file and compare with its optimal length.",
         show_default=False,
     ),
+    bucket: Optional[list[int]] = typer.Option(
+        None, "--bucket", help="With --scenarios: only this bucket's lines (repeatable).", show_default=False
+    ),
 ) -> None:
     """Compare the learned routes of every trained pair with the exact optimum."""
-    from qroute.checking.optimality import check_model, default_tolerance
+    from qroute.checking.optimality import YARDSTICKS, check_model, default_tolerance
     from qroute.model.trained import load_model
     from qroute.output import formats, reports
     from qroute.output.terminal import ProgressBar
@@ -51,17 +62,21 @@ def check(
 
     out = streams()
     if scenarios is not None:
-        _check_scenarios(out, load_model(model_path(model)), scenarios, worst, fmt)
+        _check_scenarios(out, load_model(model_path(model)), scenarios, worst, fmt, bucket)
         return
+    if bucket:
+        raise OptionError("--bucket picks lines of a scenario file: give it with --scenarios")
     if not 0.0 <= min_optimal <= 1.0:
         raise OptionError(f"--min-optimal must be in [0, 1], got {min_optimal:g}")
     if tolerance is not None and not (tolerance >= 0.0 and math.isfinite(tolerance)):
         raise OptionError(f"--tolerance must be a finite number, 0 or more, got {tolerance:g}")
     if worst < 0:
         raise OptionError(f"--worst must be 0 or more, got {worst}")
+    if yardstick is not None and yardstick not in YARDSTICKS:
+        raise OptionError(f"--yardstick must be one of {', '.join(YARDSTICKS)}, got '{yardstick}'")
     trained = load_model(model_path(model))
     with ProgressBar(out) as progress:
-        report = check_model(trained, worst=worst, tolerance=tolerance, progress=progress.core)
+        report = check_model(trained, worst=worst, tolerance=tolerance, progress=progress.core, yardstick=yardstick)
     used = default_tolerance(trained) if tolerance is None else tolerance
     record = reports.check_record(report, trained.layout.names, used)
     if fmt is ReportFormat.json:
@@ -73,7 +88,7 @@ def check(
         raise typer.Exit(ExitCode.FAILED)
 
 
-def _check_scenarios(out: Streams, trained: Model, path: Path, worst: int, fmt: ReportFormat) -> None:
+def _check_scenarios(out: Streams, trained: Model, path: Path, worst: int, fmt: ReportFormat, buckets: Optional[list[int]] = None) -> None:
     from qroute.checking.scenarios import check_scenario, scenario_report
     from qroute.layouts.scenarios import read_scenario
     from qroute.output import formats, reports
@@ -81,7 +96,7 @@ def _check_scenarios(out: Streams, trained: Model, path: Path, worst: int, fmt: 
 
     if worst < 0:
         raise OptionError(f"--worst must be 0 or more, got {worst}")
-    scenario = read_scenario(path, trained.layout)
+    scenario = read_scenario(path, trained.layout, buckets or None)
     if not scenario.problems:  # "matched 0 of 0" would pass any model
         raise InputError(f"{path}: the scenario file has no line: nothing to check")
     for warning in scenario.warnings:

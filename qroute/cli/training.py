@@ -160,7 +160,10 @@ def train(
 
         def early_check(size: LayoutSize) -> int:
             # before anything proportional to the layout is built: would its training fit in memory?
-            return check_memory(size, len(set(goal)) if goal else size.size, memory, Path(layout_file).stem)
+            # With --scenarios the goals are the scenario's (or its --bucket lines'), known once the
+            # file is read against the layout: here the layout with one goal, the plan checks them all.
+            goals = 1 if scenarios is not None else len(set(goal)) if goal else size.size
+            return check_memory(size, goals, memory, Path(layout_file).stem)
 
         layout = load_layout(
             layout_file,
@@ -208,7 +211,11 @@ def train(
         from qroute.output.pictures.draw import draw_curve
 
         drew(out, draw_curve(curve, run.model))
-    warning = reports.undertrained_warning(run.check, episodes)
+    warning = (
+        reports.undertrained_warning(run.check, episodes)
+        if episodes is not None
+        else reports.default_training_warning(run.check, run.model, out.arrow())
+    )
     if warning:
         out.warn(warning)
 

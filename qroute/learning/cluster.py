@@ -580,4 +580,6 @@ def merged_check(reports: list[CheckReport], worst: int = 5) -> CheckReport:
         worst_gap,
         pairs[:worst],
         reports[0].measure if reports else "hops",
+        reports[0].yardstick if reports else "shortest",
+        sum(r.never_arrive for r in reports),
     )

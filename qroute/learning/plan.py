@@ -173,6 +173,7 @@ def plan_training(
     longest, longest_distance = extent.moves, extent.distance
     goal_reward = max((abs(layout.goal_reward(g)) for g in goals), default=layout.rewards["goal"])
     rewards = choose_rewards(layout, options.rewards, options.gamma, longest, goal_reward, len(goals), longest_distance)
+    check_goal_rewards(layout, goals, rewards, longest)
     alpha = options.alpha if options.alpha is not None else (0.1 if slip > 0 else 0.9)
     epsilon = options.epsilon if options.epsilon is not None else (0.1 if options.method == "sarsa" else 1.0)
     auto_stop = options.episodes is None
@@ -182,6 +183,41 @@ def plan_training(
     else:  # SARSA learns the policy it follows: let exploration fade so that it ends near greedy
         decay = 1e-4 ** (1.0 / budget) if options.method == "sarsa" else 1.0
     return Plan(layout, goals, rewards, slip, alpha, epsilon, decay, budget, auto_stop, longest, bytes_needed, options, hops)
+
+
+def check_goal_rewards(layout: Layout, goals: np.ndarray, rewards: Rewards, longest: int) -> None:
+    """Refuse, before training, a goal that destination-bonus rewards cannot teach.
+
+    Every move pays ``rewards.move`` and the destination's stay pays its goal reward, so a goal
+    reward not above a move's reward makes wandering worth as much as arriving (every value the
+    same): no number of episodes can learn routes to it. A reward just above it must still tell
+    the layout's longest route from one hop longer in float32."""
+    from qroute.errors import LayoutError
+    from qroute.mdp.environment import readable_hops
+
+    if rewards.scheme != "destination-bonus" or not len(goals):
+        return
+    reward = np.array([layout.goal_reward(g) for g in goals])
+    weakest = int(np.argmin(reward))
+    goal, value = int(goals[weakest]), float(reward[weakest])
+    if goal in layout.priorities:
+        what, fix = f"priority {shown_number(value)} of {shown(layout.names[goal])}", "give it a larger number"
+    else:
+        what, fix = (
+            f"the goal reward {shown_number(value)} (rewards.goal) of {shown(layout.names[goal])}",
+            "give rewards.goal a larger number",
+        )
+    fix += " (the tutorial uses 999), or train with --rewards living-penalty"
+    if not value > rewards.move:
+        raise LayoutError(
+            f"{layout.source}: {what} is not above a move's reward {shown_number(rewards.move)}: routes to "
+            f"{shown(layout.names[goal])} cannot be learned; {fix}"
+        )
+    if readable_hops(rewards, longest + 1, goal=value) < longest:
+        raise LayoutError(
+            f"{layout.source}: {what} is so close to a move's reward {shown_number(rewards.move)} that float32 cannot tell "
+            f"routes to {shown(layout.names[goal])} of up to {longest:,} moves apart; {fix}"
+        )
 
 
 def check_memory(layout, goals: int, memory_limit: int | None, name: str) -> int:
@@ -213,6 +249,8 @@ def default_episodes(longest: int, alpha: float, epsilon: float, slip: float, me
         episodes += math.ceil(5.0 / max(epsilon, 0.02))
     if slip > 0:
         episodes *= 20 if method == "sarsa" else 10
+    elif method == "sarsa":  # a cap: SARSA stops once its greedy routes are stable and arrive
+        episodes *= 4
     return episodes
 
 

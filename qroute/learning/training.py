@@ -25,8 +25,11 @@ long winding corridors need a handful. Without slip, Q-learning that tries every
 living penalty starts from "no route known" (the floor value) rather than from a guess, so that
 no value first has to unlearn a wrong one (see ``_learn_from_floor``). When ``episodes`` is not
 given, qroute sizes the budget from the layout and, for deterministic Q-learning, freezes each goal
-once its TD errors are below a quarter of the gap between neighbouring route values, and stops
-when every goal is frozen.
+once its TD errors are below a quarter of the gap between neighbouring route values (within a few
+float32 steps where moves have different lengths), and SARSA freezes each goal once its greedy
+routes keep their lengths and all arrive (``qroute.learning.stopping``); training stops when every
+goal is frozen. SARSA, like training under slip, averages ``ROBOTS_PER_MOVE`` sampled targets per
+move and lowers its step size as episodes go by (``step_size``).
 
 **Shards.** A goal's Q-values depend only on the seed, the layout, the plan and that goal, not on
 which other goals are trained with it (``train(plan, columns=...)``, used by ``qroute.learning.cluster``):
@@ -47,7 +50,7 @@ import numpy as np
 
 from qroute.layouts.layout import Layout
 from qroute.layouts.moves import MoveTable
-from qroute.learning import draws
+from qroute.learning import draws, stopping
 from qroute.learning.plan import SMALLEST_TEMPERATURE, Plan
 from qroute.mdp.environment import Q_DTYPE, Environment, floor_value, route_values
 from qroute.mdp.exact import breadth_first_bands, value_iteration
@@ -245,8 +248,14 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
     tolerance = _tolerance(env, plan)
     # With every move tried and no slip, an episode's own TD errors are the full check.
     check_convergence = plan.auto_stop and plan.slip == 0 and not sarsa
+    # SARSA's targets stay random: it stops where each goal's greedy policy is stable and arrives.
+    check_stability = plan.auto_stop and plan.slip == 0 and sarsa
+    interval = stopping.stable_interval(plan.longest_route)
+    reachable = stopping.connected(layout, env.goals, plan.hops) if check_stability else None
+    stable_lengths = None  # (N, G): every greedy route's length at the last stability check
     full_check_needed = not explore_all_moves
     chunk_size = max(1, plan.budget // 12)
+    robots = robots_per_move(plan)
     orders = sweep_orders(layout, len(plan.goals), plan.longest_route)  # the plan's goals, not the shard's
     measure_every = 2 if len(orders) > 1 else 4
     all_moves = np.arange(layout.move_count)
@@ -272,7 +281,7 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
             if len(chosen):
                 delta = None
                 informed = None
-                for robot in range(ROBOTS_PER_MOVE if plan.slip > 0 else 1):
+                for robot in range(robots):
                     made = env.executed(chosen, rng)
                     arrived = layout.targets[made]
                     if sarsa:
@@ -286,8 +295,8 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
                     target = env.td_targets(made, next_values)  # a fresh array, updated in place
                     delta = target if delta is None else np.add(delta, target, out=delta)
                 assert delta is not None  # at least one robot ran
-                if plan.slip > 0 and ROBOTS_PER_MOVE > 1:
-                    delta /= ROBOTS_PER_MOVE
+                if robots > 1:
+                    delta /= robots
                 current = q if whole else q[chosen]
                 if unknown_start:
                     assert informed is not None  # set by every robot under unknown_start
@@ -319,6 +328,11 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
             done = episode_td <= tolerance
         elif check_convergence and full_check_needed and chunk_ends:
             done = _full_td_errors(env, q, q_stay) <= tolerance
+        elif check_stability and episode % interval == 0:
+            assert reachable is not None  # computed whenever stability is checked
+            lengths = stopping.route_lengths_now(Model(layout, env.goals, q, q_stay, plan.rewards, plan.slip, {}, {}))
+            done = stopping.stable_and_arriving(lengths, stable_lengths, reachable)
+            stable_lengths = lengths
         if (done is not None and done.any()) or (done is not None and not len(done)):
             q_out[:, active[done]] = q[:, done]
             stay_out[active[done]] = q_stay[done]
@@ -327,6 +341,11 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
                 keep = ~done
                 active, q, q_stay, v = active[keep], q[:, keep], q_stay[keep], None
                 previous_best = previous_best[:, keep]
+                if check_stability:
+                    assert reachable is not None  # computed whenever stability is checked
+                    reachable = reachable[:, keep]
+                    if stable_lengths is not None:
+                        stable_lengths = stable_lengths[:, keep]
                 env = goal_environment(plan, env.goals[keep], env.stuck_value)
         if chunk_ends or converged:
             best = table.best_moves(q)
@@ -373,11 +392,17 @@ def _learn_from_floor(current: np.ndarray, target: np.ndarray, informed: np.ndar
     return worst
 
 
+def robots_per_move(plan: Plan) -> int:
+    """How many robots try each move in an episode: one, or ``ROBOTS_PER_MOVE`` whose targets are
+    averaged where targets are random (under slip, and SARSA's sampled next action)."""
+    return ROBOTS_PER_MOVE if plan.slip > 0 or plan.options.method == "sarsa" else 1
+
+
 def step_size(plan: Plan, episode: int) -> float:
     """The learning rate of an episode: alpha, or under slip alpha * tau / (tau + episode) with tau
     four times the longest route, so that values first cross the layout at full speed and then
     the random slips are averaged out (the sum of the rates diverges, the sum of squares does not)."""
-    if plan.slip <= 0 or not plan.options.alpha_decay:
+    if (plan.slip <= 0 and plan.options.method != "sarsa") or not plan.options.alpha_decay:
         return plan.alpha
     tau = 4 * max(10, plan.longest_route)
     return plan.alpha * tau / (tau + episode - 1)
@@ -386,6 +411,13 @@ def step_size(plan: Plan, episode: int) -> float:
 def _tolerance(env: Environment, plan: Plan) -> float:
     """A TD error below which no greedy choice can still flip: a quarter of the smallest value gap."""
     if env.rewards.terminal and env.rewards.gamma == 1.0:
+        if env.layout.weighted:
+            # Routes of different lengths of moves can differ by far less than one move (8-connected:
+            # 3 diagonals against 4 straight moves, 0.243): only values exact in float32 are done.
+            largest = abs(env.rewards.goal) + env.rewards.living_penalty * float(env.layout.distances.max(initial=1.0)) * (
+                plan.longest_route + 1
+            )
+            return 4.0 * float(np.spacing(Q_DTYPE(largest)))
         return 0.25 * env.rewards.living_penalty * float(env.layout.distances.min(initial=1.0))
     first = 1 if env.rewards.terminal else 0  # a terminal destination has no route value of its own
     values = route_values(env.rewards, np.arange(first, plan.longest_route + 2))

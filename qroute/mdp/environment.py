@@ -199,7 +199,8 @@ def float32_problem(layout: Layout, rewards: Rewards, goal_count: int, longest_d
     cheapest = penalty * float(distances[shortest])
     reach = penalty * (longest_distance + float(distances.max()))  # a route, or one more move than it
     largest = max(goal, abs(goal - reach))
-    if layout.spec.get("moves") == 8:  # octile routes may differ by much less than a move
+    if layout.spec.get("moves") == 8 and float(distances.max()) > float(distances.min()):
+        # octile routes may differ by much less than a move (a map with no legal diagonal has none)
         close = smallest_octile_gap(longest_distance + float(distances.max()))
         step = _MARGIN_ULPS * float(np.spacing(Q_DTYPE(largest)))
         if step < penalty * close.gap:

@@ -44,6 +44,8 @@ class CheckRecord(TypedDict, total=False):
     optimal: int
     unreachable: int
     measure: str
+    yardstick: str  # what counted as a pass: "shortest", "optimal" (under slip) or "arrival"
+    never_arrive: int  # trained pairs whose greedy route never arrives
 
 
 class ShardRecord(TypedDict, total=False):

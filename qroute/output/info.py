@@ -88,6 +88,8 @@ def info_lines(d: dict[str, Any]) -> list[str]:
     if check:
         share = math.floor(1000 * check["optimal"] / check["pairs"]) / 10 if check["pairs"] else 100.0
         kind = "optimal (exact Bellman values under slip)" if check["measure"] == "value" else f"shortest ({check['measure']})"
+        if check.get("yardstick") == "arrival":
+            kind = "arriving (SARSA's yardstick)"
         lines.append(f"routes     {share:.1f}% {kind}: {check['optimal']:,} of {check['pairs']:,} trained pairs, when trained")
     return lines
 

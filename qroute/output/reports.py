@@ -88,8 +88,11 @@ def training_summary(model: Model, quality: CheckReport, elapsed: float, path: P
                 f"changed {100 * chunk['policy_changed']:.1f}%"
             )
     what = "an optimal policy (exact Bellman values under slip)" if quality.measure == "value" else f"a shortest route ({quality.measure})"
+    kind = "optimal" if quality.measure == "value" else "shortest"
+    if quality.yardstick == "arrival":
+        what, kind = "a route that arrives (SARSA's yardstick: on-policy routes may keep a safe distance)", "arriving"
     lines.append(
-        f"{'optimal' if quality.measure == 'value' else 'shortest'} routes: {quality.optimal:,} of {quality.pairs:,} "
+        f"{kind} routes: {quality.optimal:,} of {quality.pairs:,} "
         f"trained pairs ({floored_percent(quality.optimal_fraction):.1f}%) follow {what}"
         + (f"; {quality.unreachable:,} pairs have no route at all" if quality.unreachable else "")
     )
@@ -97,16 +100,44 @@ def training_summary(model: Model, quality: CheckReport, elapsed: float, path: P
     return lines
 
 
+def _follow(quality: CheckReport) -> str:
+    if quality.yardstick == "arrival":
+        return "a route that arrives"
+    return "an optimal policy" if quality.measure == "value" else "a shortest route"
+
+
 def undertrained_warning(quality: CheckReport, episodes: int | None) -> str | None:
     """A warning when a training of a given number of episodes left pairs off their optimum."""
     if episodes is None or quality.optimal >= quality.pairs:
         return None
     share = floored_percent(quality.optimal_fraction)
-    follow = "an optimal policy" if quality.measure == "value" else "a shortest route"
+    follow = _follow(quality)
     return (
         f"only {share:.1f}% of the trained pairs follow {follow} after {episodes:,} episodes; train with more --episodes "
         "(or leave it out to size the training from the layout)"
     )
+
+
+def default_training_warning(quality: CheckReport, model: Model, arrow: str) -> str | None:
+    """A warning when a training sized from the layout (no --episodes) ends with pairs off the
+    check's yardstick: how many, which, how many never arrive, and what would help."""
+    if quality.optimal >= quality.pairs:
+        return None
+    t = model.training
+    ran = t.get("episodes") or 0
+    share = floored_percent(quality.optimal_fraction)
+    stop = "ran its whole budget of" if not t.get("converged") else "stopped after"
+    text = f"the training {stop} {plural(ran, 'episode')} with only {share:.1f}% of the trained pairs following {_follow(quality)}"
+    if quality.never_arrive:
+        text += f"; {quality.never_arrive:,} pairs' greedy routes never arrive"
+    if quality.worst_pairs:
+        start, goal, gap = quality.worst_pairs[0]
+        names = model.layout.names
+        text += f" (e.g. {shown(names[start])}{arrow}{shown(names[goal])}: {'goes round in a loop' if gap is None else f'gap {gap:.4g}'})"
+    more = f"train again with --episodes {max(2 * ran, ran + 100):,}"
+    if quality.measure == "value" and quality.never_arrive == 0:
+        more += " (or, if the gaps are near-ties that cannot matter, check with a larger --tolerance)"
+    return f"{text}; {more}"
 
 
 # ----------------------------------------------------------------------------------------------
@@ -125,6 +156,8 @@ def check_record(report: CheckReport, names: Sequence[str], tolerance: float) ->
         ],
         "measure": report.measure,
         "tolerance": json_number(tolerance),
+        "yardstick": report.yardstick,
+        "never_arrive": report.never_arrive,
     }
 
 
@@ -132,11 +165,14 @@ def check_lines(record: dict[str, Any], arrow: str) -> list[str]:
     """``qroute check`` as text, from its JSON record."""
     against = "the exact Bellman values under slip" if record["measure"] == "value" else f"shortest routes ({record['measure']})"
     gap = "never arrives" if record["worst_gap"] is None else f"{record['worst_gap']:.6g}"
-    lines = [
-        f"optimal_fraction {record['optimal_fraction']:.6g} ({record['optimal']:,} of {record['pairs']:,} pairs optimal "
-        f"against {against}, tolerance {record['tolerance']:g})",
-        f"worst_gap {gap}",
-    ]
+    if record.get("yardstick") == "arrival":
+        judged = (
+            f"{record['optimal']:,} of {record['pairs']:,} pairs arrive: yardstick arrival, for SARSA's on-policy routes, "
+            f"which may keep a safe distance; gaps against {against}"
+        )
+    else:
+        judged = f"{record['optimal']:,} of {record['pairs']:,} pairs optimal against {against}, tolerance {record['tolerance']:g}"
+    lines = [f"optimal_fraction {record['optimal_fraction']:.6g} ({judged})", f"worst_gap {gap}"]
     for pair in record["worst_pairs"]:
         lines.append(f"  {pair['start']}{arrow}{pair['goal']}: gap {'never arrives' if pair['gap'] is None else pair['gap']}")
     return lines
