@@ -19,7 +19,7 @@ pytest.importorskip("distributed")
 
 from helpers import GUITAR, ROOT, invoke  # noqa: E402
 
-import qroute.learning.training.peers  # noqa: E402
+import qroute.learning.peers  # noqa: E402
 from qroute.learning.cluster import max_workers  # noqa: E402
 
 
@@ -78,7 +78,7 @@ def old_model(tmp_path):
 
 @pytest.mark.parametrize("peer", [b""], indirect=True)
 def test_a_peer_that_never_answers_is_one_line_within_the_handshake_timeout(peer, old_model, monkeypatch):
-    monkeypatch.setattr(qroute.learning.training.peers, "HANDSHAKE_SECONDS", 2.0)
+    monkeypatch.setattr(qroute.learning.peers, "HANDSHAKE_SECONDS", 2.0)
     before = old_model.read_bytes()
     started = time.monotonic()
     result = invoke(["train", GUITAR, "--model", old_model, "--scheduler", peer.address])
@@ -118,7 +118,7 @@ def test_a_peer_answering_garbage_is_one_line(peer, old_model):
 
 @pytest.mark.parametrize("peer", [struct.pack("<Q", 100) + b"x" * 10], indirect=True)
 def test_a_peer_that_stops_mid_handshake_is_one_line(peer, old_model, monkeypatch):
-    monkeypatch.setattr(qroute.learning.training.peers, "HANDSHAKE_SECONDS", 1.0)
+    monkeypatch.setattr(qroute.learning.peers, "HANDSHAKE_SECONDS", 1.0)
     result = invoke(["train", GUITAR, "--model", old_model, "--scheduler", peer.address])
     assert (result.exit_code, result.stderr) == (
         2,
@@ -130,7 +130,7 @@ def test_a_real_scheduler_passes_the_probe():
     import distributed
 
     with distributed.LocalCluster(n_workers=0, processes=False, dashboard_address=None, protocol="tcp", host="127.0.0.1") as cluster:
-        qroute.learning.training.peers.probe_scheduler(cluster.scheduler_address)
+        qroute.learning.peers.probe_scheduler(cluster.scheduler_address)
 
 
 @pytest.mark.parametrize("workers, got", [("1" + "0" * 30, "a number of 31 digits"), (str(10**6), "1,000,000")])

@@ -264,7 +264,8 @@ def busy_worker_processes(parent_pid: int, timeout: float = 60.0):
             for p in parent.children(recursive=True)
             if "spawn_main" in " ".join(p.cmdline()) and "resource_tracker" not in " ".join(p.cmdline())
         ]
-        if len(workers) >= 2 and all(p.cpu_times().user > 1.0 for p in workers):
+        # past start-up (imports alone take about a CPU second) and the search of routes: training
+        if len(workers) >= 2 and all(p.cpu_times().user > 3.0 for p in workers):
             return workers
         time.sleep(0.2)
     raise AssertionError("the Dask workers did not start training")
