@@ -1,0 +1,127 @@
+"""The lifelong run: every step one PIBT step (qroute.fleet.pibt) towards each robot's current errand.
+
+A robot's goal is its task's next errand; standing on it after a step, the robot goes on to the
+next errand, and after the last the task is finished (counted at that step) and the robot is given
+its next task by the assignment rule (qroute.fleet.lifelong.assign). A robot without a task waits
+where it is (its own location is its goal). Priorities are PIBT's: they grow by one every step a
+robot has not reached its errand and drop to a seeded fraction when it does.
+
+Each step's plan is timed; a step whose planning took longer than ``step_time`` is thrown away and
+every robot waits (a late step, counted) -- the competition's rule. Apart from late steps (which
+depend on the machine) a run is reproducible: the same problem, rule and seed give the same plan.
+
+Guidance rows are kept per robot, in (R, N) tables updated only when a robot's goal changes, so a
+step costs O(R * degree) plus O(N) per new goal, whatever the number of task cells.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from qroute.fleet.guidance import Guidance
+from qroute.fleet.lifelong.assign import Assigner
+from qroute.fleet.lifelong.files import Problem
+from qroute.fleet.pibt import Pibt
+
+PREPARE_ALL_CELLS = 40_000_000  # distinct task cells x locations: rank every task cell before step 0 below this
+
+
+@dataclass
+class Run:
+    problem: Problem
+    rule: str
+    steps: int  # asked for
+    step_time: float
+    seed: int
+    plan: list[np.ndarray] = field(default_factory=list)  # positions at t = 0, 1, ..., done
+    finished: list[tuple[int, int, int]] = field(default_factory=list)  # (robot, task line, step)
+    events: list[list[tuple[int, int, str]]] = field(default_factory=list)  # per robot: (task line, step, "assigned"/"finished")
+    times: list[float] = field(default_factory=list)  # planning seconds of each step
+    late: int = 0
+    interrupted: bool = False
+    setup_seconds: float = 0.0
+
+    @property
+    def done(self) -> int:
+        return len(self.plan) - 1
+
+    def plan_array(self) -> np.ndarray:
+        return np.stack(self.plan)
+
+
+def simulate(model, problem: Problem, rule: str, steps: int, step_time: float, seed: int, on_step=None) -> Run:
+    """Run ``steps`` steps; ``on_step(run)`` hears after each. Ctrl-C ends the run early (``interrupted``)."""
+    started = time.perf_counter()
+    layout = problem.layout
+    guide = Guidance(model)
+    for cell in sorted({c for task in problem.tasks for c in task}):
+        model.column(cell)  # an untrained task cell: route's advice, before any step
+    cells = sorted({c for task in problem.tasks for c in task})
+    if len(cells) * layout.size <= PREPARE_ALL_CELLS:
+        guide.prepare(cells)
+    rng = np.random.default_rng(seed)
+    pibt = Pibt(layout, rng)
+    n = len(problem.starts)
+    run = Run(problem, rule, steps, step_time, seed, events=[[] for _ in range(n)])
+    positions = np.array(problem.starts, dtype=np.int64)
+    run.plan.append(positions.copy())
+    assigner = Assigner(rule, n, len(problem.tasks))
+    task: list[int | None] = [None] * n
+    errand = [0] * n
+    goals = positions.copy()
+    ranks = np.empty((n, layout.size), dtype=np.int32)
+    walks = np.empty((n, layout.size), dtype=np.int32)
+    columns = np.arange(n)
+    priorities = rng.random(n)
+
+    def set_goal(k: int, goal: int) -> None:
+        goals[k] = goal
+        ranks[k] = guide.rank(goal)
+        walks[k] = np.minimum(guide.steps(goal), 1 << 30)
+
+    def give(k: int, t: int) -> None:
+        line = assigner.next(k)
+        task[k], errand[k] = line, 0
+        if line is None:
+            set_goal(k, int(positions[k]))
+        else:
+            run.events[k].append((line, t, "assigned"))
+            set_goal(k, problem.tasks[line][0])
+
+    for k in range(n):
+        give(k, 0)
+    run.setup_seconds = time.perf_counter() - started
+    try:
+        for t in range(1, steps + 1):
+            began = time.perf_counter()
+            nxt = pibt.step(positions, ranks, columns, priorities, walks, goals)
+            spent = time.perf_counter() - began
+            run.times.append(spent)
+            if spent > step_time:
+                run.late += 1
+                nxt = positions.copy()
+            positions = nxt
+            run.plan.append(positions.copy())
+            arrived = np.flatnonzero(positions == goals).tolist()
+            priorities += 1.0
+            for k in arrived:
+                line = task[k]
+                if line is None:
+                    priorities[k] = 0.0  # idle, waiting at its own location: the others first
+                    continue
+                priorities[k] = rng.random()
+                if errand[k] + 1 < len(problem.tasks[line]):
+                    errand[k] += 1
+                    set_goal(k, problem.tasks[line][errand[k]])
+                    continue
+                run.finished.append((k, line, t))
+                run.events[k].append((line, t, "finished"))
+                give(k, t)
+            if on_step is not None:
+                on_step(run)
+    except KeyboardInterrupt:
+        run.interrupted = True
+    return run
