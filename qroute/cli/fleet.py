@@ -29,6 +29,7 @@ class FleetFormat(str, Enum):
     json = "json"
     csv = "csv"
     result = "result"
+    positions = "positions"  # --lifelong only
 
 
 class CheckFormat(str, Enum):
@@ -43,6 +44,8 @@ class CheckFormat(str, Enum):
         "printf 'L9 L1\\nL1 L9\\nL3 L7\\n' | qroute fleet -",
         "qroute fleet --scenario random-32-32-10.scen --agents 100 --format result",
         "qroute fleet robots.csv --time-limit 30 --seed 7 --format json --output plan.json",
+        "qroute fleet --lifelong random-32-32-20.json --steps 500 --output result.json",
+        "qroute fleet --lifelong --robots starts.txt --tasks tasks.txt --assign greedy --format positions",
     ),
 )
 def fleet_command(
@@ -73,8 +76,33 @@ def fleet_command(
         help="Draw the plan: .gif animates it (one frame per step), .png/.svg draws every path (needs the plot extra).",
         show_default=False,
     ),
+    lifelong: bool = typer.Option(
+        False, "--lifelong", help="Lifelong: ROBOTS is a League of Robot Runners problem JSON (or give --robots and --tasks)."
+    ),
+    lifelong_robots: Optional[str] = typer.Option(
+        None, "--robots", help="With --lifelong: the robots' start locations, one per line.", show_default=False
+    ),
+    tasks: Optional[str] = typer.Option(
+        None, "--tasks", help="With --lifelong: the tasks, one per line (errands separated by commas).", show_default=False
+    ),
+    steps: int = typer.Option(500, "--steps", help="With --lifelong: time steps to run."),
+    step_time: float = typer.Option(
+        1.0, "--step-time", help="With --lifelong: seconds to plan a step; a late step makes every robot wait."
+    ),
+    assign: Optional[str] = typer.Option(
+        None, "--assign", help="With --lifelong: greedy or roundrobin. [default: the problem's, else roundrobin]", show_default=False
+    ),
 ) -> None:
     """Plan collision-free routes for a fleet of robots at once (LaCAM* with PIBT, guided by the model)."""
+    if lifelong:
+        from qroute.cli.lifelong import lifelong_fleet
+
+        if scenario is not None or agents is not None or image is not None:
+            raise OptionError("--lifelong does not take --scenario, --agents or --image")
+        lifelong_fleet(streams(), robots, lifelong_robots, tasks, model_path(model), fmt.value, steps, step_time, assign, seed, output)
+        return
+    if lifelong_robots is not None or tasks is not None or assign is not None:
+        raise OptionError("--robots, --tasks and --assign go with --lifelong")
     fleet(streams(), robots, scenario, agents, model_path(model), fmt.value, time_limit, seed, output, image)
 
 
@@ -99,8 +127,25 @@ def check_fleet_command(
         None, "--robots", help="The robots' starts and goals from this START GOAL file.", show_default=False
     ),
     fmt: CheckFormat = typer.Option(CheckFormat.text, "--format", help="Report: text or json."),
+    lifelong: bool = typer.Option(
+        False, "--lifelong", help="PLAN is a lifelong positions plan; give --problem JSON, or --robots (starts) and --tasks."
+    ),
+    problem: Optional[str] = typer.Option(None, "--problem", help="With --lifelong: the problem JSON.", show_default=False),
+    tasks: Optional[str] = typer.Option(None, "--tasks", help="With --lifelong: the tasks file.", show_default=False),
+    assign: Optional[str] = typer.Option(
+        None, "--assign", help="With --lifelong: greedy or roundrobin. [default: the problem's, else roundrobin]", show_default=False
+    ),
 ) -> None:
     """Check a fleet plan against the rules; name every violation; exit 1 if there is one."""
+    if lifelong:
+        from qroute.cli.lifelong import check_lifelong
+
+        if scenario is not None or agents is not None:
+            raise OptionError("--lifelong does not take --scenario or --agents")
+        check_lifelong(streams(), plan, model_path(model), problem, robots, tasks, assign, fmt.value)
+        return
+    if problem is not None or tasks is not None or assign is not None:
+        raise OptionError("--problem, --tasks and --assign go with --lifelong")
     check_fleet(streams(), plan, model_path(model), scenario, agents, robots, fmt.value)
 
 

@@ -26,6 +26,7 @@ from qroute.fleet.lifelong.assign import Assigner
 from qroute.fleet.lifelong.files import Problem
 from qroute.fleet.pibt import Pibt
 
+SWAP = True  # PIBT's swap operation: without it 400 robots on 819 cells finish less than half as many tasks
 PREPARE_ALL_CELLS = 40_000_000  # distinct task cells x locations: rank every task cell before step 0 below this
 
 
@@ -97,7 +98,7 @@ def simulate(model, problem: Problem, rule: str, steps: int, step_time: float, s
     try:
         for t in range(1, steps + 1):
             began = time.perf_counter()
-            nxt = pibt.step(positions, ranks, columns, priorities, walks, goals)
+            nxt = pibt.step(positions, ranks, columns, priorities, *((walks, goals) if SWAP else ()))
             spent = time.perf_counter() - began
             run.times.append(spent)
             if spent > step_time:
