@@ -1,0 +1,124 @@
+"""qroute fleet --lifelong on instances of the League of Robot Runners' 2023 random-map kind:
+tasks finished, tasks per step, planning time per step (median, max), late steps, conflicts.
+
+    python benchmarks/bench_lifelong.py                    # 100 robots x 500 steps, 400 robots x 1,000 steps
+    python benchmarks/bench_lifelong.py --runs 100:500 200:500 --errands 2
+
+The map: MovingAI's random-32-32-20 (819 floor cells, the competition's random map) from
+../shared/maps/mapf when there, else a generated 32 x 32 map with 20% obstacles (its largest
+connected part kept). Each run: seeded random distinct start cells and 10,000 random tasks of
+``--errands`` cells each, written as the competition's problem JSON, .agents and .tasks files; the
+model is trained once for every floor cell (``qroute train MAP --passable E``), then the run goes
+in-process (qroute.fleet.lifelong.simulate) under round robin, and every plan is checked against
+the fleet rules. The targets are 75% of the best published counts (1,741 tasks with 100 robots in
+500 steps; 7,432 with 400 robots in 1,000 steps).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+SHARED = ROOT.parent / "shared" / "maps" / "mapf"
+BEST = {(100, 500): 1741, (400, 1000): 7432}
+
+
+def random_map(seed: int) -> list[str]:
+    import numpy as np
+    from scipy.ndimage import label
+
+    rng = np.random.default_rng(seed)
+    free = rng.random((32, 32)) >= 0.2
+    labels, _ = label(free)
+    biggest = int(np.argmax(np.bincount(labels.ravel())[1:])) + 1
+    return ["".join("." if labels[r, c] == biggest else "@" for c in range(32)) for r in range(32)]
+
+
+def the_map(tmp: Path) -> Path:
+    path = SHARED / "random-32-32-20.map"
+    if path.exists():
+        return path
+    rows = random_map(2)
+    path = tmp / "random-32-32-20.map"
+    path.write_text("type octile\nheight 32\nwidth 32\nmap\n" + "\n".join(rows) + "\n")
+    return path
+
+
+def problem(tmp: Path, map_path: Path, robots: int, errands: int, seed: int) -> Path:
+    import numpy as np
+
+    rows = map_path.read_text().split("\n")[4:]
+    cells = [r * 32 + c for r, row in enumerate(rows[:32]) for c, ch in enumerate(row) if ch in ".ES"]
+    rng = np.random.default_rng(seed)
+    starts = rng.choice(cells, robots, replace=False)
+    tasks = rng.choice(cells, (10_000, errands))
+    name = f"r{robots}-s{seed}"
+    (tmp / f"{name}.agents").write_text(f"{robots}\n" + "".join(f"{s}\n" for s in starts))
+    (tmp / f"{name}.tasks").write_text("10000\n" + "".join(",".join(map(str, t)) + "\n" for t in tasks))
+    spec = {
+        "mapFile": str(map_path),
+        "agentFile": f"{name}.agents",
+        "taskFile": f"{name}.tasks",
+        "teamSize": robots,
+        "numTasksReveal": 1,
+        "taskAssignmentStrategy": "roundrobin",
+    }
+    path = tmp / f"{name}.json"
+    path.write_text(json.dumps(spec))
+    return path
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--runs", nargs="+", default=["100:500", "400:1000"], help="ROBOTS:STEPS pairs")
+    parser.add_argument("--errands", type=int, default=1)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    sys.path.insert(0, str(ROOT))
+    import numpy as np
+
+    from qroute.fleet.lifelong.files import read_problem
+    from qroute.fleet.lifelong.simulate import simulate
+    from qroute.fleet.rules import Rules
+    from qroute.model.trained import open_model
+
+    with tempfile.TemporaryDirectory() as name:
+        tmp = Path(name)
+        map_path = the_map(tmp)
+        model = tmp / "model.npz"
+        env = {**os.environ, "PYTHONPATH": str(ROOT), "QROUTE_MODEL": str(model)}
+        began = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "qroute", "train", str(map_path), "--passable", "E", "-q"], env=env, check=True)
+        train = time.perf_counter() - began
+        print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
+        print(f"map: {map_path.name}; trained every floor cell in {train:.1f} s\n")
+        print("| robots | steps | tasks finished | tasks/step | best published | share | step median ms | step max ms | late | conflicts |")
+        print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+        for run_spec in args.runs:
+            robots, steps = (int(v) for v in run_spec.split(":"))
+            path = problem(tmp, map_path, robots, args.errands, args.seed)
+            with open_model(model) as m:
+                prob = read_problem(path, m.layout)
+                run = simulate(m, prob, "roundrobin", steps, 1.0, args.seed)
+            conflicts = len(Rules(prob.layout).check(run.plan_array(), np.array(prob.starts), None))
+            best = BEST.get((robots, steps)) if args.errands == 1 else None
+            share = f"{len(run.finished) / best:.0%}" if best else "-"
+            shown_best = f"{best:,}" if best else "-"
+            print(
+                f"| {robots:,} | {steps:,} | {len(run.finished):,} | {len(run.finished) / steps:.2f} | {shown_best} | {share} | "
+                f"{statistics.median(run.times) * 1000:.2f} | {max(run.times) * 1000:.1f} | {run.late} | {conflicts} |",
+                flush=True,
+            )
+
+
+if __name__ == "__main__":
+    main()
