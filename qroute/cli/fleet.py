@@ -92,6 +92,9 @@ def fleet_command(
     assign: Optional[str] = typer.Option(
         None, "--assign", help="With --lifelong: greedy or roundrobin. [default: the problem's, else roundrobin]", show_default=False
     ),
+    rotation: bool = typer.Option(
+        False, "--rotation", help="With --lifelong: robots have headings; per step forward, turn 90 degrees, or wait."
+    ),
 ) -> None:
     """Plan collision-free routes for a fleet of robots at once (LaCAM* with PIBT, guided by the model)."""
     if lifelong:
@@ -99,10 +102,12 @@ def fleet_command(
 
         if scenario is not None or agents is not None or image is not None:
             raise OptionError("--lifelong does not take --scenario, --agents or --image")
-        lifelong_fleet(streams(), robots, lifelong_robots, tasks, model_path(model), fmt.value, steps, step_time, assign, seed, output)
+        lifelong_fleet(
+            streams(), robots, lifelong_robots, tasks, model_path(model), fmt.value, steps, step_time, assign, seed, output, rotation
+        )
         return
-    if lifelong_robots is not None or tasks is not None or assign is not None:
-        raise OptionError("--robots, --tasks and --assign go with --lifelong")
+    if lifelong_robots is not None or tasks is not None or assign is not None or rotation:
+        raise OptionError("--robots, --tasks, --assign and --rotation go with --lifelong")
     fleet(streams(), robots, scenario, agents, model_path(model), fmt.value, time_limit, seed, output, image)
 
 

@@ -81,6 +81,7 @@ def lifelong_fleet(
     assign: str | None,
     seed: int,
     output: Path | None,
+    rotation: bool = False,
 ) -> None:
     from qroute.fleet.lifelong.record import competition_output, positions_output
     from qroute.fleet.lifelong.simulate import simulate
@@ -103,7 +104,7 @@ def lifelong_fleet(
         problem = load_problem(model.layout, problem_file, robots, tasks)
         rule = rule_of(problem, assign)
         try:
-            run = simulate(model, problem, rule, steps, step_time, seed)
+            run = simulate(model, problem, rule, steps, step_time, seed, rotation=rotation)
         except RouteError as exc:
             source = model.layout.source or "MAP"
             raise RouteError(
@@ -127,9 +128,10 @@ def lifelong_fleet(
 
 def summary(run) -> str:
     times = run.times or [0.0]
+    model = ", rotation" if run.headings is not None else ""
     done = max(1, run.done)
     return (
-        f"lifelong: {len(run.problem.starts):,} robots, {run.done:,} steps ({run.rule}), {len(run.finished):,} tasks finished, "
+        f"lifelong: {len(run.problem.starts):,} robots, {run.done:,} steps ({run.rule}{model}), {len(run.finished):,} tasks finished, "
         f"{len(run.finished) / done:.3f} per step; planning per step median {statistics.median(times) * 1000:.2f} ms, "
         f"max {max(times) * 1000:.2f} ms; {run.late:,} late step{'s' if run.late != 1 else ''} (over {run.step_time:g} s); "
         f"setup {run.setup_seconds:.2f} s"

@@ -249,7 +249,50 @@ def test_ctrl_c_writes_the_plan_so_far(run, comp, monkeypatch):
 
 
 def test_option_errors(run, comp):
-    assert "--robots, --tasks and --assign go with --lifelong" in run(["fleet", "x.txt", "--assign", "greedy"]).stderr
+    assert "--robots, --tasks, --assign and --rotation go with --lifelong" in run(["fleet", "x.txt", "--assign", "greedy"]).stderr
     assert "--assign must be greedy or roundrobin" in run(["fleet", "--lifelong", comp, "--assign", "nearest"]).stderr
     assert "--steps must be in" in run(["fleet", "--lifelong", comp, "--steps", "0"]).stderr
     assert "--lifelong needs a problem JSON" in run(["fleet", "--lifelong"]).stderr
+
+
+def test_rotation_model(run, comp, tmp_path):
+    result = run(["fleet", "--lifelong", comp, "--steps", "60", "--rotation", "--format", "positions"])
+    assert result.exit_code == 0, result.stderr
+    plan = json.loads(result.stdout)
+    assert "(roundrobin, rotation)" in result.stderr and plan["finished"]
+    steps = {0: (0, 1), 1: (1, 0), 2: (0, -1), 3: (-1, 0)}
+    for path, heads in zip(plan["paths"], plan["headings"]):
+        assert heads[0] == 0
+        for t in range(1, len(path)):
+            (r0, c0), (r1, c1) = divmod(path[t - 1], WIDTH), divmod(path[t], WIDTH)
+            if path[t] != path[t - 1]:
+                assert heads[t] == heads[t - 1] and (r1 - r0, c1 - c0) == steps[heads[t]]  # forward only
+            else:
+                assert (heads[t] - heads[t - 1]) % 4 in (0, 1, 3)  # a wait or a 90-degree turn
+    robots = [{"start": named(p)[0], "goal": named(p)[-1], "path": named(p)} for p in plan["paths"]]
+    assert validate(map_graph(FLOOR), robots) == []
+    saved = tmp_path / "rot.json"
+    saved.write_text(result.stdout)
+    checked = run(["check-fleet", saved, "--lifelong", "--problem", comp, "--format", "json"])
+    assert checked.exit_code == 0 and json.loads(checked.stdout)["finished"] == len(plan["finished"])
+    # a half turn in one step, and a sideways move, are caught
+    moved = next(t for t in range(1, 61) if plan["paths"][0][t] != plan["paths"][0][t - 1])
+    plan["headings"][0][moved] = (plan["headings"][0][moved] + 1) % 4
+    plan["headings"][1][1] = (plan["headings"][1][0] + 2) % 4
+    saved.write_text(json.dumps(plan))
+    checked = run(["check-fleet", saved, "--lifelong", "--problem", comp, "--format", "json"])
+    assert checked.exit_code == 1
+    assert json.loads(checked.stdout)["violations"]["turn"] >= 2
+    out = tmp_path / "result.json"
+    assert run(["fleet", "--lifelong", comp, "--steps", "20", "--rotation", "--output", out]).exit_code == 0
+    data = json.loads(out.read_text())
+    assert data["actionModel"] == "MAPF_T" and all(set(a.split(",")) <= set("FRCW") for a in data["actualPaths"])
+
+
+def test_rotation_needs_a_grid(run, trained_guitar, tmp_path):
+    robots = tmp_path / "robots.txt"
+    robots.write_text("L1\n")
+    tasks = tmp_path / "tasks.txt"
+    tasks.write_text("L9\n")
+    result = run(["fleet", "--lifelong", "--robots", robots, "--tasks", tasks, "--rotation"])
+    assert result.exit_code == 2 and "--rotation needs a grid layout" in result.stderr

@@ -28,8 +28,9 @@ class Checked:
     claimed: int | None  # the plan's own count of finished tasks, when it gives one
 
 
-def read_positions(text: str, source: str, layout) -> tuple[np.ndarray, dict[tuple[int, int], str], int | None]:
-    """(T + 1, R) locations (-1 off the floor), what those named, and the plan's claimed count."""
+def read_positions(text: str, source: str, layout) -> tuple[np.ndarray, np.ndarray | None, dict[tuple[int, int], str], int | None]:
+    """(T + 1, R) locations (-1 off the floor), (T + 1, R) headings (None without), what the
+    off-floor entries named, and the plan's claimed count of finished tasks."""
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
@@ -62,7 +63,15 @@ def read_positions(text: str, source: str, layout) -> tuple[np.ndarray, dict[tup
     if steps is not None and steps != length - 1:
         raise InputError(f"{source}: 'steps' says {shown(str(steps))}, the paths have {length - 1:,} steps")
     claimed = data.get("finished")
-    return plan, unknown, len(claimed) if isinstance(claimed, list) else None
+    headings, turned = data.get("headings"), None
+    if headings is not None:
+        try:
+            turned = np.array(headings, dtype=np.int64).T
+        except (TypeError, ValueError):
+            turned = None
+        if turned is None or turned.shape != plan.shape:
+            raise InputError(f"{source}: 'headings' must be one list of {length:,} headings (0 to 3) per robot, like 'paths'")
+    return plan, turned, unknown, len(claimed) if isinstance(claimed, list) else None
 
 
 def recount(plan: np.ndarray, problem: Problem, rule: str) -> list[tuple[int, int, int]]:
@@ -87,8 +96,15 @@ def recount(plan: np.ndarray, problem: Problem, rule: str) -> list[tuple[int, in
 
 
 def check_positions(text: str, source: str, problem: Problem, rule: str) -> tuple[Checked, dict[tuple[int, int], str]]:
-    plan, unknown, claimed = read_positions(text, source, problem.layout)
+    plan, headings, unknown, claimed = read_positions(text, source, problem.layout)
     if plan.shape[1] != len(problem.starts):
         raise InputError(f"{source}: the plan has {plan.shape[1]:,} robots, the problem {len(problem.starts):,}")
     violations = Rules(problem.layout).check(plan, np.array(problem.starts, dtype=np.int64), None)
+    if headings is not None:  # the rotation model: every step F, R, C or W, facing east at t = 0
+        from qroute.fleet.lifelong.rotation import check_layout, check_moves
+
+        for k in np.flatnonzero(headings[0] != 0).tolist():
+            violations.append(Violation("turn", k, 0, f"starts facing {int(headings[0, k])}, not east (0)"))
+        violations += [Violation("turn", k, t, detail) for k, t, detail in check_moves(plan, headings, check_layout(problem.layout))]
+        violations.sort(key=lambda v: v.t)
     return Checked(len(plan) - 1, recount(plan, problem, rule), violations, claimed), unknown

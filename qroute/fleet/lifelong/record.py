@@ -1,7 +1,7 @@
 """A lifelong run written out: the competition's output JSON and qroute's positions JSON.
 
 The competition's file (what its visualiser reads): ``actionModel``, ``AllValid``, ``teamSize``,
-``start``, ``numTaskFinished``, ``sumOfCost`` (moves made, waits not counted), ``makespan`` (the
+``start``, ``numTaskFinished``, ``sumOfCost`` (actions that are not waits: moves, and turns with ``--rotation``), ``makespan`` (the
 steps run), ``actualPaths`` (one comma-separated action string per robot), ``plannerPaths`` (the
 same: a late step's plan is not kept), ``plannerTimes`` (seconds per step), ``errors`` (conflicts:
 none, every step is checked by construction), ``events`` (per robot ``[task, step, "assigned" |
@@ -13,10 +13,12 @@ Actions. The competition's rotation model writes ``F`` (forward), ``R`` (turn cl
 the compass direction taken, one letter per action: ``N`` (up, row - 1), ``S`` (down, row + 1),
 ``O`` (left, column - 1; "ouest", since ``W`` is the wait) and ``E`` (right, column + 1); ``W`` a
 wait. ``actionModel`` is ``"qroute-4-connected"`` so no reader takes them for the rotation model's
-letters. Off grids a move is written as the name of the location moved to.
+letters. With ``--rotation`` the actions are the competition's own and ``actionModel`` is
+``"MAPF_T"``. Off grids a move is written as the name of the location moved to.
 
 Positions JSON: ``{"steps": T, "paths": [[location at t = 0 .. T], ...], "finished": [...]}``,
-locations as row * width + col on grids and names on graph layouts.
+locations as row * width + col on grids and names on graph layouts; with ``--rotation`` also
+``"headings"``, one list per robot (0 east, 1 south, 2 west, 3 north).
 """
 
 from __future__ import annotations
@@ -55,11 +57,17 @@ def _place(layout, location: int) -> list[Any]:
 def competition_output(run: Run) -> dict:
     layout, problem = run.problem.layout, run.problem
     plan = run.plan_array()
-    moves = int((plan[1:] != plan[:-1]).sum()) if len(plan) > 1 else 0
-    paths = [actions(layout, plan[:, k]) for k in range(plan.shape[1])]
+    if run.headings is not None:
+        from qroute.fleet.lifelong.rotation import actions as turns
+
+        heads = np.stack(run.headings)
+        paths = [turns(plan[:, k].tolist(), heads[:, k].tolist()) for k in range(plan.shape[1])]
+    else:
+        paths = [actions(layout, plan[:, k]) for k in range(plan.shape[1])]
+    moves = sum(a != "W" for p in paths for a in p.split(",") if p)
     used = sorted({line for events in run.events for line, _, _ in events})
     return {
-        "actionModel": "qroute-4-connected",
+        "actionModel": "MAPF_T" if run.headings is not None else "qroute-4-connected",
         "AllValid": "Yes",
         "teamSize": plan.shape[1],
         "start": [[*_place(layout, int(s)), "E"] if layout.grid is not None else _place(layout, int(s)) for s in problem.starts],
@@ -82,7 +90,7 @@ def positions_output(run: Run) -> dict:
     layout = run.problem.layout
     plan = run.plan_array()
     table = [written(layout, v) for v in range(layout.size)]
-    return {
+    out: dict[str, Any] = {
         "steps": run.done,
         "paths": [[table[v] for v in plan[:, k].tolist()] for k in range(plan.shape[1])],
         "finished": [{"robot": k, "task": line, "step": t} for k, line, t in run.finished],
@@ -90,3 +98,7 @@ def positions_output(run: Run) -> dict:
         "lateSteps": run.late,
         "seed": run.seed,
     }
+    if run.headings is not None:
+        heads = np.stack(run.headings)
+        out["headings"] = [heads[:, k].tolist() for k in range(heads.shape[1])]
+    return out

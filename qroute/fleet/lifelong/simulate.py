@@ -44,6 +44,7 @@ class Run:
     late: int = 0
     interrupted: bool = False
     setup_seconds: float = 0.0
+    headings: list[np.ndarray] | None = None  # with rotation: headings at t = 0, 1, ..., done
 
     @property
     def done(self) -> int:
@@ -53,22 +54,29 @@ class Run:
         return np.stack(self.plan)
 
 
-def simulate(model, problem: Problem, rule: str, steps: int, step_time: float, seed: int, on_step=None) -> Run:
-    """Run ``steps`` steps; ``on_step(run)`` hears after each. Ctrl-C ends the run early (``interrupted``)."""
+def simulate(model, problem: Problem, rule: str, steps: int, step_time: float, seed: int, on_step=None, rotation: bool = False) -> Run:
+    """Run ``steps`` steps; ``on_step(run)`` hears after each. Ctrl-C ends the run early (``interrupted``).
+    ``rotation``: the competition's heading model (qroute.fleet.lifelong.rotation), every robot facing east at t = 0."""
+    from qroute.fleet.lifelong import rotation as turning
+
     started = time.perf_counter()
     layout = problem.layout
+    cells = turning.check_layout(layout) if rotation else None
     guide = Guidance(model)
     for cell in sorted({c for task in problem.tasks for c in task}):
         model.column(cell)  # an untrained task cell: route's advice, before any step
-    cells = sorted({c for task in problem.tasks for c in task})
-    if len(cells) * layout.size <= PREPARE_ALL_CELLS:
-        guide.prepare(cells)
+    wanted = sorted({c for task in problem.tasks for c in task})
+    if len(wanted) * layout.size <= PREPARE_ALL_CELLS:
+        guide.prepare(wanted)
     rng = np.random.default_rng(seed)
     pibt = Pibt(layout, rng)
     n = len(problem.starts)
     run = Run(problem, rule, steps, step_time, seed, events=[[] for _ in range(n)])
     positions = np.array(problem.starts, dtype=np.int64)
     run.plan.append(positions.copy())
+    headings = np.zeros(n, dtype=np.int64)
+    if rotation:
+        run.headings = [headings.copy()]
     assigner = Assigner(rule, n, len(problem.tasks))
     task: list[int | None] = [None] * n
     errand = [0] * n
@@ -104,6 +112,9 @@ def simulate(model, problem: Problem, rule: str, steps: int, step_time: float, s
             if spent > step_time:
                 run.late += 1
                 nxt = positions.copy()
+            if cells is not None and run.headings is not None:
+                nxt, headings = turning.rotate_step(positions, headings, nxt, cells)
+                run.headings.append(headings.copy())
             positions = nxt
             run.plan.append(positions.copy())
             arrived = np.flatnonzero(positions == goals).tolist()
