@@ -3,6 +3,7 @@ tasks finished, tasks per step, planning time per step (median, max), late steps
 
     python benchmarks/bench_lifelong.py                    # 100 robots x 500 steps, 400 robots x 1,000 steps
     python benchmarks/bench_lifelong.py --runs 100:500 200:500 --errands 2
+    python benchmarks/bench_lifelong.py --rotation          # forward / turn / wait
 
 The map: MovingAI's random-32-32-20 (819 floor cells, the competition's random map) from
 ../shared/maps/mapf when there, else a generated 32 x 32 map with 20% obstacles (its largest
@@ -82,6 +83,7 @@ def main() -> None:
     parser.add_argument("--runs", nargs="+", default=["100:500", "400:1000"], help="ROBOTS:STEPS pairs")
     parser.add_argument("--errands", type=int, default=1)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--rotation", action="store_true", help="the competition's heading model (target: 60%% of the best)")
     args = parser.parse_args()
     sys.path.insert(0, str(ROOT))
     import numpy as np
@@ -108,7 +110,7 @@ def main() -> None:
             path = problem(tmp, map_path, robots, args.errands, args.seed)
             with open_model(model) as m:
                 prob = read_problem(path, m.layout)
-                run = simulate(m, prob, "roundrobin", steps, 1.0, args.seed)
+                run = simulate(m, prob, "roundrobin", steps, 1.0, args.seed, rotation=args.rotation)
             conflicts = len(Rules(prob.layout).check(run.plan_array(), np.array(prob.starts), None))
             best = BEST.get((robots, steps)) if args.errands == 1 else None
             share = f"{len(run.finished) / best:.0%}" if best else "-"
