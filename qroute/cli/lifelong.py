@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 import statistics
 import sys
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -87,6 +88,7 @@ def lifelong_fleet(
     from qroute.fleet.lifelong.simulate import simulate
     from qroute.model.trained import open_model
     from qroute.output import formats
+    from qroute.output.terminal import ProgressBar
 
     check_options(problem_file, robots, tasks, steps, step_time, assign)
     if fmt not in ("text", "json", "positions"):
@@ -104,7 +106,16 @@ def lifelong_fleet(
         problem = load_problem(model.layout, problem_file, robots, tasks)
         rule = rule_of(problem, assign)
         try:
-            run = simulate(model, problem, rule, steps, step_time, seed, rotation=rotation)
+            with ProgressBar(out) as bar:
+                shown_at = [0.0]
+
+                def on_step(run) -> None:  # the bar, at most ten times a second: steps and the running throughput
+                    now = time.monotonic()
+                    if now - shown_at[0] >= 0.1 or run.done == steps:
+                        shown_at[0] = now
+                        bar.update("lifelong", run.done, steps, f"steps, {len(run.finished) / max(1, run.done):.2f} tasks/step")
+
+                run = simulate(model, problem, rule, steps, step_time, seed, on_step=on_step if bar.enabled else None, rotation=rotation)
         except RouteError as exc:
             source = model.layout.source or "MAP"
             raise RouteError(
