@@ -4,6 +4,7 @@ tasks finished, tasks per step, planning time per step (median, max), late steps
     python benchmarks/bench_lifelong.py                    # 100 robots x 500 steps, 400 robots x 1,000 steps
     python benchmarks/bench_lifelong.py --runs 100:500 200:500 --errands 2
     python benchmarks/bench_lifelong.py --rotation          # forward / turn / wait
+    python benchmarks/bench_lifelong.py --runs 100:500 --warehouse   # and 1,000 robots on ~40,000 floor cells
 
 The map: MovingAI's random-32-32-20 (819 floor cells, the competition's random map) from
 ../shared/maps/mapf when there, else a generated 32 x 32 map with 20% obstacles (its largest
@@ -54,6 +55,59 @@ def the_map(tmp: Path) -> Path:
     return path
 
 
+def warehouse(tmp: Path, height: int, width: int) -> Path:
+    """A narrow-aisle warehouse: rows of 10 x 2 shelving blocks, one-cell aisles between rows,
+    one-cell gaps between blocks, an open border."""
+    rows = [["."] * width for _ in range(height)]
+    for top in range(3, height - 3, 3):
+        for left in range(6, width - 16, 11):
+            for r in (top, top + 1):
+                if r < height - 3:
+                    for c in range(left, left + 10):
+                        rows[r][c] = "@"
+    path = tmp / f"warehouse-{height}-{width}.map"
+    path.write_text(f"type octile\nheight {height}\nwidth {width}\nmap\n" + "\n".join("".join(r) for r in rows) + "\n")
+    return path
+
+
+def warehouse_run(tmp: Path, height: int, width: int, robots: int, steps: int, picks: int, seed: int) -> None:
+    """1,000 robots on a large warehouse: the model trained for ``picks`` task cells only (--goal)."""
+    import numpy as np
+
+    from qroute.fleet.lifelong.files import read_problem
+    from qroute.fleet.lifelong.simulate import simulate
+    from qroute.fleet.rules import Rules
+    from qroute.model.trained import open_model
+
+    map_path = warehouse(tmp, height, width)
+    rows = map_path.read_text().split("\n")[4 : 4 + height]
+    free = [r * width + c for r in range(height) for c in range(width) if rows[r][c] == "."]
+    rng = np.random.default_rng(seed)
+    starts = rng.choice(free, robots, replace=False)
+    cells = rng.choice(free, picks, replace=False)
+    tasks = rng.choice(cells, 20_000)
+    (tmp / "wh.agents").write_text(f"{robots}\n" + "".join(f"{s}\n" for s in starts))
+    (tmp / "wh.tasks").write_text("20000\n" + "".join(f"{t}\n" for t in tasks))
+    spec = {"mapFile": map_path.name, "agentFile": "wh.agents", "taskFile": "wh.tasks", "teamSize": robots}
+    (tmp / "wh.json").write_text(json.dumps(spec))
+    model = tmp / "wh-model.npz"
+    goals = [a for c in sorted(cells.tolist()) for a in ("--goal", f"r{c // width}c{c % width}")]
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "QROUTE_MODEL": str(model)}
+    began = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "qroute", "train", str(map_path), *goals, "-q"], env=env, check=True)
+    train = time.perf_counter() - began
+    with open_model(model) as m:
+        prob = read_problem(tmp / "wh.json", m.layout)
+        run = simulate(m, prob, "roundrobin", steps, 1.0, seed)
+    conflicts = len(Rules(prob.layout).check(run.plan_array(), np.array(prob.starts), None))
+    print(
+        f"\nwarehouse {height} x {width}, {len(free):,} floor cells, {picks} task cells trained in {train:.1f} s: {robots:,} robots, "
+        f"{steps:,} steps, {len(run.finished):,} tasks ({len(run.finished) / steps:.2f}/step); step median "
+        f"{statistics.median(run.times) * 1000:.1f} ms, max {max(run.times) * 1000:.1f} ms, {run.late} late, setup "
+        f"{run.setup_seconds:.1f} s, {conflicts} conflicts"
+    )
+
+
 def problem(tmp: Path, map_path: Path, robots: int, errands: int, seed: int) -> Path:
     import numpy as np
 
@@ -83,6 +137,7 @@ def main() -> None:
     parser.add_argument("--runs", nargs="+", default=["100:500", "400:1000"], help="ROBOTS:STEPS pairs")
     parser.add_argument("--errands", type=int, default=1)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--warehouse", action="store_true", help="also 1,000 robots x 1,000 steps on a 40,000-floor-cell warehouse")
     parser.add_argument("--rotation", action="store_true", help="the competition's heading model (target: 60%% of the best)")
     args = parser.parse_args()
     sys.path.insert(0, str(ROOT))
@@ -120,6 +175,8 @@ def main() -> None:
                 f"{statistics.median(run.times) * 1000:.2f} | {max(run.times) * 1000:.1f} | {run.late} | {conflicts} |",
                 flush=True,
             )
+        if args.warehouse:
+            warehouse_run(tmp, 340, 260, 1000, 1000, 300, args.seed)
 
 
 if __name__ == "__main__":

@@ -119,7 +119,8 @@ def lifelong_fleet(
         except RouteError as exc:
             source = model.layout.source or "MAP"
             raise RouteError(
-                f"a task cell is not a trained goal: {str(exc).split('; to keep')[0]}; train every goal: qroute train {source}"
+                f"a task cell is not a trained goal: {str(exc).split('; to keep')[0]}; train every goal: qroute train {source} "
+                "(or just the task cells, each with --goal)"
             ) from None
     record = positions_output(run) if fmt == "positions" else competition_output(run)
     if target is not None:

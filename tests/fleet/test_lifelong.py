@@ -296,3 +296,16 @@ def test_rotation_needs_a_grid(run, trained_guitar, tmp_path):
     tasks.write_text("L9\n")
     result = run(["fleet", "--lifelong", "--robots", robots, "--tasks", tasks, "--rotation"])
     assert result.exit_code == 2 and "--rotation needs a grid layout" in result.stderr
+
+
+def test_an_untrained_task_cell(run, tmp_path):
+    assert run(["train", GUITAR, "--goal", "L9", "-q"]).exit_code == 0
+    robots = tmp_path / "robots.txt"
+    robots.write_text("L1\n")
+    tasks = tmp_path / "tasks.txt"
+    tasks.write_text("L9\nL3\n")
+    result = run(["fleet", "--lifelong", "--robots", robots, "--tasks", tasks, "--steps", "5"])
+    assert result.exit_code == 1
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "a task cell is not a trained goal: the model was not trained for goal 'L3'" in lines[0]
+    assert "(or just the task cells, each with --goal)" in lines[0]
