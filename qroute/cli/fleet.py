@@ -100,10 +100,10 @@ def fleet_command(
     if lifelong:
         from qroute.cli.lifelong import lifelong_fleet
 
-        if scenario is not None or agents is not None or image is not None:
-            raise OptionError("--lifelong does not take --scenario, --agents or --image")
+        if scenario is not None or agents is not None:
+            raise OptionError("--lifelong does not take --scenario or --agents")
         lifelong_fleet(
-            streams(), robots, lifelong_robots, tasks, model_path(model), fmt.value, steps, step_time, assign, seed, output, rotation
+            streams(), robots, lifelong_robots, tasks, model_path(model), fmt.value, steps, step_time, assign, seed, output, rotation, image
         )
         return
     if lifelong_robots is not None or tasks is not None or assign is not None or rotation:

@@ -23,6 +23,7 @@ if TYPE_CHECKING:
 MAX_STEPS = 1_000_000
 MAX_STEP_TIME = 60.0
 MAX_FILE_BYTES = 256 << 20
+IMAGE_STEPS = 100  # --image animates this many first steps
 
 
 def _read(source: str, what: str) -> str:
@@ -83,6 +84,7 @@ def lifelong_fleet(
     seed: int,
     output: Path | None,
     rotation: bool = False,
+    image: Path | None = None,
 ) -> None:
     from qroute.fleet.lifelong.record import competition_output, positions_output
     from qroute.fleet.lifelong.simulate import simulate
@@ -96,12 +98,18 @@ def lifelong_fleet(
             f"with --lifelong, --format is json (the competition's output file, also for text) or positions, got {shown(fmt)}"
         )
     target = None
+    inputs: list[tuple[str, Any]] = [("the model", model_path), ("the problem file", problem_file)]
+    inputs += [("the robots file", robots), ("the tasks file", tasks)]
     if output is not None:
         from qroute.output.writing import check_output
 
-        inputs: list[tuple[str, Any]] = [("the model", model_path), ("the problem file", problem_file)]
-        inputs += [("the robots file", robots), ("the tasks file", tasks)]
-        target = check_output(output, "--output", inputs)
+        target = check_output(output, "--output", [*inputs, ("the --image file", image)])
+    if image is not None:
+        from qroute.fleet.picture import check_fleet_image
+
+        if image.suffix.lower() != ".gif":
+            raise OptionError(f"with --lifelong, --image animates the first {IMAGE_STEPS} steps: give a file name ending in .gif")
+        check_fleet_image(image, [*inputs, ("the --output file", output)])
     with open_model(model_path) as model:
         problem = load_problem(model.layout, problem_file, robots, tasks)
         rule = rule_of(problem, assign)
@@ -133,6 +141,12 @@ def lifelong_fleet(
     out.note(summary(run))
     if output is not None:
         out.note(f"plan written to {output}")
+    if image is not None:
+        from qroute.fleet.lifelong.record import picture_record
+        from qroute.fleet.picture import draw_fleet
+
+        path = draw_fleet(image, picture_record(run, IMAGE_STEPS))
+        out.note(f"picture written to {path} (the first {min(run.done, IMAGE_STEPS):,} steps; squares: each robot's first errand)")
     if run.interrupted:
         out.out.flush()
         raise Interrupted(f"interrupted at step {run.done:,} of {steps:,}: the plan so far is written")

@@ -309,3 +309,13 @@ def test_an_untrained_task_cell(run, tmp_path):
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "a task cell is not a trained goal: the model was not trained for goal 'L3'" in lines[0]
     assert "(or just the task cells, each with --goal)" in lines[0]
+
+
+def test_lifelong_gif(run, comp, tmp_path):
+    image = tmp_path / "run.gif"
+    result = run(["fleet", "--lifelong", comp, "--steps", "12", "--image", image, "--format", "positions"])
+    assert result.exit_code == 0, result.stderr
+    assert image.read_bytes()[:4] == b"GIF8"
+    assert "the first 12 steps; squares: each robot's first errand" in result.stderr
+    refused = run(["fleet", "--lifelong", comp, "--image", tmp_path / "run.png"])
+    assert refused.exit_code == 2 and "give a file name ending in .gif" in refused.stderr

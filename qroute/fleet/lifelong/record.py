@@ -23,6 +23,7 @@ locations as row * width + col on grids and names on graph layouts; with ``--rot
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -102,3 +103,20 @@ def positions_output(run: Run) -> dict:
         heads = np.stack(run.headings)
         out["headings"] = [heads[:, k].tolist() for k in range(heads.shape[1])]
     return out
+
+
+@dataclass
+class Picture:
+    """What ``qroute.fleet.picture.draw_fleet`` reads, for the first steps of a lifelong run."""
+
+    layout: Any
+    plan: np.ndarray
+    starts: np.ndarray
+    goals: np.ndarray  # each robot's first errand (goals change as tasks arrive; the squares stay)
+
+
+def picture_record(run: Run, steps: int) -> Picture:
+    plan = run.plan_array()[: steps + 1]
+    first = [events[0][0] if events else None for events in run.events]
+    goals = np.array([run.problem.tasks[line][0] if line is not None else s for line, s in zip(first, run.problem.starts)], dtype=np.int64)
+    return Picture(run.problem.layout, plan, plan[0], goals)
