@@ -95,6 +95,7 @@ def fleet_command(
     rotation: bool = typer.Option(
         False, "--rotation", help="With --lifelong: robots have headings; per step forward, turn 90 degrees, or wait."
     ),
+    per_robot: bool = typer.Option(False, "--per-robot", help="With --lifelong: the summary's figures for every robot too (stderr)."),
 ) -> None:
     """Plan collision-free routes for a fleet of robots at once (LaCAM* with PIBT, guided by the model)."""
     if lifelong:
@@ -103,11 +104,24 @@ def fleet_command(
         if scenario is not None or agents is not None:
             raise OptionError("--lifelong does not take --scenario or --agents")
         lifelong_fleet(
-            streams(), robots, lifelong_robots, tasks, model_path(model), fmt.value, steps, step_time, assign, seed, output, rotation, image
+            streams(),
+            robots,
+            lifelong_robots,
+            tasks,
+            model_path(model),
+            fmt.value,
+            steps,
+            step_time,
+            assign,
+            seed,
+            output,
+            rotation,
+            image,
+            per_robot,
         )
         return
-    if lifelong_robots is not None or tasks is not None or assign is not None or rotation:
-        raise OptionError("--robots, --tasks, --assign and --rotation go with --lifelong")
+    if lifelong_robots is not None or tasks is not None or assign is not None or rotation or per_robot:
+        raise OptionError("--robots, --tasks, --assign, --rotation and --per-robot go with --lifelong")
     fleet(streams(), robots, scenario, agents, model_path(model), fmt.value, time_limit, seed, output, image)
 
 

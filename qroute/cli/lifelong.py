@@ -85,6 +85,7 @@ def lifelong_fleet(
     output: Path | None,
     rotation: bool = False,
     image: Path | None = None,
+    per_robot: bool = False,
 ) -> None:
     from qroute.fleet.lifelong.record import competition_output, positions_output
     from qroute.fleet.lifelong.simulate import simulate
@@ -139,6 +140,9 @@ def lifelong_fleet(
     else:
         formats.write_json(out.out, record)
     out.note(summary(run))
+    if per_robot:
+        for line in robot_lines(run):
+            out.note(line)
     if output is not None:
         out.note(f"plan written to {output}")
     if image is not None:
@@ -150,6 +154,21 @@ def lifelong_fleet(
     if run.interrupted:
         out.out.flush()
         raise Interrupted(f"interrupted at step {run.done:,} of {steps:,}: the plan so far is written")
+
+
+def robot_lines(run) -> list[str]:
+    """Per robot: tasks finished, tasks per step, moves, waits (planning time is the fleet's, not a robot's)."""
+    plan = run.plan_array()
+    moved = (plan[1:] != plan[:-1]).sum(axis=0) if len(plan) > 1 else plan[0] * 0
+    counts = [0] * plan.shape[1]
+    for k, _, _ in run.finished:
+        counts[k] += 1
+    done = max(1, run.done)
+    return [
+        f"robot {k}: {counts[k]:,} tasks finished, {counts[k] / done:.3f} per step, {int(moved[k]):,} moves, "
+        f"{run.done - int(moved[k]):,} waits"
+        for k in range(plan.shape[1])
+    ]
 
 
 def summary(run) -> str:

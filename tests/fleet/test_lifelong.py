@@ -249,7 +249,9 @@ def test_ctrl_c_writes_the_plan_so_far(run, comp, monkeypatch):
 
 
 def test_option_errors(run, comp):
-    assert "--robots, --tasks, --assign and --rotation go with --lifelong" in run(["fleet", "x.txt", "--assign", "greedy"]).stderr
+    assert (
+        "--robots, --tasks, --assign, --rotation and --per-robot go with --lifelong" in run(["fleet", "x.txt", "--assign", "greedy"]).stderr
+    )
     assert "--assign must be greedy or roundrobin" in run(["fleet", "--lifelong", comp, "--assign", "nearest"]).stderr
     assert "--steps must be in" in run(["fleet", "--lifelong", comp, "--steps", "0"]).stderr
     assert "--lifelong needs a problem JSON" in run(["fleet", "--lifelong"]).stderr
@@ -319,3 +321,15 @@ def test_lifelong_gif(run, comp, tmp_path):
     assert "the first 12 steps; squares: each robot's first errand" in result.stderr
     refused = run(["fleet", "--lifelong", comp, "--image", tmp_path / "run.png"])
     assert refused.exit_code == 2 and "give a file name ending in .gif" in refused.stderr
+
+
+def test_per_robot_figures(run, comp):
+    result = run(["fleet", "--lifelong", comp, "--steps", "30", "--per-robot", "--format", "positions"])
+    assert result.exit_code == 0, result.stderr
+    plan = json.loads(result.stdout)
+    lines = [line for line in result.stderr.splitlines() if line.startswith("robot ")]
+    assert len(lines) == 8
+    for k, line in enumerate(lines):
+        mine = sum(1 for f in plan["finished"] if f["robot"] == k)
+        moves = sum(1 for a, b in zip(plan["paths"][k], plan["paths"][k][1:]) if a != b)
+        assert line.startswith(f"robot {k}: {mine} tasks finished") and f", {moves} moves, {30 - moves} waits" in line
