@@ -10,6 +10,8 @@ Each step's plan is timed; a step whose planning took longer than ``step_time`` 
 every robot waits (a late step, counted) -- the competition's rule. Apart from late steps (which
 depend on the machine) a run is reproducible: the same problem, rule and seed give the same plan.
 
+Every ``SWAP_REST``-th step is planned without PIBT's swap operation (see there).
+
 Guidance rows are kept per robot, in (R, N) tables updated only when a robot's goal changes, so a
 step costs O(R * degree) plus O(N) per new goal, whatever the number of task cells.
 """
@@ -27,6 +29,10 @@ from qroute.fleet.lifelong.files import Problem
 from qroute.fleet.pibt import Pibt
 
 SWAP = True  # PIBT's swap operation: without it 400 robots on 819 cells finish less than half as many tasks
+# ... but on every step it makes livelocks at high density (pairs backing off in turn, for hundreds of
+# steps): every SWAP_REST-th step is planned without it, which breaks them (400 robots, 819 cells:
+# 4,064-5,561 tasks over four seeds with it on every step, 5,519-5,672 with this).
+SWAP_REST = 4
 PREPARE_ALL_CELLS = 40_000_000  # distinct task cells x locations: rank every task cell before step 0 below this
 
 
@@ -106,7 +112,7 @@ def simulate(model, problem: Problem, rule: str, steps: int, step_time: float, s
     try:
         for t in range(1, steps + 1):
             began = time.perf_counter()
-            nxt = pibt.step(positions, ranks, columns, priorities, *((walks, goals) if SWAP else ()))
+            nxt = pibt.step(positions, ranks, columns, priorities, *((walks, goals) if SWAP and t % SWAP_REST else ()))
             spent = time.perf_counter() - began
             run.times.append(spent)
             if spent > step_time:
