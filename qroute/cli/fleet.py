@@ -63,7 +63,9 @@ def fleet_command(
     ),
     model: Optional[Path] = ModelOption,
     fmt: FleetFormat = typer.Option(
-        FleetFormat.text, "--format", help="Output: text, json, csv (robot,t,location) or result (the LaCAM/PIBT result file, grids)."
+        FleetFormat.text,
+        "--format",
+        help="Output: text, json, csv (robot,t,location) or result (the LaCAM/PIBT result file, grids); --lifelong: json or positions.",
     ),
     time_limit: float = typer.Option(10.0, "--time-limit", help="Seconds to plan and improve, in (0, 3600]."),
     seed: int = typer.Option(0, help="Seed of the planner's random generator; the same input and seed give the same plan."),
