@@ -135,15 +135,12 @@ def show_policy(
     image: Optional[Path] = ImageOption,
 ) -> None:
     """Show the best move from every location toward a goal (on a terminal in colour: over a heat map of the values)."""
-    from qroute.model.trained import open_model
     from qroute.output import formats
     from qroute.routing.routes import arriving_next_hops
 
     out = streams()
-    image = image_path(image, inputs=[("the model", model_path(model))])
-    trained = open_model(model_path(model))
+    image, trained, target = _goal_view(model, goal, image)
     layout = trained.layout
-    target = shown_goal(trained, goal)
     next_hops = arriving_next_hops(trained, target)  # reads this goal only
     if fmt is None:
         fmt = PolicyFormat.map if out.out_is_terminal and layout.grid is not None else PolicyFormat.csv
@@ -171,6 +168,15 @@ def show_policy(
     _draw_policy(out, image, trained, target)
 
 
+def _goal_view(model: Optional[Path], goal: Optional[str], image: Optional[Path]) -> tuple[Optional[Path], Model, int]:
+    """What show-policy and show-values start from: the checked ``--image``, the model, the goal shown."""
+    from qroute.model.trained import open_model
+
+    image = image_path(image, inputs=[("the model", model_path(model))])
+    trained = open_model(model_path(model))
+    return image, trained, shown_goal(trained, goal)
+
+
 def _draw_policy(out: Streams, image: Optional[Path], trained: Model, target: int) -> None:
     if image is not None:
         from qroute.output.pictures.draw import draw_policy
@@ -187,15 +193,13 @@ def show_values(
     image: Optional[Path] = ImageOption,
 ) -> None:
     """Print V(s) = max_a Q(s, a) of every location for a goal (empty where the goal cannot be reached)."""
-    from qroute.model.trained import goal_values, open_model
+    from qroute.model.trained import goal_values
     from qroute.output import formats
     from qroute.output.pictures.data import layout_hazards
 
     out = streams()
-    image = image_path(image, inputs=[("the model", model_path(model))])
-    trained = open_model(model_path(model))
+    image, trained, target = _goal_view(model, goal, image)
     layout = trained.layout
-    target = shown_goal(trained, goal)
     values = goal_values(trained, target)  # reads this goal only
     fmt = table_format(out, fmt)
     if fmt is TableFormat.table:

@@ -82,29 +82,19 @@ def _physical_lines(text: str) -> Iterator[str]:
 
 def csv_records(text: str, delimiter: str, source: str) -> Iterator[tuple[int, list[str]]]:
     """Each CSV record with the number of the line it starts on; blank lines are skipped."""
-    limit = csv.field_size_limit()
-    csv.field_size_limit(max(limit, len(text) + 1))
-    try:
-        lines = _physical_lines(text)
-        reader = csv.reader(lines, delimiter=delimiter, strict=True)
-        first = 1
-        while True:
-            try:
-                fields = next(reader)
-            except StopIteration:
-                return
-            except csv.Error as exc:
-                raise InputError(f"{source}:{reader.line_num}: not valid {'CSV' if delimiter == ',' else 'TSV'}: {exc}") from None
-            if fields and any(f.strip() for f in fields):
-                yield first, fields
-            first = reader.line_num + 1
-    finally:
-        csv.field_size_limit(limit)
+    for first, fields, _ in _records(text, delimiter, source, track_quotes=False):
+        yield first, fields
 
 
 def quoted_csv_records(text: str, delimiter: str, source: str) -> Iterator[tuple[int, list[str], list[bool]]]:
     """As ``csv_records``, with whether each field was quoted: a quoted field is kept exactly as it
     is (leading and trailing spaces, U+2028, a leading ``#``), an unquoted one may be trimmed."""
+    yield from _records(text, delimiter, source, track_quotes=True)
+
+
+def _records(text: str, delimiter: str, source: str, track_quotes: bool) -> Iterator[tuple[int, list[str], list[bool]]]:
+    """The records of ``text`` with their first line numbers, blank records skipped; with
+    ``track_quotes``, whether each field was quoted (else all False, without the cost of finding out)."""
     seen: list[str] = []
 
     def recorded(lines: Iterator[str]) -> Iterator[str]:
@@ -115,7 +105,8 @@ def quoted_csv_records(text: str, delimiter: str, source: str) -> Iterator[tuple
     limit = csv.field_size_limit()
     csv.field_size_limit(max(limit, len(text) + 1))
     try:
-        reader = csv.reader(recorded(_physical_lines(text)), delimiter=delimiter, strict=True)
+        lines = _physical_lines(text)
+        reader = csv.reader(recorded(lines) if track_quotes else lines, delimiter=delimiter, strict=True)
         first = 1
         while True:
             try:
@@ -124,8 +115,11 @@ def quoted_csv_records(text: str, delimiter: str, source: str) -> Iterator[tuple
                 return
             except csv.Error as exc:
                 raise InputError(f"{source}:{reader.line_num}: not valid {'CSV' if delimiter == ',' else 'TSV'}: {exc}") from None
-            quoted = _quoted_fields("".join(seen), delimiter, len(fields))
-            seen.clear()
+            if track_quotes:
+                quoted = _quoted_fields("".join(seen), delimiter, len(fields))
+                seen.clear()
+            else:
+                quoted = [False] * len(fields)
             if fields and any(f.strip() or q for f, q in zip(fields, quoted)):
                 yield first, fields, quoted
             first = reader.line_num + 1
