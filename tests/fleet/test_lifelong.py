@@ -333,3 +333,23 @@ def test_per_robot_figures(run, comp):
         mine = sum(1 for f in plan["finished"] if f["robot"] == k)
         moves = sum(1 for a, b in zip(plan["paths"][k], plan["paths"][k][1:]) if a != b)
         assert line.startswith(f"robot {k}: {mine} tasks finished") and f", {moves} moves, {30 - moves} waits" in line
+
+
+@pytest.mark.parametrize("kind", ["fifo", "folder", "missing", "not utf-8"])
+def test_a_hostile_problem_file_is_one_line(run, comp, tmp_path, kind):
+    import os
+
+    path = tmp_path / "hostile.json"
+    if kind == "fifo":
+        os.mkfifo(path)
+        expected = f"error: {path}: is not a regular file (it is a FIFO); give a problem file\n"
+    elif kind == "folder":
+        path.mkdir()
+        expected = f"error: {path}: is a directory, not a problem file\n"
+    elif kind == "missing":
+        expected = f"error: {path}: no such problem file\n"
+    else:
+        path.write_bytes(b"\xff\xfe{")
+        expected = f"error: {path}: not a text file (it is not UTF-8)\n"
+    result = run(["fleet", "--lifelong", path, "--steps", "5"])
+    assert (result.exit_code, result.stdout, result.stderr) == (2, "", expected)

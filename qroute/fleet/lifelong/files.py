@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from qroute.errors import InputError, QrouteError, shown
+from qroute.files.reading import read_text_file
 from qroute.layouts.layout import Layout
 
 COMPETITION_LEGEND = {"E": "floor", "S": "floor", "T": "blocked", "@": "blocked", ".": "floor"}
@@ -36,17 +37,9 @@ class Problem:
 
 
 def read_text(path: Path, what: str) -> str:
-    try:
-        size = path.stat().st_size
-        if size > MAX_FILE_BYTES:
-            raise InputError(f"{path}: the {what} is {size:,} bytes, more than the {MAX_FILE_BYTES:,} qroute reads")
-        return path.read_text(encoding="utf-8")
-    except InputError:
-        raise
-    except FileNotFoundError:
-        raise InputError(f"{path}: the {what} does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: cannot read the {what}: {exc}") from None
+    """The text of a competition file, through qroute's one capped reader (regular files only: a
+    FIFO or a device is refused instead of blocking)."""
+    return read_text_file(path, MAX_FILE_BYTES, InputError, what=what)
 
 
 def map_rows(path: Path) -> list[str]:
