@@ -197,7 +197,7 @@ def train(
             memory=memory,
             cluster=cluster,
             progress=progress.core,
-            announce=None if quiet else lambda plan: progress.note(reports.announcement(layout, plan)),
+            announce=lambda plan: _announce(progress, layout, plan, quiet),
         )
     warning = reports.replaced_warning(run.replaced, run.model, target.path)
     if warning:
@@ -218,6 +218,16 @@ def train(
     )
     if warning:
         out.warn(warning)
+
+
+def _announce(progress, layout: Layout, plan, quiet: bool) -> None:
+    """Before training: the plan's line (unless quiet) and its warnings (always)."""
+    from qroute.output import reports
+
+    if not quiet:
+        progress.note(reports.announcement(layout, plan))
+    for warning in plan.warnings:
+        progress.note(f"warning: {warning}")
 
 
 def _map_legend(passable: str, blocked: str) -> dict[str, str]:

@@ -14,6 +14,7 @@ from qroute.errors import OptionError, ResourceError, shown, shown_number
 from qroute.layouts.layout import REWARD_SCHEMES, Layout
 from qroute.mdp.environment import Q_DTYPE, Rewards, choose_rewards
 from qroute.mdp.exact import shortest_distances
+from qroute.mdp.hazards import cut_off_warning
 from qroute.progress import ProgressReport
 
 METHODS = ("q-learning", "sarsa", "value-iteration")
@@ -118,6 +119,8 @@ class Plan:
     # (N, G) shortest route in moves from every location to every goal, inf if none; None when the
     # routes were searched elsewhere (a cluster's shards keep theirs)
     hops: np.ndarray | None
+    # what the user should hear before training (hazards that cut routes off)
+    warnings: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -182,7 +185,23 @@ def plan_training(
         decay = options.decay
     else:  # SARSA learns the policy it follows: let exploration fade so that it ends near greedy
         decay = 1e-4 ** (1.0 / budget) if options.method == "sarsa" else 1.0
-    return Plan(layout, goals, rewards, slip, alpha, epsilon, decay, budget, auto_stop, longest, bytes_needed, options, hops)
+    warning = cut_off_warning(layout, goals, hops) if layout.hazards else None
+    return Plan(
+        layout,
+        goals,
+        rewards,
+        slip,
+        alpha,
+        epsilon,
+        decay,
+        budget,
+        auto_stop,
+        longest,
+        bytes_needed,
+        options,
+        hops,
+        (warning,) if warning else (),
+    )
 
 
 def check_goal_rewards(layout: Layout, goals: np.ndarray, rewards: Rewards, longest: int) -> None:
