@@ -136,7 +136,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", nargs="+", default=["100:500", "400:1000"], help="ROBOTS:STEPS pairs")
     parser.add_argument("--errands", type=int, default=1)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0, help="the instance's seed (starts, tasks)")
+    parser.add_argument("--planner-seeds", type=int, nargs="+", help="the planner's seeds on the same instance (default: --seed)")
     parser.add_argument("--warehouse", action="store_true", help="also 1,000 robots x 1,000 steps on a 40,000-floor-cell warehouse")
     parser.add_argument("--rotation", action="store_true", help="the competition's heading model (target: 60%% of the best)")
     args = parser.parse_args()
@@ -158,23 +159,33 @@ def main() -> None:
         train = time.perf_counter() - began
         print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
         print(f"map: {map_path.name}; trained every floor cell in {train:.1f} s\n")
-        print("| robots | steps | tasks finished | tasks/step | best published | share | step median ms | step max ms | late | conflicts |")
-        print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+        print(
+            "| robots | steps | planner seed | tasks finished | tasks/step | best published | share | step median ms | step max ms "
+            "| step max CPU ms | late | conflicts | turn errors |"
+        )
+        print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
         for run_spec in args.runs:
             robots, steps = (int(v) for v in run_spec.split(":"))
             path = problem(tmp, map_path, robots, args.errands, args.seed)
-            with open_model(model) as m:
-                prob = read_problem(path, m.layout)
-                run = simulate(m, prob, "roundrobin", steps, 1.0, args.seed, rotation=args.rotation)
-            conflicts = len(Rules(prob.layout).check(run.plan_array(), np.array(prob.starts), None))
-            best = BEST.get((robots, steps)) if args.errands == 1 else None
-            share = f"{len(run.finished) / best:.0%}" if best else "-"
-            shown_best = f"{best:,}" if best else "-"
-            print(
-                f"| {robots:,} | {steps:,} | {len(run.finished):,} | {len(run.finished) / steps:.2f} | {shown_best} | {share} | "
-                f"{statistics.median(run.times) * 1000:.2f} | {max(run.times) * 1000:.1f} | {run.late} | {conflicts} |",
-                flush=True,
-            )
+            for planner_seed in args.planner_seeds or [args.seed]:
+                with open_model(model) as m:
+                    prob = read_problem(path, m.layout)
+                    run = simulate(m, prob, "roundrobin", steps, 1.0, planner_seed, rotation=args.rotation)
+                conflicts = len(Rules(prob.layout).check(run.plan_array(), np.array(prob.starts), None))
+                turns = "-"
+                if run.headings is not None:
+                    from qroute.fleet.lifelong.rotation import check_layout, check_moves
+
+                    turns = str(len(check_moves(run.plan_array(), np.stack(run.headings), check_layout(prob.layout))))
+                best = BEST.get((robots, steps)) if args.errands == 1 else None
+                share = f"{len(run.finished) / best:.1%}" if best else "-"
+                shown_best = f"{best:,}" if best else "-"
+                print(
+                    f"| {robots:,} | {steps:,} | {planner_seed} | {len(run.finished):,} | {len(run.finished) / steps:.2f} | {shown_best} "
+                    f"| {share} | {statistics.median(run.times) * 1000:.2f} | {max(run.times) * 1000:.1f} | {max(run.cpu_times) * 1000:.1f} "
+                    f"| {run.late} | {conflicts} | {turns} |",
+                    flush=True,
+                )
         if args.warehouse:
             warehouse_run(tmp, 340, 260, 1000, 1000, 300, args.seed)
 

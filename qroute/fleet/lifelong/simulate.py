@@ -26,6 +26,7 @@ import numpy as np
 from qroute.fleet.guidance import Guidance
 from qroute.fleet.lifelong.assign import Assigner
 from qroute.fleet.lifelong.files import Problem
+from qroute.fleet.lifelong.headings import HeadingGuidance, HeadingPibt
 from qroute.fleet.pibt import Pibt
 
 SWAP = True  # PIBT's swap operation: without it 400 robots on 819 cells finish less than half as many tasks
@@ -47,6 +48,7 @@ class Run:
     finished: list[tuple[int, int, int]] = field(default_factory=list)  # (robot, task line, step)
     events: list[list[tuple[int, int, str]]] = field(default_factory=list)  # per robot: (task line, step, "assigned"/"finished")
     times: list[float] = field(default_factory=list)  # planning seconds of each step
+    cpu_times: list[float] = field(default_factory=list)  # the same steps' CPU seconds (this process)
     late: int = 0
     interrupted: bool = False
     setup_seconds: float = 0.0
@@ -72,10 +74,11 @@ def simulate(model, problem: Problem, rule: str, steps: int, step_time: float, s
     for cell in sorted({c for task in problem.tasks for c in task}):
         model.column(cell)  # an untrained task cell: route's advice, before any step
     wanted = sorted({c for task in problem.tasks for c in task})
-    if len(wanted) * layout.size <= PREPARE_ALL_CELLS:
-        guide.prepare(wanted)
+    heading_guide = HeadingGuidance(guide, cells) if cells is not None else None
+    if len(wanted) * layout.size * (1 if heading_guide is None else 4) <= PREPARE_ALL_CELLS:
+        (guide if heading_guide is None else heading_guide).prepare(wanted)
     rng = np.random.default_rng(seed)
-    pibt = Pibt(layout, rng)
+    pibt = Pibt(layout, rng) if cells is None else HeadingPibt(layout, rng, cells)
     n = len(problem.starts)
     run = Run(problem, rule, steps, step_time, seed, events=[[] for _ in range(n)])
     positions = np.array(problem.starts, dtype=np.int64)
@@ -89,6 +92,7 @@ def simulate(model, problem: Problem, rule: str, steps: int, step_time: float, s
     goals = positions.copy()
     ranks = np.empty((n, layout.size), dtype=np.int32)
     walks = np.empty((n, layout.size), dtype=np.int32)
+    dist = np.empty((n, 4 * layout.size if heading_guide is not None else 0), dtype=np.int32)  # rotation's distance to go
     columns = np.arange(n)
     priorities = rng.random(n)
 
@@ -96,6 +100,8 @@ def simulate(model, problem: Problem, rule: str, steps: int, step_time: float, s
         goals[k] = goal
         ranks[k] = guide.rank(goal)
         walks[k] = np.minimum(guide.steps(goal), 1 << 30)
+        if heading_guide is not None:
+            dist[k] = heading_guide.dist(goal)
 
     def give(k: int, t: int) -> None:
         line = assigner.next(k)
@@ -111,15 +117,21 @@ def simulate(model, problem: Problem, rule: str, steps: int, step_time: float, s
     run.setup_seconds = time.perf_counter() - started
     try:
         for t in range(1, steps + 1):
-            began = time.perf_counter()
-            nxt = pibt.step(positions, ranks, columns, priorities, *((walks, goals) if SWAP and t % SWAP_REST else ()))
+            began, cpu = time.perf_counter(), time.process_time()
+            if isinstance(pibt, HeadingPibt) and cells is not None:
+                nxt, turned = turning.rotate_step(positions, headings, pibt.plan(positions, headings, dist, priorities), cells)
+            else:
+                swap = (walks, goals) if SWAP and t % SWAP_REST else ()
+                nxt, turned = pibt.step(positions, ranks, columns, priorities, *swap), headings
             spent = time.perf_counter() - began
             run.times.append(spent)
+            run.cpu_times.append(time.process_time() - cpu)
             if spent > step_time:
                 run.late += 1
                 nxt = positions.copy()
-            if cells is not None and run.headings is not None:
-                nxt, headings = turning.rotate_step(positions, headings, nxt, cells)
+            else:
+                headings = turned
+            if run.headings is not None:
                 run.headings.append(headings.copy())
             positions = nxt
             run.plan.append(positions.copy())
