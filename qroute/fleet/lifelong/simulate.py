@@ -31,9 +31,10 @@ from qroute.fleet.pibt import Pibt
 
 SWAP = True  # PIBT's swap operation: without it 400 robots on 819 cells finish less than half as many tasks
 # ... but on every step it makes livelocks at high density (pairs backing off in turn, for hundreds of
-# steps): every SWAP_REST-th step is planned without it, which breaks them (400 robots, 819 cells:
-# 4,064-5,561 tasks over four seeds with it on every step, 5,519-5,672 with this).
-SWAP_REST = 4
+# steps): every SWAP_REST-th step is planned without it, which breaks them (400 robots, 819 cells,
+# planner seeds 0-3: 4,064-5,561 tasks with it on every step; every 4th step without it 5,483-5,672,
+# but 4,465-5,718 on seeds 4-7; every 5th: 5,596-5,756 on seeds 0-11, every 3rd 5,587-5,725).
+SWAP_REST = 5
 PREPARE_ALL_CELLS = 40_000_000  # distinct task cells x locations: rank every task cell before step 0 below this
 
 
