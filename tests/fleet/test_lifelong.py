@@ -353,3 +353,62 @@ def test_a_hostile_problem_file_is_one_line(run, comp, tmp_path, kind):
         expected = f"error: {path}: not a text file (it is not UTF-8)\n"
     result = run(["fleet", "--lifelong", path, "--steps", "5"])
     assert (result.exit_code, result.stdout, result.stderr) == (2, "", expected)
+
+
+def test_a_real_sigint_writes_the_plan_so_far(run, comp, tmp_path, model_path):
+    """qroute fleet --lifelong in its own process, its stderr a terminal (so the progress bar shows
+    the steps): SIGINT once it is stepping; exit 130, the one line naming the step, a valid plan."""
+    import os
+    import pty
+    import re
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from helpers import ROOT
+
+    out = tmp_path / "plan.json"
+    master, slave = pty.openpty()
+    args = [sys.executable, "-m", "qroute", "fleet", "--lifelong", str(comp), "--steps", "100000", "--format", "positions"]
+    child = subprocess.Popen(
+        [*args, "--output", str(out)],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=slave,
+        cwd=ROOT,
+        env=dict(os.environ, PYTHONPATH=str(ROOT), QROUTE_MODEL=str(model_path)),
+    )
+    os.close(slave)
+    seen = b""
+    try:
+        deadline = time.monotonic() + 120
+        while not re.search(r" [1-9][\d,]*/100,?000", re.sub(r"\x1b\[[0-9;?]*[A-Za-z]", "", seen.decode(errors="replace"))):  # the bar
+            assert time.monotonic() < deadline and child.poll() is None, seen
+            seen += os.read(master, 4096)
+        child.send_signal(signal.SIGINT)
+        while True:
+            try:
+                chunk = os.read(master, 4096)
+            except OSError:  # the child closed its terminal
+                break
+            if not chunk:
+                break
+            seen += chunk
+        assert child.wait(timeout=60) == 130
+    finally:
+        if child.poll() is None:
+            child.kill()
+        os.close(master)
+    text = seen.decode()
+    assert "Traceback" not in text and "KeyboardInterrupt" not in text
+    last = re.split(r"[\r\n]+", re.sub(r"\x1b\[[0-9;?]*[A-Za-z]", "", text).strip())[-1]
+    match = re.fullmatch(r"error: interrupted at step ([\d,]+) of 100,000: the plan so far is written", last)
+    assert match, last
+    plan = json.loads(out.read_text())
+    done = int(match.group(1).replace(",", ""))
+    assert 0 < done < 100_000 and plan["steps"] == done and all(len(p) == done + 1 for p in plan["paths"])
+    checked = run(["check-fleet", out, "--lifelong", "--problem", comp, "--format", "json"])
+    assert checked.exit_code == 0, checked.stdout + checked.stderr
+    report = json.loads(checked.stdout)
+    assert report["valid"] and report["finished"] == len(plan["finished"]) > 0
