@@ -412,3 +412,71 @@ def test_a_real_sigint_writes_the_plan_so_far(run, comp, tmp_path, model_path):
     assert checked.exit_code == 0, checked.stdout + checked.stderr
     report = json.loads(checked.stdout)
     assert report["valid"] and report["finished"] == len(plan["finished"]) > 0
+
+
+def rotation_bfs(goal: int, shortest_only: bool) -> dict[tuple[int, int], int]:
+    """Steps to the goal from every (cell, heading), by a plain BFS backwards over forward moves and
+    turns; ``shortest_only``: forward moves only onto a cell nearer the goal (as the learned values rank them)."""
+    from collections import deque
+
+    floor = {cell(r, c) for r, row in enumerate(FLOOR) for c, ch in enumerate(row) if ch == "."}
+    steps = ((0, 1), (1, 0), (0, -1), (-1, 0))
+
+    def ahead(v: int, h: int) -> int | None:
+        r, c = divmod(v, WIDTH)
+        r, c = r + steps[h][0], c + steps[h][1]
+        return cell(r, c) if 0 <= r < len(FLOOR) and 0 <= c < WIDTH and cell(r, c) in floor else None
+
+    near = {goal: 0}  # cell distances, for the shortest-only moves
+    queue = deque([goal])
+    while queue:
+        v = queue.popleft()
+        for h in range(4):
+            u = ahead(v, h)
+            if u is not None and u not in near:
+                near[u] = near[v] + 1
+                queue.append(u)
+    into: dict[tuple[int, int], list[tuple[int, int]]] = {}
+    for v in floor:
+        for h in range(4):
+            for nxt in [(v, (h + 1) % 4), (v, (h + 3) % 4)]:
+                into.setdefault(nxt, []).append((v, h))
+            u = ahead(v, h)
+            if u is not None and (not shortest_only or near[u] < near[v]):
+                into.setdefault((u, h), []).append((v, h))
+    dist = {(goal, h): 0 for h in range(4)}
+    queue = deque(dist)
+    while queue:
+        s = queue.popleft()
+        for p in into.get(s, []):
+            if p not in dist:
+                dist[p] = dist[s] + 1
+                queue.append(p)
+    return dist
+
+
+def test_heading_guidance_counts_turns(comp, model_path, tmp_path):
+    from qroute.fleet.guidance import Guidance
+    from qroute.fleet.lifelong.files import named_problem
+    from qroute.fleet.lifelong.headings import HeadingGuidance
+    from qroute.fleet.lifelong.rotation import check_layout
+    from qroute.fleet.lifelong.simulate import simulate
+    from qroute.model.trained import open_model
+
+    with open_model(model_path) as model:
+        layout = model.layout
+        cells = check_layout(layout)
+        at = {cell(int(r), int(c)): i for i, (r, c) in enumerate(cells.tolist())}
+        learned, exact = HeadingGuidance(Guidance(model), cells), HeadingGuidance(Guidance(model), cells, learned=False)
+        for goal in (cell(0, 0), cell(4, 3), cell(6, 9)):
+            for shortest_only, guide in ((True, learned), (False, exact)):
+                want = rotation_bfs(goal, shortest_only)
+                got = guide.dist(at[goal])
+                assert {(v, h): int(got[at[v] * 4 + h]) for v, h in want} == want
+        # one robot, facing east at (0, 9), sent to (6, 0): it arrives in exactly the steps the guidance says
+        start, goal = cell(0, 9), cell(6, 0)
+        problem = named_problem("r0c9\n", "robots.txt", "r6c0\n", "tasks.txt", layout)
+        run = simulate(model, problem, "greedy", 40, 1.0, 0, rotation=True)
+        expected = rotation_bfs(goal, True)[(start, 0)]
+        assert expected > 6 + 9  # 15 moves and the turns
+        assert run.finished == [(0, 0, expected)]

@@ -10,8 +10,8 @@ Derived from the learned values: the forward moves counted are those the model's
 the robot closer, i.e. to a cell of a better rank; over those moves plus every turn, the distance
 is exact (a value iteration on the (cell, heading) graph, vectorised over goals). So the learned
 values choose the cells, and the turns add their cost: among the routes the values allow, the one
-with the fewest turns wins. Where the learned values allow no route from some state (a cell the greedy walk never
-brings to the goal), that goal's distances fall back to the same iteration over every forward move
+with the fewest turns wins. Where the learned values allow no route from some state (a cell the
+greedy walk never brings to the goal), that goal's distances fall back to the same iteration over every forward move
 (the exact rotation distance), and a state with no route at all gets a large number plus its cell's
 learned rank (so those are still ordered by the learned values).
 """
@@ -21,10 +21,11 @@ from __future__ import annotations
 import numpy as np
 
 from qroute.fleet.guidance import Guidance
+from qroute.fleet.lifelong.rotation import STEPS
 from qroute.fleet.pibt import Pibt
 
-STEPS = ((0, 1), (1, 0), (0, -1), (-1, 0))  # (row, column) ahead for headings 0 east, 1 south, 2 west, 3 north
 FAR = 1 << 26  # no route: FAR + 4 x rank, so still ordered by the learned values
+TAKEN = 0.5  # a candidate cell another robot stands on: this much dearer (below a step)
 CHUNK_STATES = 12_000_000  # goals x states iterated at a time
 
 
@@ -144,6 +145,6 @@ class HeadingPibt(Pibt):
         taken = occupied[cc]
         taken[:, 0] = False
         occupied[q_from] = False
-        keys += 0.5 * taken + 0.49 * self.rng.random(c.shape)
+        keys += TAKEN * taken + 0.49 * self.rng.random(c.shape)
         keys[c < 0] = np.inf
         return np.take_along_axis(c, np.argsort(keys, axis=1), axis=1).tolist()

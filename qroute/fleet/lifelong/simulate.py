@@ -10,7 +10,10 @@ Each step's plan is timed; a step whose planning took longer than ``step_time`` 
 every robot waits (a late step, counted) -- the competition's rule. Apart from late steps (which
 depend on the machine) a run is reproducible: the same problem, rule and seed give the same plan.
 
-Every ``SWAP_REST``-th step is planned without PIBT's swap operation (see there).
+Every ``SWAP_REST``-th step is planned without PIBT's swap operation (see there). With rotation,
+the guidance is heading-aware (qroute.fleet.lifelong.headings: distances over (cell, heading), PIBT
+ranking candidates by them, no swap operation) and each step is made into forward moves, turns and
+waits by qroute.fleet.lifelong.rotation.
 
 Guidance rows are kept per robot, in (R, N) tables updated only when a robot's goal changes, so a
 step costs O(R * degree) plus O(N) per new goal, whatever the number of task cells.
