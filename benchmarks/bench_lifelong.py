@@ -4,6 +4,7 @@ tasks finished, tasks per step, planning time per step (median, max), late steps
     python benchmarks/bench_lifelong.py                    # 100 robots x 500 steps, 400 robots x 1,000 steps
     python benchmarks/bench_lifelong.py --runs 100:500 200:500 --errands 2
     python benchmarks/bench_lifelong.py --rotation          # forward / turn / wait
+    python benchmarks/bench_lifelong.py --planner-seeds 0 1 2 3   # one instance, four planner seeds
     python benchmarks/bench_lifelong.py --runs 100:500 --warehouse   # and 1,000 robots on ~40,000 floor cells
 
 The map: MovingAI's random-32-32-20 (819 floor cells, the competition's random map) from
@@ -12,8 +13,9 @@ connected part kept). Each run: seeded random distinct start cells and 10,000 ra
 ``--errands`` cells each, written as the competition's problem JSON, .agents and .tasks files; the
 model is trained once for every floor cell (``qroute train MAP --passable E``), then the run goes
 in-process (qroute.fleet.lifelong.simulate) under round robin, and every plan is checked against
-the fleet rules. The targets are 75% of the best published counts (1,741 tasks with 100 robots in
-500 steps; 7,432 with 400 robots in 1,000 steps).
+the fleet rules (and, with rotation, the heading rules). Per step: wall time (median, max) and the
+process's CPU time (max), the figure to read on a shared machine. The targets are 75% of the best
+published counts (1,741 tasks with 100 robots in 500 steps; 7,432 with 400 robots in 1,000 steps).
 """
 
 from __future__ import annotations
@@ -103,7 +105,8 @@ def warehouse_run(tmp: Path, height: int, width: int, robots: int, steps: int, p
     print(
         f"\nwarehouse {height} x {width}, {len(free):,} floor cells, {picks} task cells trained in {train:.1f} s: {robots:,} robots, "
         f"{steps:,} steps, {len(run.finished):,} tasks ({len(run.finished) / steps:.2f}/step); step median "
-        f"{statistics.median(run.times) * 1000:.1f} ms, max {max(run.times) * 1000:.1f} ms, {run.late} late, setup "
+        f"{statistics.median(run.times) * 1000:.1f} ms, max {max(run.times) * 1000:.1f} ms (CPU max {max(run.cpu_times) * 1000:.1f} ms), "
+        f"{run.late} late, setup "
         f"{run.setup_seconds:.1f} s, {conflicts} conflicts"
     )
 
