@@ -226,6 +226,11 @@ def test_late_steps_make_everyone_wait(run, comp):
     plan = json.loads(result.stdout)
     assert all(len(set(p)) == 1 for p in plan["paths"]) and plan["lateSteps"] == 10
     assert "10 late steps" in result.stderr
+    # with rotation a late step turns nobody either
+    result = run(["fleet", "--lifelong", comp, "--steps", "10", "--step-time", "1e-9", "--rotation", "--format", "positions"])
+    assert result.exit_code == 0, result.stderr
+    plan = json.loads(result.stdout)
+    assert all(len(set(p)) == 1 for p in plan["paths"]) and all(set(h) == {0} for h in plan["headings"])
 
 
 def test_ctrl_c_writes_the_plan_so_far(run, comp, monkeypatch):
