@@ -45,8 +45,9 @@ class Chunk:
     last: int
     td_error: float  # the largest |TD error| measured (every 4th episode and the chunk's last)
     policy_changed: float  # share of (location, goal) greedy moves that changed in the chunk
-    optimal_share: float | None = None  # share of trained pairs already on a shortest route (small
-    # deterministic trainings only, see OPTIMAL_SHARE_PAIRS)
+    optimal_share: float | None = None  # share of trained pairs already good by check's yardstick
+    # (a shortest route; optimal under slip; SARSA: arriving); None where only a sample is measured
+    # (qroute.learning.curve)
 
 
 @dataclass

@@ -445,6 +445,7 @@ class Cluster:
                             "episodes": shard.training["episodes"],
                             "converged": shard.training["converged"],
                             "history": shard.training["history"],
+                            "curve": shard.training.get("curve"),
                             "worker": shard.worker,
                         }
                     )
@@ -562,6 +563,7 @@ def merged_training(plan: Plan, shards: list[dict], seconds: float) -> dict:
         "seconds": round(seconds, 4),
         "longest_route": plan.longest_route,
         "history": shards[slowest]["history"],
+        "curve": shards[slowest].get("curve"),
         "slowest_shard": slowest,
         "shards": [{k: s[k] for k in ("goals", "seconds", "episodes", "converged", "worker")} for s in shards],
     }

@@ -20,6 +20,7 @@ _STEP_GOAL = np.uint64(_GOLDEN)
 
 # Streams: one per kind of draw, so that no two kinds share a number.
 EXPLORE, NEXT_EXPLORES, NEXT_PICK, NEXT_GUMBEL = 1, 2, 3, 4
+CURVE = 5  # which goals a learning curve's optimal share is measured on (qroute.learning.curve)
 
 
 def _mix_int(x: int) -> int:

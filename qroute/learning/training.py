@@ -51,10 +51,11 @@ import numpy as np
 from qroute.layouts.layout import Layout
 from qroute.layouts.moves import MoveTable
 from qroute.learning import draws, stopping
+from qroute.learning.curve import CurveRecorder
 from qroute.learning.plan import SMALLEST_TEMPERATURE, Plan
 from qroute.mdp.environment import Q_DTYPE, Environment, floor_value, route_values
 from qroute.mdp.exact import breadth_first_bands, value_iteration
-from qroute.model.records import ChunkRecord, ModelOptions, TrainingRecord
+from qroute.model.records import ChunkRecord, CurveRecord, ModelOptions, TrainingRecord
 from qroute.model.trained import Model
 from qroute.progress import REPORT_SECONDS, Chunk, ProgressReport
 
@@ -83,6 +84,8 @@ def train(plan: Plan, progress: Callable[[ProgressReport], None] | None = None, 
         "longest_route": plan.longest_route,
         "history": [cast(ChunkRecord, asdict(c)) for c in result.history],
     }
+    if result.curve is not None:
+        training["curve"] = result.curve
     # the environment trained in: a shard's check uses the floor value of the whole training
     return Model(plan.layout, goals, result.q, result.q_stay, plan.rewards, plan.slip, options, training, environment=env)
 
@@ -119,32 +122,6 @@ def goal_environment(plan: Plan, goals: np.ndarray, floor: float | np.floating |
     return env
 
 
-OPTIMAL_SHARE_LOCATIONS = 2_000  # a learning curve's "pairs already optimal" is measured at every chunk's
-OPTIMAL_SHARE_PAIRS = 250_000  # end up to this many locations and (location, goal) pairs, without slip
-
-
-def _optimal_share(
-    plan: Plan, goals: np.ndarray, q_out: np.ndarray, stay_out: np.ndarray, active: np.ndarray, q: np.ndarray, q_stay: np.ndarray
-) -> float | None:
-    """The share of this run's pairs whose greedy route is already shortest, where that is cheap.
-
-    ``q_out``/``stay_out`` hold every goal of the run (frozen goals' final values); ``q``/``q_stay``
-    the goals still learning, which are ``active`` columns of ``q_out``."""
-    layout = plan.layout
-    if plan.slip > 0 or layout.size > OPTIMAL_SHARE_LOCATIONS or layout.size * len(goals) > OPTIMAL_SHARE_PAIRS:
-        return None
-    from qroute.checking.optimality import check_model
-
-    if q is not q_out:
-        q_now, stay_now = q_out.copy(), stay_out.copy()
-        q_now[:, active], stay_now[active] = q, q_stay
-    else:
-        q_now, stay_now = q, q_stay
-    hops = plan.hops if plan.hops is not None and len(goals) == len(plan.goals) else None  # a shard searches its own
-    now = Model(layout, goals, q_now, stay_now, plan.rewards, plan.slip, {}, {})
-    return check_model(now, worst=0, hops=hops).optimal_fraction
-
-
 @dataclass
 class _Result:
     q: np.ndarray
@@ -152,6 +129,7 @@ class _Result:
     episodes: int
     converged: bool
     history: list[Chunk] = field(default_factory=list)
+    curve: CurveRecord | None = None
 
 
 @dataclass
@@ -260,6 +238,7 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
     measure_every = 2 if len(orders) > 1 else 4
     all_moves = np.arange(layout.move_count)
     history: list[Chunk] = []
+    curve = CurveRecorder(plan, run_goals, measure_every, float(env.stuck_value) if unknown_start else None)
     previous_best = table.best_moves(q)
     chunk_first, chunk_td, converged, episode = 1, 0.0, False, 0
     last_report = time.perf_counter()
@@ -275,6 +254,7 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
         # which converges in fewer) and at a chunk's end.
         measure = chunk_ends or episode % measure_every == 0
         episode_td = np.zeros(env.goal_count)
+        learned_td = episode_td if not unknown_start else np.zeros(env.goal_count)  # without the floor's jumps
         for block in orders[(episode - 1) % len(orders)]:
             whole = block.moves is None
             chosen = all_moves if block.moves is None else block.moves  # the test of whole, spelled out for mypy
@@ -300,7 +280,9 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
                 current = q if whole else q[chosen]
                 if unknown_start:
                     assert informed is not None  # set by every robot under unknown_start
-                    np.maximum(episode_td, _learn_from_floor(current, delta, informed, alpha, env.stuck_value, measure), out=episode_td)
+                    np.maximum(
+                        episode_td, _learn_from_floor(current, delta, informed, alpha, env.stuck_value, measure, learned_td), out=episode_td
+                    )
                 else:
                     delta -= current
                     if tried is not None:
@@ -323,6 +305,7 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
             epsilon *= plan.decay
         else:
             temperature = max(temperature * plan.decay, SMALLEST_TEMPERATURE)
+        point_due = measure and curve.measured(episode, float(learned_td.max(initial=0.0)))
         done = None  # which active goals converged this episode
         if check_convergence and not full_check_needed and measure:
             done = episode_td <= tolerance
@@ -347,11 +330,16 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
                     if stable_lengths is not None:
                         stable_lengths = stable_lengths[:, keep]
                 env = goal_environment(plan, env.goals[keep], env.stuck_value)
+        share = None
+        if chunk_ends or converged or point_due:
+            share = curve.share(q_out, stay_out, active, q, q_stay)
+            curve.count_unlearned(q_out, active, q)
+            curve.point(episode, share)
         if chunk_ends or converged:
             best = table.best_moves(q)
             changed = float(np.mean(best != previous_best)) if best.size else 0.0
             previous_best = best
-            chunk = Chunk(chunk_first, episode, chunk_td, changed, _optimal_share(plan, run_goals, q_out, stay_out, active, q, q_stay))
+            chunk = Chunk(chunk_first, episode, chunk_td, changed, share if curve.every_pair else None)
             history.append(chunk)
             chunk_first, chunk_td = episode + 1, 0.0
             if progress:
@@ -365,10 +353,12 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
     if not converged and q is not q_out:
         q_out[:, active] = q
         stay_out[active] = q_stay
-    return _Result(q_out, stay_out, episode, converged, history)
+    return _Result(q_out, stay_out, episode, converged, history, curve.record())
 
 
-def _learn_from_floor(current: np.ndarray, target: np.ndarray, informed: np.ndarray, alpha, floor, measure: bool) -> np.ndarray:
+def _learn_from_floor(
+    current: np.ndarray, target: np.ndarray, informed: np.ndarray, alpha, floor, measure: bool, learned_td: np.ndarray | None = None
+) -> np.ndarray:
     """The TD update, in place on ``current``, of Q-values that started at ``floor``: "no route known".
 
     A target is *informed* when the location it arrives at knows a route (its value is above the
@@ -376,7 +366,9 @@ def _learn_from_floor(current: np.ndarray, target: np.ndarray, informed: np.ndar
     it is. A Q-value's first informed target replaces it (step size 1: the floor it held was no
     estimate to average with, as a sample mean's first sample replaces its zero); after that, the
     TD update with step size alpha. The same fixed point, reached without first unlearning a guess.
-    Returns each goal's largest |TD error| of the informed targets, (G,) (zeros unless ``measure``).
+    Returns each goal's largest |TD error| of the informed targets, (G,) (zeros unless ``measure``);
+    ``learned_td``, if given, is raised to each goal's largest |TD error| of the values already
+    learned (the floor's jumps left out: the learning curve's measure, ``qroute.learning.curve``).
     """
     first = informed & (current <= floor)
     learned = target[first]  # set as they are: current + (target - current) would round at the floor's scale
@@ -385,6 +377,12 @@ def _learn_from_floor(current: np.ndarray, target: np.ndarray, informed: np.ndar
     worst = np.zeros(delta.shape[1])
     if measure and len(delta):
         worst = np.maximum(delta.max(axis=0), -delta.min(axis=0)).astype(np.float64)
+        if learned_td is not None:
+            if first.any():
+                delta[first] = 0.0  # harmless: the first ones are set to their targets below
+                np.maximum(learned_td, np.maximum(delta.max(axis=0), -delta.min(axis=0)), out=learned_td)
+            else:
+                np.maximum(learned_td, worst, out=learned_td)
     if alpha != 1.0:
         delta *= alpha
     current += delta

@@ -37,6 +37,38 @@ class ChunkRecord(TypedDict, total=False):
     optimal_share: float | None
 
 
+class CurvePointRecord(TypedDict, total=False):
+    """One point of the learning curve (``learning.curve``): after episode ``episode``."""
+
+    episode: int
+    td_error: float  # the largest |TD error| of learned values since the previous point (no jumps from the floor value)
+    optimal_share: float | None  # share of the measured pairs good by the yardstick at this episode
+    unlearned: float  # trainings from the floor value: share of the values still at it (of those that leave it)
+
+
+class CurveReference(TypedDict):
+    """The episode the TD error is shown relative to: the first whose updates changed a learned value."""
+
+    episode: int
+    td_error: float
+
+
+class CurveSample(TypedDict):
+    """The pairs the optimal share is measured on, when not every trained pair: every start of some goals."""
+
+    goals: int
+    pairs: int
+
+
+class CurveRecord(TypedDict, total=False):
+    """The learning curve ``train --curve`` draws (``learning.curve.CurveRecorder.record``)."""
+
+    points: list[CurvePointRecord]
+    reference: CurveReference | None  # None: no learned value ever changed (nothing to scale by)
+    yardstick: str  # what the share counts: "shortest", "optimal" (under slip) or "arrival" (SARSA)
+    sample: CurveSample | None  # None: the share counts every trained pair
+
+
 class CheckRecord(TypedDict, total=False):
     """The check made after training (``checking.optimality.CheckReport.record``)."""
 
@@ -56,6 +88,7 @@ class ShardRecord(TypedDict, total=False):
     episodes: int
     converged: bool
     history: list[ChunkRecord]
+    curve: CurveRecord
     worker: str
 
 
@@ -68,6 +101,7 @@ class TrainingRecord(TypedDict, total=False):
     seconds: float | None
     longest_route: int | None
     history: list[ChunkRecord]
+    curve: CurveRecord
     check: CheckRecord
     shards: list[ShardRecord]
     slowest_shard: int

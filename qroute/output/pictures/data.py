@@ -9,11 +9,14 @@
   over all trips (every location a trip left, plus the goal for every trip that arrived).
 - ``layout_hazards(layout)``: the layout's hazard cells as {location: reward}, empty for layouts
   without hazards.
+- ``curve_series(training)``: the learning curve's lines (relative TD error, optimal share, values
+  still unlearned) from a training record.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -51,3 +54,55 @@ def _location(layout: Layout, key) -> int:
     if isinstance(key, (int, np.integer)) and not isinstance(key, bool):
         return int(key)
     return layout.index(key)
+
+
+YARDSTICK_WORDS = {
+    "shortest": "pairs on a shortest route",
+    "optimal": "pairs on an optimal route (exact values under slip)",
+    "arrival": "pairs whose greedy route arrives (SARSA's yardstick)",
+}
+
+
+def curve_series(training: Mapping[str, Any]) -> dict[str, Any] | None:
+    """What ``train --curve`` draws from a training record's ``curve`` (``qroute.learning.curve``),
+    as arrays; None for a record without one (a model trained before it was recorded).
+
+    ``episodes``/``td``: the points from the reference episode on, each point's largest learned
+    TD error divided by the reference's (1 at the reference); ``reference``: that episode, or None
+    when no learned value ever changed; ``share_episodes``/``shares``: every point's share in %;
+    ``share_label``: what the share counts and on which pairs; ``unlearned``: % of values still
+    at the floor value (trainings from the floor), else None."""
+    curve = training.get("curve")
+    if not isinstance(curve, Mapping) or not curve.get("points"):
+        return None
+    points = list(curve["points"])
+    episodes = np.array([float(p["episode"]) for p in points])
+    reference = curve.get("reference")
+    if reference and float(reference["td_error"]) > 0:
+        start = float(reference["episode"])
+        later = episodes >= start
+        td = np.array([float(p["td_error"]) for p in points])[later] / float(reference["td_error"])
+        td_episodes = episodes[later]
+        reference_episode: int | None = int(reference["episode"])
+    else:
+        td, td_episodes, reference_episode = np.zeros(0), np.zeros(0), None
+    shares = np.array([np.nan if p.get("optimal_share") is None else 100.0 * float(p["optimal_share"]) for p in points])
+    label = YARDSTICK_WORDS.get(str(curve.get("yardstick")), YARDSTICK_WORDS["shortest"])
+    sample = curve.get("sample")
+    if sample:
+        goals = int(sample["goals"])
+        label += f" (sampled {int(sample['pairs']):,} pairs: every start of {goals:,} goal{'s' if goals != 1 else ''})"
+    else:
+        label += " (every trained pair)"
+    unlearned = None
+    if all("unlearned" in p for p in points):
+        unlearned = 100.0 * np.array([float(p["unlearned"]) for p in points])
+    return {
+        "episodes": td_episodes,
+        "td": td,
+        "reference": reference_episode,
+        "share_episodes": episodes,
+        "shares": shares,
+        "share_label": label,
+        "unlearned": unlearned,
+    }

@@ -136,8 +136,12 @@ def draw_trips(path, model: Model, trips: Trips, start: int, goal: int, position
 def draw_curve(path, model: Model) -> Picture:
     history = model.training.get("history") or []
     method = model.options.get("method", "")
+    slip = f", slip {model.slip:g}" if model.slip > 0 else ""
     return learning_curve(
-        path, history, title=f"{model.layout.name}: learning curve ({method}, {model.training.get('episodes', '?')} episodes)"
+        path,
+        history,
+        title=f"{model.layout.name}: learning curve ({method}{slip}, {model.training.get('episodes', '?')} episodes)",
+        curve=model.training.get("curve"),
     )
 
 
@@ -159,10 +163,21 @@ def _name(layout: Layout, location: int) -> str:
 # Learning curves
 
 
-def learning_curve(path, history: Sequence[Mapping[str, Any] | Any], *, title: str | None = None) -> Picture:
+def learning_curve(
+    path, history: Sequence[Mapping[str, Any] | Any], *, title: str | None = None, curve: Mapping[str, Any] | None = None
+) -> Picture:
     """Per chunk of episodes (``first``, ``last``, ``td_error``, ``policy_changed``, optional
-    ``optimal_share``): the largest TD error on a log scale (a chunk with none at all marked at
-    the bottom), and the share of greedy moves that changed and of pairs already optimal, in %."""
+    ``optimal_share``) and, when given, the training's ``curve`` record (``qroute.learning.curve``).
+
+    Top: the largest TD error on a log scale with plain tick labels: with a curve, of learned
+    values and relative to the reference episode (the first real update, 1 there); without, the
+    chunks' own (a model trained before curves were recorded). A point with no TD error at all is
+    marked at the bottom. Bottom, in %: the greedy moves that changed per chunk, the pairs good by
+    check's yardstick at every point (the legend says which pairs: every trained pair, or a
+    sample), and for trainings from the floor value the values still at the floor. Every label is
+    inside the picture (constrained layout)."""
+    from qroute.output.pictures.data import curve_series
+
     path = prepare(path)
     chunks = [_chunk(c) for c in history]
     if not chunks:
@@ -170,36 +185,87 @@ def learning_curve(path, history: Sequence[Mapping[str, Any] | Any], *, title: s
             "this model's training has no history to draw (value iteration solves a layout without learning it); "
             "train with --method q-learning or sarsa"
         )
-    episodes = np.array([c["last"] for c in chunks], dtype=np.float64)
-    td = np.array([c["td_error"] for c in chunks], dtype=np.float64)
+    series = curve_series({"curve": curve}) if curve is not None else None
+    chunk_ends = np.array([c["last"] for c in chunks], dtype=np.float64)
     changed = 100.0 * np.array([c["policy_changed"] for c in chunks], dtype=np.float64)
-    optimal = [c.get("optimal_share") for c in chunks]
-    has_optimal = any(v is not None for v in optimal)
     fig_w, fig_h = 800, 600
     fig = new_figure(fig_w, fig_h)
-    top = fig.add_axes((0.1, 0.54, 0.86, 0.36))
-    bottom = fig.add_axes((0.1, 0.1, 0.86, 0.36), sharex=top)
+    fig.set_layout_engine("constrained", h_pad=PAD / 100, w_pad=PAD / 100)
+    top, bottom = fig.subplots(2, 1, sharex=True)
     if title:
-        fig.text(0.5, 1 - (PAD + 14) / fig_h, title, ha="center", va="center", fontsize=11, gid="title")
-    positive = td > 0
-    top.set_yscale("log")
-    if positive.any():
-        top.plot(
-            episodes[positive],
-            td[positive],
-            marker="o",
-            markersize=3.5,
-            color="#1f4e9c",
-            lw=1.4,
-            label="largest TD error in the chunk",
-            gid="td-error",
+        fig.suptitle(title, fontsize=11, gid="title")
+    if series is not None:
+        episodes, td = series["episodes"], series["td"]
+        reference = series["reference"]
+        td_label = "largest TD error of learned values"
+        top.set_ylabel(f"TD error (relative to episode {reference})" if reference is not None else "TD error")
+    else:
+        episodes = chunk_ends
+        td = np.array([c["td_error"] for c in chunks], dtype=np.float64)
+        reference = None
+        td_label = "largest TD error in the chunk"
+        top.set_ylabel("largest |TD error|")
+    _td_axis(top, episodes, td, td_label)
+    if series is not None and reference is None:
+        top.text(
+            0.5,
+            0.5,
+            "no learned value had a TD error: each was exact at its first update\n"
+            "from the floor value (no route known); below, the values still at it",
+            transform=top.transAxes,
+            ha="center",
+            va="center",
+            fontsize=9,
+            color="#555555",
+            gid="td-note",
         )
-        floor = float(td[positive].min()) / 10.0
+        top.set_yticks([])
+        top.minorticks_off()
+    _line(bottom, chunk_ends, changed, "o", "#c0392b", "greedy moves that changed in the chunk", "policy-changed")
+    if series is not None:
+        if not np.isnan(series["shares"]).all():
+            _line(bottom, series["share_episodes"], series["shares"], "s", "#2e7d32", series["share_label"], "optimal-share")
+        if series["unlearned"] is not None:
+            _line(bottom, series["share_episodes"], series["unlearned"], "^", "#7f7f7f", "values still at the floor value", "unlearned")
+    else:
+        shares = np.array([np.nan if c.get("optimal_share") is None else 100.0 * float(c["optimal_share"]) for c in chunks])  # type: ignore[arg-type]
+        if not np.isnan(shares).all():
+            _line(bottom, chunk_ends, shares, "s", "#2e7d32", "pairs already on an optimal route", "optimal-share")
+    bottom.set_ylim(-3, 103)
+    bottom.set_ylabel("share (%)")
+    bottom.set_xlabel("episodes")
+    bottom.grid(True, color="#e0e0e0", lw=0.6)
+    bottom.legend(loc="center right", fontsize=9, frameon=False)
+    last = max(float(chunk_ends.max()), float(episodes.max(initial=0.0)), 1.0)
+    bottom.set_xlim(0, last * 1.02)
+    save(fig, path)
+    return Picture(path, fig_w, fig_h)
+
+
+def _line(axes, x, y, marker: str, colour: str, label: str, gid: str) -> None:
+    axes.plot(x, y, marker=marker, markersize=3.5, color=colour, lw=1.4, label=label, gid=gid)
+
+
+def _td_axis(axes, episodes: np.ndarray, td: np.ndarray, label: str) -> None:
+    """TD errors on a log axis spanning whole decades, ticks labelled as plain numbers (1, 0.01,
+    1e-05), no offset text; points with no error at all as markers along the bottom."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    positive = td > 0
+    axes.set_yscale("log")
+    if positive.any():
+        _line(axes, episodes[positive], td[positive], "o", "#1f4e9c", label, "td-error")
+        low = 10.0 ** np.floor(np.log10(float(td[positive].min())))
+        high = 10.0 ** np.ceil(np.log10(float(td[positive].max())))
+        if high <= low * 10:  # at least two decades, so that major ticks are drawn
+            high = low * 100
+        floor = low / 3
+        axes.set_ylim(floor / 2, high * 1.5)
     else:
         floor = 1e-6
-        top.set_ylim(floor / 3, 1.0)
+        axes.set_ylim(floor / 3, 1.0)
     if (~positive).any():
-        top.plot(
+        axes.plot(
             episodes[~positive],
             np.full(int((~positive).sum()), floor),
             ls="",
@@ -209,40 +275,13 @@ def learning_curve(path, history: Sequence[Mapping[str, Any] | Any], *, title: s
             label="TD error exactly 0",
             gid="td-error-zero",
         )
-    top.set_ylabel("largest |TD error|")
-    top.grid(True, which="major", color="#e0e0e0", lw=0.6)
-    top.legend(loc="upper right", fontsize=9, frameon=False)
-    top.tick_params(labelbottom=False)
-    bottom.plot(
-        episodes,
-        changed,
-        marker="o",
-        markersize=3.5,
-        color="#c0392b",
-        lw=1.4,
-        label="greedy moves that changed in the chunk",
-        gid="policy-changed",
-    )
-    if has_optimal:
-        shares = np.array([np.nan if v is None else 100.0 * float(v) for v in optimal])
-        bottom.plot(
-            episodes,
-            shares,
-            marker="s",
-            markersize=3.5,
-            color="#2e7d32",
-            lw=1.4,
-            label="pairs already on an optimal route",
-            gid="optimal-share",
-        )
-    bottom.set_ylim(-3, 103)
-    bottom.set_ylabel("share (%)")
-    bottom.set_xlabel("episodes")
-    bottom.grid(True, color="#e0e0e0", lw=0.6)
-    bottom.legend(loc="center right", fontsize=9, frameon=False)
-    bottom.set_xlim(0, max(float(episodes.max()), 1.0) * 1.02)
-    save(fig, path)
-    return Picture(path, fig_w, fig_h)
+    axes.yaxis.set_major_locator(LogLocator(base=10, numticks=8))
+    axes.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    axes.yaxis.set_minor_formatter(NullFormatter())
+    axes.grid(True, which="major", color="#e0e0e0", lw=0.6)
+    if positive.any() or (~positive).any():
+        axes.legend(loc="upper right", fontsize=9, frameon=False)
+    axes.tick_params(labelbottom=False)
 
 
 def _chunk(chunk: Mapping[str, Any] | Any) -> dict[str, float | None]:
