@@ -3,8 +3,8 @@
 **Points.** A point is recorded at the end of every chunk of episodes (``qroute.progress.Chunk``),
 at the reference episode (below) and, without slip, at every ``every``-th episode, spaced so that
 a training that uses its whole budget has about ``CURVE_POINTS`` of them; all at episodes whose TD
-errors training measures anyway (so the curve costs no extra pass over the Q-values for them, and
-training's stopping rule sees exactly what it saw without a curve). A point holds:
+errors training measures anyway (so training's stopping rule sees exactly what it saw before
+curves were recorded). A point holds:
 
 - ``td_error``: the largest |TD error| of *learned* values measured since the previous point.
   A training that starts from the floor value ("no route known", see ``training._learn_from_floor``)
@@ -12,8 +12,8 @@ training's stopping rule sees exactly what it saw without a curve). A point hold
   largest value a route could lose, 10^7 and more), not an error of anything learned, so it is
   left out: only values already updated once count. Other trainings start from zero or an
   optimistic guess and every update counts.
-- ``optimal_share``: the share of the measured pairs that are good by ``check``'s yardstick at that
-  episode (``qroute.checking.optimality.check_model``): on a shortest route, optimal under slip,
+- ``optimal_share`` (at a chunk's end, else None): the share of the measured pairs that are good
+  by ``check``'s yardstick at that episode (``qroute.checking.optimality.check_model``): on a shortest route, optimal under slip,
   or, for SARSA, arriving.
 - ``unlearned`` (trainings from the floor value only): the share of Q-values still at the floor,
   of those that leave it by the training's end. Without slip, a value learned from the floor is
@@ -90,6 +90,7 @@ class CurveRecorder:
         self._td = 0.0
         self._env = None
         self._unlearned: list[int] = []
+        self._frozen_unlearned = 0
 
     def measured(self, episode: int, td_error: float) -> bool:
         """After an episode whose TD errors were measured (``td_error``: the largest of learned
@@ -104,16 +105,16 @@ class CurveRecorder:
         self.points.append({"episode": episode, "td_error": self._td, "optimal_share": share})
         self._td = 0.0
 
-    def count_unlearned(self, q_out: np.ndarray, active: np.ndarray, q: np.ndarray) -> None:
-        """Training from the floor: count the Q-values still at it (before ``point``)."""
-        if self.floor is None:
-            return
-        count = int(np.count_nonzero(q <= self.floor))
-        if q is not q_out:
-            frozen = np.ones(q_out.shape[1], dtype=bool)
-            frozen[active] = False
-            count += int(np.count_nonzero(q_out[:, frozen] <= self.floor))
-        self._unlearned.append(count)
+    def count_unlearned(self, q: np.ndarray) -> None:
+        """Training from the floor: count the Q-values still at it (before ``point``); ``q``: the
+        goals still learning (the frozen ones were counted by ``frozen``)."""
+        if self.floor is not None:
+            self._unlearned.append(self._frozen_unlearned + int(np.count_nonzero(q <= self.floor)))
+
+    def frozen(self, q: np.ndarray) -> None:
+        """Goals that stop learning, with their final values (M, frozen goals)."""
+        if self.floor is not None:
+            self._frozen_unlearned += int(np.count_nonzero(q <= self.floor))
 
     def share(self, q_out: np.ndarray, stay_out: np.ndarray, active: np.ndarray, q: np.ndarray, q_stay: np.ndarray) -> float:
         """The share of the measured pairs good by the yardstick now. ``q_out``/``stay_out`` hold

@@ -320,6 +320,8 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
             q_out[:, active[done]] = q[:, done]
             stay_out[active[done]] = q_stay[done]
             converged = bool(done.all())
+            if curve.floor is not None and not converged:  # the last goals are counted with the point below
+                curve.frozen(q[:, done])
             if not converged:  # the others go on without the frozen goals
                 keep = ~done
                 active, q, q_stay, v = active[keep], q[:, keep], q_stay[keep], None
@@ -330,10 +332,9 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
                     if stable_lengths is not None:
                         stable_lengths = stable_lengths[:, keep]
                 env = goal_environment(plan, env.goals[keep], env.stuck_value)
-        share = None
+        share = curve.share(q_out, stay_out, active, q, q_stay) if chunk_ends or converged else None
         if chunk_ends or converged or point_due:
-            share = curve.share(q_out, stay_out, active, q, q_stay)
-            curve.count_unlearned(q_out, active, q)
+            curve.count_unlearned(q)
             curve.point(episode, share)
         if chunk_ends or converged:
             best = table.best_moves(q)

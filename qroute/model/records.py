@@ -42,7 +42,7 @@ class CurvePointRecord(TypedDict, total=False):
 
     episode: int
     td_error: float  # the largest |TD error| of learned values since the previous point (no jumps from the floor value)
-    optimal_share: float | None  # share of the measured pairs good by the yardstick at this episode
+    optimal_share: float | None  # at a chunk's end: share of the measured pairs good by the yardstick; else None
     unlearned: float  # trainings from the floor value: share of the values still at it (of those that leave it)
 
 

@@ -58,8 +58,8 @@ def _location(layout: Layout, key) -> int:
 
 YARDSTICK_WORDS = {
     "shortest": "pairs on a shortest route",
-    "optimal": "pairs on an optimal route (exact values under slip)",
-    "arrival": "pairs whose greedy route arrives (SARSA's yardstick)",
+    "optimal": "pairs on an optimal route under slip",
+    "arrival": "pairs whose greedy route arrives",
 }
 
 
@@ -69,9 +69,11 @@ def curve_series(training: Mapping[str, Any]) -> dict[str, Any] | None:
 
     ``episodes``/``td``: the points from the reference episode on, each point's largest learned
     TD error divided by the reference's (1 at the reference); ``reference``: that episode, or None
-    when no learned value ever changed; ``share_episodes``/``shares``: every point's share in %;
-    ``share_label``: what the share counts and on which pairs; ``unlearned``: % of values still
-    at the floor value (trainings from the floor), else None."""
+    when no learned value ever changed; ``share_episodes``/``shares``: the share in % at every
+    chunk's end (the chunks' own when every pair is measured, the curve's sampled ones else; none
+    when neither was measured); ``share_label``: what the share counts and on which pairs;
+    ``unlearned_episodes``/``unlearned``: % of values still at the floor value at every point
+    (trainings from the floor), else None."""
     curve = training.get("curve")
     if not isinstance(curve, Mapping) or not curve.get("points"):
         return None
@@ -86,13 +88,18 @@ def curve_series(training: Mapping[str, Any]) -> dict[str, Any] | None:
         reference_episode: int | None = int(reference["episode"])
     else:
         td, td_episodes, reference_episode = np.zeros(0), np.zeros(0), None
-    shares = np.array([np.nan if p.get("optimal_share") is None else 100.0 * float(p["optimal_share"]) for p in points])
     label = YARDSTICK_WORDS.get(str(curve.get("yardstick")), YARDSTICK_WORDS["shortest"])
     sample = curve.get("sample")
-    if sample:
+    if sample:  # the chunks hold no share: the points at their ends do
+        measured = [p for p in points if p.get("optimal_share") is not None]
+        share_episodes = np.array([float(p["episode"]) for p in measured])
+        shares = np.array([100.0 * float(p["optimal_share"]) for p in measured])
         goals = int(sample["goals"])
         label += f" (sampled {int(sample['pairs']):,} pairs: every start of {goals:,} goal{'s' if goals != 1 else ''})"
-    else:
+    else:  # every pair: the chunks' own shares
+        history = [c for c in training.get("history") or [] if c.get("optimal_share") is not None]
+        share_episodes = np.array([float(c["last"]) for c in history])
+        shares = np.array([100.0 * float(c["optimal_share"]) for c in history])
         label += " (every trained pair)"
     unlearned = None
     if all("unlearned" in p for p in points):
@@ -101,7 +108,8 @@ def curve_series(training: Mapping[str, Any]) -> dict[str, Any] | None:
         "episodes": td_episodes,
         "td": td,
         "reference": reference_episode,
-        "share_episodes": episodes,
+        "unlearned_episodes": episodes,
+        "share_episodes": share_episodes,
         "shares": shares,
         "share_label": label,
         "unlearned": unlearned,

@@ -185,7 +185,7 @@ def learning_curve(
             "this model's training has no history to draw (value iteration solves a layout without learning it); "
             "train with --method q-learning or sarsa"
         )
-    series = curve_series({"curve": curve}) if curve is not None else None
+    series = curve_series({"curve": curve, "history": chunks}) if curve is not None else None
     chunk_ends = np.array([c["last"] for c in chunks], dtype=np.float64)
     changed = 100.0 * np.array([c["policy_changed"] for c in chunks], dtype=np.float64)
     fig_w, fig_h = 800, 600
@@ -223,10 +223,10 @@ def learning_curve(
         top.minorticks_off()
     _line(bottom, chunk_ends, changed, "o", "#c0392b", "greedy moves that changed in the chunk", "policy-changed")
     if series is not None:
-        if not np.isnan(series["shares"]).all():
+        if len(series["shares"]):
             _line(bottom, series["share_episodes"], series["shares"], "s", "#2e7d32", series["share_label"], "optimal-share")
         if series["unlearned"] is not None:
-            _line(bottom, series["share_episodes"], series["unlearned"], "^", "#7f7f7f", "values still at the floor value", "unlearned")
+            _line(bottom, series["unlearned_episodes"], series["unlearned"], "^", "#7f7f7f", "values still at the floor value", "unlearned")
     else:
         shares = np.array([np.nan if c.get("optimal_share") is None else 100.0 * float(c["optimal_share"]) for c in chunks])  # type: ignore[arg-type]
         if not np.isnan(shares).all():
