@@ -143,8 +143,17 @@ def test_every_label_is_inside_the_picture_and_ticks_are_plain(monkeypatch, guit
     assert "largest TD error of learned values" in words and "pairs on a shortest route (every trained pair)" in words
     assert "greedy moves that changed in the chunk" in words
     assert "guitar-factory: learning curve (q-learning, 36 episodes)" in words
-    for text in shown:
-        box = text.get_window_extent()
+    renderer = fig.canvas.get_renderer()
+    drawn_box = fig.get_tightbbox(renderer)  # every artist drawn, tick labels included, in inches
+    assert drawn_box.x0 >= 0 and drawn_box.y0 >= 0 and drawn_box.x1 * fig.dpi <= width and drawn_box.y1 * fig.dpi <= height
+    labels = [fig._suptitle, *(a.yaxis.label for a in fig.axes), fig.axes[1].xaxis.label]
+    labels += [t for a in fig.axes for t in a.get_legend().get_texts()]
+    labels += [t for a in fig.axes for t in a.get_yticklabels() + a.get_xticklabels() if t.get_text()]
+    low, high = fig.axes[1].get_xlim()
+    for text in labels:
+        if text in fig.axes[1].get_xticklabels() and not low <= text.get_position()[0] <= high:
+            continue  # a tick beyond the axis's end is not drawn
+        box = text.get_window_extent(renderer)
         assert box.x0 >= 0 and box.y0 >= 0 and box.x1 <= width and box.y1 <= height, text.get_text()
     top = fig.axes[0]
     assert top.yaxis.get_offset_text().get_text() == ""
