@@ -80,7 +80,8 @@ def test_a_training_from_the_floor_leaves_the_floor_jumps_out():
 
 def test_large_layouts_measure_a_seeded_sample_of_goals_without_changing_the_model(monkeypatch, tmp_path):
     layout, whole = trained(SMALL, seed=3)
-    monkeypatch.setattr(curves, "SHARE_PAIRS", 200)  # 48 locations: 4 goals fit, the sample
+    monkeypatch.setattr(curves, "SHARE_PAIRS", 200)  # 48 x 48 pairs: too many to measure them all
+    monkeypatch.setattr(curves, "SAMPLE_PAIRS", 200)  # 4 goals fit, the sample
     _, sampled = trained(SMALL, seed=3)
     assert np.array_equal(whole.q, sampled.q) and np.array_equal(whole.q_stay, sampled.q_stay)
     assert whole.training["history"][-1]["optimal_share"] == 1.0
@@ -110,13 +111,14 @@ def test_the_sample_of_a_layout_over_2000_locations():
     fake = type("P", (), {"layout": layout, "slip": 0.0, "options": options})()
     goals = np.arange(layout.size)
     columns = curves.sample_columns(fake, goals)
-    assert len(columns) == curves.SHARE_PAIRS // layout.size == 73
+    assert len(columns) == curves.SAMPLE_PAIRS // layout.size == 14
     assert np.array_equal(columns, curves.sample_columns(fake, goals))  # the same seed, the same goals
     other = curves.sample_columns(type("P", (), {"layout": layout, "slip": 0.0, "options": TrainingOptions(seed=1)})(), goals)
     assert not np.array_equal(columns, other)
     slipping = curves.sample_columns(type("P", (), {"layout": layout, "slip": 0.1, "options": options})(), goals)
     assert len(slipping) == curves.SLIP_SHARE_GOALS
-    assert curves.sample_columns(fake, goals[:73]) is None  # fits: every pair
+    assert curves.sample_columns(fake, goals[:73]) is None  # 3,410 x 73 fit in SHARE_PAIRS: every pair
+    assert len(curves.sample_columns(fake, goals[:74])) == 14
 
 
 def test_under_slip_and_for_sarsa_the_share_is_checks_yardstick():
@@ -177,3 +179,22 @@ def test_the_model_does_not_depend_on_the_curve(run, tmp_path):
     assert np.array_equal(a.q, b.q) and a.q.tobytes() == b.q.tobytes() and a.q_stay.tobytes() == b.q_stay.tobytes()
     assert {k: v for k, v in a.training.items() if k != "seconds"} == {k: v for k, v in b.training.items() if k != "seconds"}
     assert a.options == b.options
+
+
+@pytest.mark.parametrize(("path", "options"), [(SMALL, {}), (SMALL, {"method": "sarsa"}), (GUITAR, {"rewards": "living-penalty"})])
+def test_the_share_during_training_is_what_check_says_at_that_episode(path, options):
+    layout = load_layout(path)
+    for episodes in (3, 7):
+        plan = plan_training(layout, TrainingOptions(episodes=episodes, **options))
+        model = train(plan)
+        last = model.training["history"][-1]
+        assert last["last"] == episodes
+        assert last["optimal_share"] == check_model(model, worst=0).optimal_fraction
+
+
+def test_an_8_connected_map_is_measured_on_its_distances(tmp_path):
+    (tmp_path / "open.map").write_text("type octile\nheight 4\nwidth 5\nmap\n.....\n.@...\n...@.\n.....\n")
+    layout = load_layout(tmp_path / "open.map", moves=8)
+    for episodes in (2, 4):
+        model = train(plan_training(layout, TrainingOptions(episodes=episodes)))
+        assert model.training["history"][-1]["optimal_share"] == check_model(model, worst=0).optimal_fraction

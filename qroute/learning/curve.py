@@ -27,7 +27,7 @@ curve starts at 1 and its fall is visible whatever the rewards' scale.
 **The sample.** Every trained pair is measured when locations x goals is at most
 ``SHARE_PAIRS`` (and, under slip, the goals at most ``SLIP_SHARE_GOALS``, since each check under
 slip evaluates the policy of every goal); otherwise every start of a sample of the goals, as
-many as that bound allows: the goals whose counter-based draw (``qroute.learning.draws``, stream
+many as make ``SAMPLE_PAIRS`` locations x goals (under slip at most ``SLIP_SHARE_GOALS``): the goals whose counter-based draw (``qroute.learning.draws``, stream
 ``draws.CURVE``, keyed by the seed and the goal's location) is smallest. The sample depends only
 on the seed, the layout and the goals, and draws nothing from the training's generator, so the
 Q-values are the same whether or not a curve is drawn (they are the same anyway: the curve is
@@ -45,14 +45,17 @@ from qroute.model.records import CurvePointRecord, CurveRecord, CurveReference, 
 from qroute.model.trained import Model
 
 CURVE_POINTS = 40  # points of a training that uses its whole budget, besides chunk ends
-SHARE_PAIRS = 250_000  # locations x goals measured at a point; more: a sample of the goals
+SHARE_PAIRS = 250_000  # every trained pair is measured up to this many locations x goals
+SAMPLE_PAIRS = 50_000  # above, a sample of the goals: this many locations x goals
 SLIP_SHARE_GOALS = 4  # under slip, goals measured at a point (a policy evaluation each)
 
 
 def sample_columns(plan: Plan, goals: np.ndarray) -> np.ndarray | None:
     """Which of ``goals`` (column numbers) the share is measured on; None: all of them."""
     n, g = plan.layout.size, len(goals)
-    most = max(1, SHARE_PAIRS // max(n, 1))
+    if n * g <= SHARE_PAIRS and (plan.slip == 0 or g <= SLIP_SHARE_GOALS):
+        return None
+    most = max(1, SAMPLE_PAIRS // max(n, 1))
     if plan.slip > 0:
         most = min(most, SLIP_SHARE_GOALS)
     if g <= most:
@@ -76,13 +79,14 @@ class CurveRecorder:
         self.columns = sample_columns(plan, goals)
         picked = self.goals if self.columns is None else self.goals[self.columns]
         whole = plan.hops is not None and len(goals) == len(plan.goals)
+        # the exact shortest lengths of the measured pairs, searched once (hops, or distances)
         if plan.layout.weighted:
-            self.hops = None  # check_model measures distances itself
+            self.best = shortest_distances(plan.layout, picked, hops=False)
         elif whole:
             assert plan.hops is not None  # tested in whole
-            self.hops = plan.hops if self.columns is None else plan.hops[:, self.columns]
+            self.best = plan.hops if self.columns is None else plan.hops[:, self.columns]
         else:  # a shard, or a plan without its search: the sample's own
-            self.hops = shortest_distances(plan.layout, picked, hops=True)
+            self.best = shortest_distances(plan.layout, picked, hops=True)
         self.yardstick = "arrival" if plan.options.method == "sarsa" else "optimal" if plan.slip > 0 else "shortest"
         self.points: list[CurvePointRecord] = []
         self.reference: CurveReference | None = None
@@ -138,9 +142,37 @@ class CurveRecorder:
         if self._env is None:
             self._env = goal_environment(plan, goals)
         now = Model(plan.layout, goals, q_now, stay_now, plan.rewards, plan.slip, {}, {}, environment=self._env)
-        report = check_model(now, worst=0, hops=self.hops, yardstick=self.yardstick)
-        self.pairs = report.pairs
-        return report.optimal_fraction
+        if plan.slip > 0:
+            report = check_model(now, worst=0, hops=self.best, yardstick=self.yardstick)  # under slip: reachability only
+            self.pairs = report.pairs
+            return report.optimal_fraction
+        return self._deterministic_share(now)
+
+    def _deterministic_share(self, model: Model) -> float:
+        """``check_model``'s judgement without slip, on the lengths searched once: a pair is good
+        when its greedy route is a shortest one (within float rounding), or, by the arrival
+        yardstick, when it arrives."""
+        from qroute.checking.optimality import RELATIVE_TOLERANCE, loose_columns, route_lengths
+
+        best = self.best
+        g = len(model.goals)
+        reachable = np.isfinite(best)
+        pairs = int(np.count_nonzero(reachable)) - g  # every goal reaches itself: not a pair
+        self.pairs = pairs
+        picked = loose_columns(model, best)  # the goals with some route that is not tight
+        if not len(picked) or not pairs:
+            return 1.0
+        best = best[:, picked]
+        with np.errstate(invalid="ignore"):
+            gap = route_lengths(model, picked) - best
+        measured = reachable[:, picked]
+        measured[model.goals[picked], np.arange(len(picked))] = False
+        if self.yardstick == "arrival":
+            bad = measured & ~np.isfinite(gap)
+        else:
+            allowed = RELATIVE_TOLERANCE * np.maximum(1.0, np.abs(np.where(np.isfinite(best), best, 0.0)))
+            bad = measured & ~(gap <= allowed)
+        return (pairs - int(np.count_nonzero(bad))) / pairs
 
     @property
     def every_pair(self) -> bool:
