@@ -12,8 +12,9 @@ each kind with qroute's own drawing code:
   Returns --map --image FILE``);
 - ``docs/trips-cross-dock.png``: where 2,000 robots went under slip 0.2 (``qroute simulate ...
   --image FILE``);
-- ``docs/learning-curve.png``: the training history of the large warehouse (``qroute train ...
-  --curve FILE``);
+- ``docs/learning-curve.png``: the learning curve of the large warehouse trained for Packing and
+  Returns with epsilon-greedy exploration (``qroute train layouts/large-warehouse.yaml --goal
+  Packing --goal Returns --epsilon 0.2 --curve FILE``);
 - ``docs/guitar-route.png``: the guitar factory's graph on the tutorial's 3 x 3 floor with the
   route L9 -> L1 (``qroute route L9 L1 --image FILE``).
 
@@ -63,6 +64,7 @@ def main() -> None:
     layout, model = trained("large-warehouse.yaml", goals=("Packing", "Returns"))
     route = plan_route(model, layout.index("Dock1"), layout.index("Packing"), via=(layout.index("Returns"),))
     written.append(pictures.draw_route(DOCS / "route-large-warehouse.png", model, route))
+    layout, model = trained("large-warehouse.yaml", goals=("Packing", "Returns"), epsilon=0.2)
     written.append(pictures.draw_curve(DOCS / "learning-curve.png", model))
 
     layout, model = trained("cross-dock.map", goals=("r11c22",), slip=0.2)

@@ -225,7 +225,7 @@ def learning_curve(
     if series is not None:
         if len(series["shares"]):
             _line(bottom, series["share_episodes"], series["shares"], "s", "#2e7d32", series["share_label"], "optimal-share")
-        if series["unlearned"] is not None:
+        if series["unlearned"] is not None and series["unlearned"].max(initial=0.0) > 0:
             _line(bottom, series["unlearned_episodes"], series["unlearned"], "^", "#7f7f7f", "values still at the floor value", "unlearned")
     else:
         shares = np.array([np.nan if c.get("optimal_share") is None else 100.0 * float(c["optimal_share"]) for c in chunks])  # type: ignore[arg-type]
@@ -235,7 +235,7 @@ def learning_curve(
     bottom.set_ylabel("share (%)")
     bottom.set_xlabel("episodes")
     bottom.grid(True, color="#e0e0e0", lw=0.6)
-    bottom.legend(loc="center right", fontsize=9, frameon=False)
+    bottom.legend(loc="best", fontsize=9, frameon=False)
     last = max(float(chunk_ends.max()), float(episodes.max(initial=0.0)), 1.0)
     bottom.set_xlim(0, last * 1.02)
     save(fig, path)
