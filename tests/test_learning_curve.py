@@ -181,7 +181,17 @@ def test_the_model_does_not_depend_on_the_curve(run, tmp_path):
     assert a.options == b.options
 
 
-@pytest.mark.parametrize(("path", "options"), [(SMALL, {}), (SMALL, {"method": "sarsa"}), (GUITAR, {"rewards": "living-penalty"})])
+@pytest.mark.parametrize(
+    ("path", "options"),
+    [
+        (SMALL, {}),
+        (SMALL, {"method": "sarsa"}),
+        (GUITAR, {"rewards": "living-penalty"}),
+        (GUITAR, {"slip": 0.2, "goals": ("L1", "L5", "L9")}),  # under slip, up to 4 goals: every pair
+        (GUITAR, {"slip": 0.1, "rewards": "living-penalty", "goals": ("L1", "L3")}),
+        (GUITAR, {"slip": 0.1, "method": "sarsa", "goals": ("L2", "L4", "L6", "L8")}),
+    ],
+)
 def test_the_share_during_training_is_what_check_says_at_that_episode(path, options):
     layout = load_layout(path)
     for episodes in (3, 7):

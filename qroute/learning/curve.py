@@ -93,6 +93,7 @@ class CurveRecorder:
         self.pairs: int | None = None
         self._td = 0.0
         self._env = None
+        self._optimum: np.ndarray | None = None  # under slip: the exact optimal values of the measured goals
         self._unlearned: list[int] = []
         self._frozen_unlearned = 0
 
@@ -124,7 +125,6 @@ class CurveRecorder:
         """The share of the measured pairs good by the yardstick now. ``q_out``/``stay_out`` hold
         every goal of the run (frozen goals' final values); ``q``/``q_stay`` the goals still
         learning, which are the ``active`` columns of ``q_out``."""
-        from qroute.checking.optimality import check_model
         from qroute.learning.training import goal_environment  # training imports this module
 
         columns = np.arange(len(self.goals)) if self.columns is None else self.columns
@@ -142,11 +142,38 @@ class CurveRecorder:
         if self._env is None:
             self._env = goal_environment(plan, goals)
         now = Model(plan.layout, goals, q_now, stay_now, plan.rewards, plan.slip, {}, {}, environment=self._env)
-        if plan.slip > 0:
-            report = check_model(now, worst=0, hops=self.best, yardstick=self.yardstick)  # under slip: reachability only
-            self.pairs = report.pairs
-            return report.optimal_fraction
-        return self._deterministic_share(now)
+        return self._slip_share(now) if plan.slip > 0 else self._deterministic_share(now)
+
+    def _slip_share(self, model: Model) -> float:
+        """``check_model``'s judgement under slip, with the exact optimum solved once: a pair is
+        good when the greedy policy's exact value is within check's tolerance of the optimal
+        value, or, by the arrival yardstick, when the policy arrives."""
+        from qroute.checking.optimality import RELATIVE_TOLERANCE, default_tolerance
+        from qroute.mdp.exact import STAY, bellman_values, policy_values
+
+        env = model.environment
+        if self._optimum is None:
+            q_star, stay_star, _ = bellman_values(env)
+            self._optimum = env.values(q_star, stay_star)
+        best = self._optimum
+        goals, columns = model.goals, np.arange(len(model.goals))
+        policy = model.best_moves.copy()
+        if not model.rewards.terminal:  # at its destination the greedy robot stays if staying is best
+            moves = policy[goals, columns]
+            best_q = np.where(moves >= 0, model.q[np.maximum(moves, 0), columns], -np.inf)
+            policy[goals, columns] = np.where(model.q_stay >= best_q, STAY, moves)
+        learned = policy_values(env, policy)
+        gap = np.where(learned <= env.stuck_value, np.inf, best - learned)
+        measured = np.isfinite(self.best)
+        measured[goals, columns] = False
+        pairs = int(np.count_nonzero(measured))
+        self.pairs = pairs
+        if self.yardstick == "arrival":
+            bad = measured & ~np.isfinite(gap)
+        else:
+            allowed = default_tolerance(model) + RELATIVE_TOLERANCE * np.maximum(1.0, np.abs(np.where(np.isfinite(best), best, 0.0)))
+            bad = measured & ~(gap <= allowed)
+        return (pairs - int(np.count_nonzero(bad))) / pairs if pairs else 1.0
 
     def _deterministic_share(self, model: Model) -> float:
         """``check_model``'s judgement without slip, on the lengths searched once: a pair is good
