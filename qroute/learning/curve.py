@@ -27,11 +27,16 @@ curve starts at 1 and its fall is visible whatever the rewards' scale.
 **The sample.** Every trained pair is measured when locations x goals is at most
 ``SHARE_PAIRS`` (and, under slip, the goals at most ``SLIP_SHARE_GOALS``, since each check under
 slip evaluates the policy of every goal); otherwise every start of a sample of the goals, as
-many as make ``SAMPLE_PAIRS`` locations x goals (under slip at most ``SLIP_SHARE_GOALS``): the goals whose counter-based draw (``qroute.learning.draws``, stream
-``draws.CURVE``, keyed by the seed and the goal's location) is smallest. The sample depends only
-on the seed, the layout and the goals, and draws nothing from the training's generator, so the
-Q-values are the same whether or not a curve is drawn (they are the same anyway: the curve is
-always recorded).
+many as make ``SAMPLE_PAIRS`` locations x goals (under slip at most ``SLIP_SHARE_GOALS``): the
+goals whose counter-based draw (``qroute.learning.draws``, stream ``draws.CURVE``, keyed by the
+seed and the goal's location) is smallest. The sample depends only on the seed, the layout and
+the goals, and draws nothing from the training's generator, so the Q-values are the same as
+before curves were recorded (and the same with or without ``--curve``: the curve is always
+recorded, ``--curve`` only draws it).
+
+**The judgement** is ``check``'s (``qroute.checking.optimality.check_model``), made on lengths
+searched once (without slip) or on the optimum solved once (under slip, value iteration of the
+measured goals), so a chunk's end costs a walk of the greedy routes, or a policy evaluation.
 """
 
 from __future__ import annotations
@@ -40,6 +45,7 @@ import numpy as np
 
 from qroute.learning import draws
 from qroute.learning.plan import Plan
+from qroute.mdp.environment import Environment
 from qroute.mdp.exact import shortest_distances
 from qroute.model.records import CurvePointRecord, CurveRecord, CurveReference, CurveSample
 from qroute.model.trained import Model
@@ -92,7 +98,7 @@ class CurveRecorder:
         self.reference: CurveReference | None = None
         self.pairs: int | None = None
         self._td = 0.0
-        self._env = None
+        self._env: Environment | None = None  # of the measured goals, made at the first share
         self._optimum: np.ndarray | None = None  # under slip: the exact optimal values of the measured goals
         self._unlearned: list[int] = []
         self._frozen_unlearned = 0

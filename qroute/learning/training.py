@@ -31,6 +31,10 @@ routes keep their lengths and all arrive (``qroute.learning.stopping``); trainin
 goal is frozen. SARSA, like training under slip, averages ``ROBOTS_PER_MOVE`` sampled targets per
 move and lowers its step size as episodes go by (``step_size``).
 
+**The learning curve.** Every training records one (``qroute.learning.curve``): the largest TD
+error of learned values at measured episodes and the share of pairs that check would pass at each
+chunk's end, from draws of its own, so the Q-values do not depend on it.
+
 **Shards.** A goal's Q-values depend only on the seed, the layout, the plan and that goal, not on
 which other goals are trained with it (``train(plan, columns=...)``, used by ``qroute.learning.cluster``):
 the draws all goals share (where slipping robots land) come from one generator seeded with the
