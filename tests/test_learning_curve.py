@@ -96,8 +96,12 @@ def test_large_layouts_measure_a_seeded_sample_of_goals_without_changing_the_mod
     pairs = check_model(picked, worst=0).pairs
     assert curve["sample"] == {"goals": 4, "pairs": pairs} and pairs == 4 * 47
     assert again["sample"]["goals"] == 4
+    ends = {c["last"] for c in sampled.training["history"]}
+    first_chunk = sampled.training["history"][0]["last"]
+    for point in curve["points"]:  # measured at the chunks' ends, and at every point of the first chunk
+        assert (point["optimal_share"] is not None) == (point["episode"] in ends or point["episode"] < first_chunk)
     shares = [p["optimal_share"] for p in curve["points"] if p["optimal_share"] is not None]
-    assert len(shares) == len(sampled.training["history"]) and shares[-1] == 1.0
+    assert len(shares) > len(sampled.training["history"]) and shares[-1] == 1.0
     series = curve_series(sampled.training)
     assert series["share_label"] == f"pairs on a shortest route (sampled {pairs:,} pairs: every start of 4 goals)"
     fig = drawn(monkeypatch, sampled, tmp_path / "curve.png")

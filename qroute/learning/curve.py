@@ -12,7 +12,8 @@ curves were recorded). A point holds:
   largest value a route could lose, 10^7 and more), not an error of anything learned, so it is
   left out: only values already updated once count. Other trainings start from zero or an
   optimistic guess and every update counts.
-- ``optimal_share`` (at a chunk's end, else None): the share of the measured pairs that are good
+- ``optimal_share`` (at a chunk's end, and on a sample without slip at every point of the first
+  chunk, where the routes change most; else None): the share of the measured pairs that are good
   by ``check``'s yardstick at that episode (``qroute.checking.optimality.check_model``): on a shortest route, optimal under slip,
   or, for SARSA, arriving.
 - ``unlearned`` (trainings from the floor value only): the share of Q-values still at the floor,
@@ -74,8 +75,9 @@ class CurveRecorder:
     """Collects a training's learning curve (module docstring). ``goals``: the run's goals (all of
     the plan's, or a shard's); ``measure_every``: training measures TD errors every this many episodes."""
 
-    def __init__(self, plan: Plan, goals: np.ndarray, measure_every: int, floor: float | None = None):
+    def __init__(self, plan: Plan, goals: np.ndarray, measure_every: int, floor: float | None = None, chunk_size: int = 0):
         self.plan = plan
+        self.chunk_size = chunk_size
         self.floor = floor  # the start value of a training from the floor, else None
         self.goals = goals
         self.every: int | None = None
@@ -111,6 +113,11 @@ class CurveRecorder:
             self.reference = {"episode": episode, "td_error": td_error}
             return True
         return self.every is not None and episode % self.every == 0
+
+    def wants_share(self, episode: int, point_due: bool, chunk_ends: bool) -> bool:
+        """Whether the share is measured after this episode (module docstring)."""
+        first_chunk = point_due and self.columns is not None and self.plan.slip == 0 and episode < self.chunk_size
+        return chunk_ends or first_chunk
 
     def point(self, episode: int, share: float | None) -> None:
         self.points.append({"episode": episode, "td_error": self._td, "optimal_share": share})

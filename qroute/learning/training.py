@@ -242,7 +242,7 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
     measure_every = 2 if len(orders) > 1 else 4
     all_moves = np.arange(layout.move_count)
     history: list[Chunk] = []
-    curve = CurveRecorder(plan, run_goals, measure_every, float(env.stuck_value) if unknown_start else None)
+    curve = CurveRecorder(plan, run_goals, measure_every, float(env.stuck_value) if unknown_start else None, chunk_size)
     previous_best = table.best_moves(q)
     chunk_first, chunk_td, converged, episode = 1, 0.0, False, 0
     last_report = time.perf_counter()
@@ -336,7 +336,7 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
                     if stable_lengths is not None:
                         stable_lengths = stable_lengths[:, keep]
                 env = goal_environment(plan, env.goals[keep], env.stuck_value)
-        share = curve.share(q_out, stay_out, active, q, q_stay) if chunk_ends or converged else None
+        share = curve.share(q_out, stay_out, active, q, q_stay) if curve.wants_share(episode, point_due, chunk_ends or converged) else None
         if chunk_ends or converged or point_due:
             curve.count_unlearned(q)
             curve.point(episode, share)

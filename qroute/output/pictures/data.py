@@ -70,8 +70,8 @@ def curve_series(training: Mapping[str, Any]) -> dict[str, Any] | None:
     ``episodes``/``td``: the points from the reference episode on, each point's largest learned
     TD error divided by the reference's (1 at the reference); ``reference``: that episode, or None
     when no learned value ever changed; ``share_episodes``/``shares``: the share in % at every
-    chunk's end (the chunks' own when every pair is measured, the curve's sampled ones else; none
-    when neither was measured); ``share_label``: what the share counts and on which pairs;
+    chunk's end (the chunks' own when every pair is measured; else the curve's sampled ones, which
+    also has them at the first chunk's points); none when neither was measured; ``share_label``: what the share counts and on which pairs;
     ``unlearned_episodes``/``unlearned``: % of values still at the floor value at every point
     (trainings from the floor), else None."""
     curve = training.get("curve")
@@ -90,7 +90,7 @@ def curve_series(training: Mapping[str, Any]) -> dict[str, Any] | None:
         td, td_episodes, reference_episode = np.zeros(0), np.zeros(0), None
     label = YARDSTICK_WORDS.get(str(curve.get("yardstick")), YARDSTICK_WORDS["shortest"])
     sample = curve.get("sample")
-    if sample:  # the chunks hold no share: the points at their ends do
+    if sample:  # the chunks hold no share: the points do (at the chunks' ends, and in the first chunk)
         measured = [p for p in points if p.get("optimal_share") is not None]
         share_episodes = np.array([float(p["episode"]) for p in measured])
         shares = np.array([100.0 * float(p["optimal_share"]) for p in measured])
