@@ -226,7 +226,8 @@ def show_training(
     fmt: Optional[TableFormat] = table_format_option(),
 ) -> None:
     """Print the training history: per chunk of episodes, the largest TD error, the share of greedy
-    moves that changed and (small layouts) the share of pairs already optimal."""
+    moves that changed and the share of pairs check would pass (empty where only a sample of the
+    goals was measured: ``train --curve`` draws that)."""
     from qroute.model.trained import open_model
     from qroute.output import formats
 

@@ -116,7 +116,7 @@ def train(
     curve: Optional[Path] = typer.Option(
         None,
         "--curve",
-        help="Draw the learning curve (TD error, greedy moves changed, pairs already optimal) into this PNG or SVG file.",
+        help="Draw the learning curve (TD error of learned values, greedy moves changed, pairs check passes) into this PNG or SVG file.",
         show_default=False,
     ),
     workers: Optional[int] = typer.Option(
