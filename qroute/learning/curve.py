@@ -42,6 +42,8 @@ measured goals), so a chunk's end costs a walk of the greedy routes, or a policy
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from qroute.learning import draws
@@ -73,10 +75,22 @@ def sample_columns(plan: Plan, goals: np.ndarray) -> np.ndarray | None:
 
 class CurveRecorder:
     """Collects a training's learning curve (module docstring). ``goals``: the run's goals (all of
-    the plan's, or a shard's); ``measure_every``: training measures TD errors every this many episodes."""
+    the plan's, or a shard's); ``measure_every``: training measures TD errors every this many
+    episodes; ``environment(goals)``: the environment of some of them, with the whole training's
+    floor value; ``floor``: the start value of a training from the floor, else None;
+    ``chunk_size``: episodes in a chunk."""
 
-    def __init__(self, plan: Plan, goals: np.ndarray, measure_every: int, floor: float | None = None, chunk_size: int = 0):
+    def __init__(
+        self,
+        plan: Plan,
+        goals: np.ndarray,
+        measure_every: int,
+        environment: Callable[[np.ndarray], Environment],
+        floor: float | None = None,
+        chunk_size: int = 0,
+    ):
         self.plan = plan
+        self.environment = environment  # the environment of some of the run's goals (training.goal_environment)
         self.chunk_size = chunk_size
         self.floor = floor  # the start value of a training from the floor, else None
         self.goals = goals
@@ -138,8 +152,6 @@ class CurveRecorder:
         """The share of the measured pairs good by the yardstick now. ``q_out``/``stay_out`` hold
         every goal of the run (frozen goals' final values); ``q``/``q_stay`` the goals still
         learning, which are the ``active`` columns of ``q_out``."""
-        from qroute.learning.training import goal_environment  # training imports this module
-
         columns = np.arange(len(self.goals)) if self.columns is None else self.columns
         if q is q_out:
             q_now, stay_now = (q, q_stay) if self.columns is None else (q[:, columns], q_stay[columns])
@@ -153,7 +165,7 @@ class CurveRecorder:
         plan = self.plan
         goals = self.goals[columns]
         if self._env is None:
-            self._env = goal_environment(plan, goals)
+            self._env = self.environment(goals)
         now = Model(plan.layout, goals, q_now, stay_now, plan.rewards, plan.slip, {}, {}, environment=self._env)
         return self._slip_share(now) if plan.slip > 0 else self._deterministic_share(now)
 

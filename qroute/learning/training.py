@@ -242,7 +242,14 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
     measure_every = 2 if len(orders) > 1 else 4
     all_moves = np.arange(layout.move_count)
     history: list[Chunk] = []
-    curve = CurveRecorder(plan, run_goals, measure_every, float(env.stuck_value) if unknown_start else None, chunk_size)
+    curve = CurveRecorder(
+        plan,
+        run_goals,
+        measure_every,
+        lambda goals: goal_environment(plan, goals),
+        float(env.stuck_value) if unknown_start else None,
+        chunk_size,
+    )
     previous_best = table.best_moves(q)
     chunk_first, chunk_td, converged, episode = 1, 0.0, False, 0
     last_report = time.perf_counter()
