@@ -243,15 +243,31 @@ def default_episodes(longest: int, alpha: float, epsilon: float, slip: float, me
     """Enough episodes for values to cross the longest route and settle, with room to spare.
 
     Under slip ten times more, and twice that again for SARSA, whose targets also carry the noise
-    of its sampled next actions while its exploration fades."""
+    of its sampled next actions while its exploration fades; plus, before those, the episodes at
+    the full learning rate that carry the values across the layout (``full_step_episodes``)."""
     episodes = 2 * longest + math.ceil(30.0 / alpha) + 10
     if epsilon < 1.0:
         episodes += math.ceil(5.0 / max(epsilon, 0.02))
     if slip > 0:
-        episodes *= 20 if method == "sarsa" else 10
+        episodes = episodes * (20 if method == "sarsa" else 10) + full_step_episodes(longest, alpha, slip)
     elif method == "sarsa":  # a cap: SARSA stops once its greedy routes are stable and arrive
         episodes *= 4
     return episodes
+
+
+def full_step_episodes(longest: int, alpha: float, slip: float) -> int:
+    """Under slip, the episodes that learn at the full rate alpha before it is lowered (see
+    ``qroute.learning.training.step_size``); none without slip.
+
+    A Q-value moves alpha of the way to its target in an episode, so a value learned at the goal
+    needs summed steps of about one per move to reach a location: the summed steps must pass the
+    longest route, lengthened by the slips (L / (1 - P) moves), before the lowered rate averages
+    the slips out, or values far from the goal are still climbing from their start when alpha
+    has become too small to carry them (random-32-32-10, slip 0.1: values 60 moves from the goal
+    were short by a quarter of the goal reward, and some greedy routes detoured). Twice that."""
+    if slip <= 0:
+        return 0
+    return math.ceil(2.0 * max(10, longest) / ((1.0 - slip) * alpha))
 
 
 def estimate_bytes(layout: Layout, goals: int) -> int:

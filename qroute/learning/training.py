@@ -51,7 +51,7 @@ import numpy as np
 from qroute.layouts.layout import Layout
 from qroute.layouts.moves import MoveTable
 from qroute.learning import draws, stopping
-from qroute.learning.plan import SMALLEST_TEMPERATURE, Plan
+from qroute.learning.plan import SMALLEST_TEMPERATURE, Plan, full_step_episodes
 from qroute.mdp.environment import Q_DTYPE, Environment, floor_value, route_values
 from qroute.mdp.exact import breadth_first_bands, value_iteration
 from qroute.model.records import ChunkRecord, ModelOptions, TrainingRecord
@@ -167,6 +167,13 @@ class _Block:
 # one update (a mini-batch): the sampled slips' noise shrinks eightfold, so the greedy policy settles
 # on the optimal one in the default budget instead of flickering between near-equal moves.
 ROBOTS_PER_MOVE = 8
+# The error a Q-value ends with is the sampling noise of roughly its last 1 / (alpha (1 - gamma))
+# episodes, which under destination-bonus rewards is large next to check's tolerance: the spread of
+# the slips' outcomes near a destination is most of its value (999 / (1 - 0.75) on small-warehouse),
+# and an error of 10 there is 1.3 seven moves away, enough to flip a near-tie of 1.2. Under slip a
+# default Q-learning budget's last third has four times the robots (half the noise).
+LATE_ROBOTS = 4
+LATE_SHARE = 3
 # Band-by-band updates cost a fixed overhead per band (a few dozen small numpy calls) and save
 # about one episode per move of the longest route: they pay when the Q-values times the longest
 # route reach this many per band.
@@ -255,7 +262,6 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
     stable_lengths = None  # (N, G): every greedy route's length at the last stability check
     full_check_needed = not explore_all_moves
     chunk_size = max(1, plan.budget // 12)
-    robots = robots_per_move(plan)
     orders = sweep_orders(layout, len(plan.goals), plan.longest_route)  # the plan's goals, not the shard's
     measure_every = 2 if len(orders) > 1 else 4
     all_moves = np.arange(layout.move_count)
@@ -267,6 +273,7 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
     for episode in range(1, plan.budget + 1):
         chunk_ends = episode % chunk_size == 0 or episode == plan.budget
         alpha = Q_DTYPE(step_size(plan, episode))
+        robots = robots_per_move(plan, episode)
         v = env.values(q, q_stay)
         tried = None  # (M, G): which moves each goal's robots try; None: every move
         if not explore_all_moves:
@@ -392,20 +399,27 @@ def _learn_from_floor(current: np.ndarray, target: np.ndarray, informed: np.ndar
     return worst
 
 
-def robots_per_move(plan: Plan) -> int:
+def robots_per_move(plan: Plan, episode: int = 1) -> int:
     """How many robots try each move in an episode: one, or ``ROBOTS_PER_MOVE`` whose targets are
-    averaged where targets are random (under slip, and SARSA's sampled next action)."""
-    return ROBOTS_PER_MOVE if plan.slip > 0 or plan.options.method == "sarsa" else 1
+    averaged where targets are random (under slip, and SARSA's sampled next action); Q-learning
+    under slip, in the last ``LATE_SHARE`` of the budget, ``LATE_ROBOTS`` times as many."""
+    if plan.slip <= 0 and plan.options.method != "sarsa":
+        return 1
+    late = plan.slip > 0 and plan.options.method == "q-learning" and episode > plan.budget - plan.budget // LATE_SHARE
+    return ROBOTS_PER_MOVE * LATE_ROBOTS if late else ROBOTS_PER_MOVE
 
 
 def step_size(plan: Plan, episode: int) -> float:
-    """The learning rate of an episode: alpha, or under slip alpha * tau / (tau + episode) with tau
-    four times the longest route, so that values first cross the layout at full speed and then
-    the random slips are averaged out (the sum of the rates diverges, the sum of squares does not)."""
+    """The learning rate of an episode: alpha, or (under slip, and SARSA) alpha * tau / (tau + k)
+    with tau four times the longest route and k the episodes since the values crossed the layout
+    at the full rate (``full_step_episodes``: under slip, at most half the budget; none for SARSA
+    without slip), so that the random slips are then averaged out (the sum of the rates diverges,
+    the sum of squares does not)."""
     if (plan.slip <= 0 and plan.options.method != "sarsa") or not plan.options.alpha_decay:
         return plan.alpha
     tau = 4 * max(10, plan.longest_route)
-    return plan.alpha * tau / (tau + episode - 1)
+    full = min(full_step_episodes(plan.longest_route, plan.alpha, plan.slip), plan.budget // 2)
+    return plan.alpha * tau / (tau + max(0, episode - 1 - full))
 
 
 def _tolerance(env: Environment, plan: Plan) -> float:
