@@ -170,8 +170,8 @@ ROBOTS_PER_MOVE = 8
 # The error a Q-value ends with is the sampling noise of roughly its last 1 / (alpha (1 - gamma))
 # episodes, which under destination-bonus rewards is large next to check's tolerance: the spread of
 # the slips' outcomes near a destination is most of its value (999 / (1 - 0.75) on small-warehouse),
-# and an error of 10 there is 1.3 seven moves away, enough to flip a near-tie of 1.2. Under slip a
-# default Q-learning budget's last third has four times the robots (half the noise).
+# and an error of 10 there is 1.3 seven moves away, enough to flip a near-tie of 1.2. Under slip the
+# last third of a Q-learning budget has four times the robots (half the noise).
 LATE_ROBOTS = 4
 LATE_SHARE = 3
 # Band-by-band updates cost a fixed overhead per band (a few dozen small numpy calls) and save
