@@ -45,6 +45,19 @@ class RouteError(QrouteError):
     exit_code = ExitCode.FAILED
 
 
+class UntrainedGoalError(RouteError):
+    """A goal the model was not trained for: ``what`` says so, ``advice`` how to train it; a
+    command that knows better (a scenario's goals, every task cell) gives its own advice."""
+
+    def __init__(self, what: str, advice: str):
+        super().__init__(f"{what}; {advice}")
+        self.what = what
+        self.advice = advice
+
+    def __reduce__(self):
+        return type(self), (self.what, self.advice)
+
+
 class StorageError(QrouteError):
     """Writing failed for a reason that is not the input's fault: disk full, an I/O error."""
 

@@ -109,7 +109,9 @@ def test_a_default_training_that_runs_out_of_budget_says_so(run, model_path, mon
     assert warnings[0].startswith("warning: the training ran its whole budget of 2 episodes with only ")
     assert "% of the trained pairs following a route that arrives; " in warnings[0]
     assert "pairs' greedy routes never arrive (e.g. " in warnings[0] and "goes round in a loop" in warnings[0]
-    assert warnings[0].endswith("; train again with --episodes 102")
+    assert warnings[0].endswith(
+        f"; train again with more episodes: qroute train {CLIFF} --goal Goal --method sarsa --epsilon 0.1 --decay 1 --episodes 102"
+    )  # the advice repeats every option given (issue 18)
     followed = run(["train", CLIFF, "--goal", "Goal", "--method", "sarsa", "--epsilon", "0.1", "--decay", "1", "--episodes", "102"])
     assert followed.exit_code == 0 and "warning" not in followed.stderr, followed.stderr
 

@@ -104,9 +104,9 @@ def check_model(
         reachable = np.isfinite(best)
         # Only goals with a route that is not tight all the way need their routes measured.
         picked = loose_columns(model, best)
-        best = best[:, picked]
-        with np.errstate(invalid="ignore"):
-            gap = route_lengths(model, picked) - best
+        best = best.T[picked]  # (picked goals, N), as are the arrays below
+        with np.errstate(invalid="ignore"):  # (inf - inf where a location cannot reach a goal: not a pair)
+            gap = _route_lengths_by_goal(model, picked) - best
     else:
         measure = "value"
         env = model.environment
@@ -120,31 +120,34 @@ def check_model(
         reachable = np.isfinite(
             hops if hops is not None else shortest_distances(layout, goals, hops=True, progress=progress, phase="checking")
         )
-        gap = np.where(learned <= env.stuck_value, np.inf, best - learned)
+        gap = np.ascontiguousarray(np.where(learned <= env.stuck_value, np.inf, best - learned).T)
+        best = np.ascontiguousarray(best.T)
         picked = columns
     if progress:
         progress(ProgressReport(g, g, phase="checking"))
     pair_count = int(np.count_nonzero(reachable)) - g  # every goal reaches itself: not a pair
-    at_goal = np.zeros(gap.shape, dtype=bool)
-    at_goal[goals[picked], np.arange(len(picked))] = True
-    pairs = reachable[:, picked] & ~at_goal
-    allowed = tolerance + RELATIVE_TOLERANCE * np.maximum(1.0, np.abs(np.where(np.isfinite(best), best, 0.0)))
+    pairs = reachable.T[picked]
+    pairs[np.arange(len(picked)), goals[picked]] = False
     looping = pairs & ~np.isfinite(gap)
-    bad = looping if yardstick == "arrival" else pairs & ~(gap <= allowed)
-    gap = np.where(pairs, np.maximum(gap, 0.0), -1.0)  # -1: not a pair
-    flat_bad = np.flatnonzero(bad)
-    order = flat_bad[np.argsort(-gap.ravel()[flat_bad], kind="stable")[:worst]]
+    if yardstick == "arrival":
+        bad = looping
+    else:
+        bad = pairs & ~(gap <= tolerance)  # the allowed gap is a little more: look at these only
+        near = np.flatnonzero(bad & ~looping)
+        near_best = best.reshape(-1)[near]
+        allowed = tolerance + RELATIVE_TOLERANCE * np.maximum(1.0, np.abs(np.where(np.isfinite(near_best), near_best, 0.0)))
+        bad.reshape(-1)[near[gap.reshape(-1)[near] <= allowed]] = False
+    bad_count = int(np.count_nonzero(bad))
     worst_pairs = []
-    for flat in order:
-        s, c = np.unravel_index(flat, gap.shape)
-        value = float(gap[s, c])
-        worst_pairs.append((int(s), int(goals[picked[c]]), None if not np.isfinite(value) else value))
-    largest = float(gap.max(initial=0.0))
+    for c, s in _worst(gap, bad, worst):
+        value = max(float(gap[c, s]), 0.0)
+        worst_pairs.append((s, int(goals[picked[c]]), None if not np.isfinite(value) else value))
+    largest = float(np.max(gap, where=pairs, initial=0.0))  # (a gap below 0 is float rounding: 0)
     worst_gap = None if not np.isfinite(largest) else largest
     starts = n - len(layout.hazards)  # a trip never starts in a hazard: not a pair without a route
     return CheckReport(
         pair_count,
-        pair_count - len(flat_bad),
+        pair_count - bad_count,
         starts * g - pair_count - g,
         worst_gap,
         worst_pairs,
@@ -152,6 +155,46 @@ def check_model(
         yardstick,
         int(np.count_nonzero(looping)),
     )
+
+
+def _worst(gap: np.ndarray, bad: np.ndarray, worst: int) -> list[tuple[int, int]]:
+    """The ``worst`` largest gaps where ``bad`` (both (goals, N)) as (goal column, start), largest
+    first; equal gaps by start, then goal column (a start's row of the (N, goals) table first).
+    Routes that never arrive come first; only the rest are ranked, since an under-trained model
+    has millions of those and a handful of gaps to list."""
+    if worst <= 0:
+        return []
+    endless = bad & (gap == np.inf)
+    chosen = _first_by_start(endless, worst)
+    need = worst - len(chosen)
+    if need == 0:
+        return chosen
+    g, n = gap.shape
+    flat = np.flatnonzero(bad & ~endless)
+    values = np.maximum(gap.reshape(-1)[flat], 0.0)
+    values[np.isnan(values)] = -1.0  # (never for a pair; last if it were)
+    if flat.size > need:
+        cut = np.partition(values, flat.size - need)[flat.size - need]  # the need-th largest
+        above = np.flatnonzero(values > cut)
+        level = np.flatnonzero(values == cut)
+        if level.size > need - above.size:
+            order = (flat[level] % n) * g + flat[level] // n
+            level = level[np.argpartition(order, need - above.size - 1)[: need - above.size]]
+        picked = np.concatenate([above, level])
+        flat, values = flat[picked], values[picked]
+    starts, columns = flat % n, flat // n
+    ranked = np.lexsort((columns, starts, -values))
+    return chosen + [(int(columns[i]), int(starts[i])) for i in ranked]
+
+
+def _first_by_start(mask: np.ndarray, k: int) -> list[tuple[int, int]]:
+    """The first ``k`` (goal column, start) where ``mask`` ((goals, N)) holds, by start, then column."""
+    found: list[tuple[int, int]] = []
+    for start in np.flatnonzero(mask.any(axis=0)).tolist():
+        found.extend((int(c), start) for c in np.flatnonzero(mask[:, start])[: k - len(found)])
+        if len(found) >= k:
+            break
+    return found
 
 
 def loose_columns(model: Model, best: np.ndarray) -> np.ndarray:
@@ -184,22 +227,65 @@ def loose_columns(model: Model, best: np.ndarray) -> np.ndarray:
 
 def route_lengths(model: Model, columns: np.ndarray | None = None) -> np.ndarray:
     """The length of every greedy route (hops, or distance), (N, G) or (N, len(columns)); inf where
-    it never arrives.
+    it never arrives (``_route_lengths_by_goal``, transposed)."""
+    return _route_lengths_by_goal(model, columns).T
 
-    Pointer doubling along the policy: log2(N) rounds of whole-array gathers, not a walk per pair.
+
+def _route_lengths_by_goal(model: Model, columns: np.ndarray | None = None) -> np.ndarray:
+    """``route_lengths`` goal by goal: (G, N) or (len(columns), N).
+
+    Pointer doubling along the policy: rounds of whole-array gathers, not a walk per pair. Each goal's
+    locations are kept together (goal-major), so a gather stays within one goal's N entries. A goal
+    is done as soon as a round brings none of its starts to it: the routes that arrive form a tree
+    under the goal, whose route lengths in moves run 0, 1, ... up to its depth, so a round that
+    finds no route of 2^(k-1) + 1 to 2^k moves has found them all (the rest go round in loops, and
+    need no more rounds, however long their loops). The lengths are summed in the same order as
+    doubling every pair to the end would sum them (after arriving, a route adds only zeros).
     """
     layout = model.layout
-    picked = np.arange(len(model.goals)) if columns is None else np.asarray(columns)
+    picked = np.arange(len(model.goals)) if columns is None else np.asarray(columns, dtype=np.int64)
     goals = model.goals[picked]
     n, g = layout.size, len(goals)
-    index = np.arange(g)
     step_length = np.ones(layout.move_count) if not layout.weighted else layout.distances
     # float32 holds whole hop counts exactly; distances keep float64
-    length = np.append(step_length, np.inf).astype(np.float64 if layout.weighted else np.float32)[model.best_moves[:, picked]]
-    length[goals, index] = 0.0  # (no move, -1, read the inf at the end)
-    next_hops = model.next_hops[:, picked]
-    pointer = np.where(next_hops >= 0, next_hops, np.arange(n)[:, None]).astype(np.int32)
+    dtype = np.float64 if layout.weighted else np.float32
+    out = np.full((g, n), np.inf, dtype=dtype)
+    if g == 0:
+        return out
+    rows = np.arange(g)
+    moves = model.best_moves.T[picked]  # (G, N): each goal's greedy move from every location
+    length = np.append(step_length, np.inf).astype(dtype)[moves]  # no move (-1) reads the inf
+    length[rows, goals] = 0.0
+    index = np.int32 if g * n < 2**31 else np.int64
+    pointer: np.ndarray = np.append(layout.targets, -1).astype(index)[moves]  # where each goal's greedy robot goes next
+    del moves
+    pointer[rows, goals] = goals
+    stuck = pointer < 0
+    pointer += (np.arange(g, dtype=index) * n)[:, None]  # as flat positions in the (G, N) arrays
+    pointer[stuck] = np.flatnonzero(stuck).astype(index)  # stuck: stays where it is, never arrives
+    goal_at: np.ndarray = (rows * n + goals).astype(index)  # each goal's own entry
+    live = rows  # the goals (rows of ``out``) still in the arrays
+    arrived = np.zeros(g, dtype=np.int64)  # starts at their goal after the last round
+    done = np.zeros(g, dtype=bool)  # goals whose arriving routes are all found
+    ahead, hopped, there = np.empty_like(length), np.empty_like(pointer), np.empty(pointer.shape, dtype=bool)  # reused buffers
     for _ in range(max(1, int(np.ceil(np.log2(max(n, 2))))) + 1):
-        length = length + length[pointer, index]
-        pointer = pointer[pointer, index]
-    return np.where(pointer == goals[None, :], length, np.inf)
+        # every pointer is in range: "clip" only spares take its bounds check and its copy
+        np.take(length.reshape(-1), pointer.reshape(-1), out=ahead.reshape(-1), mode="clip")
+        length += ahead
+        np.take(pointer.reshape(-1), pointer.reshape(-1), out=hopped.reshape(-1), mode="clip")
+        pointer, hopped = hopped, pointer
+        np.equal(pointer, goal_at[:, None], out=there)
+        count = np.count_nonzero(there, axis=1)
+        done |= count == arrived  # (a done goal's arriving routes stay as they are: they only add zeros)
+        arrived = count
+        if done.all():
+            break
+        if np.count_nonzero(done) >= len(live) // 2:  # drop the done goals from the arrays
+            out[live[done]] = np.where(there[done], length[done], np.inf)
+            keep = np.flatnonzero(~done)
+            shift: np.ndarray = ((keep - np.arange(keep.size)) * n).astype(index)  # the kept rows move up
+            live, arrived, goal_at, done = live[keep], arrived[keep], goal_at[keep] - shift, done[keep]
+            length, pointer = length[keep], pointer[keep] - shift[:, None]
+            ahead, hopped, there = np.empty_like(length), np.empty_like(pointer), np.empty(pointer.shape, dtype=bool)
+    out[live] = np.where(pointer == goal_at[:, None], length, np.inf)
+    return out

@@ -107,7 +107,14 @@ def _check_scenarios(out: Streams, trained: Model, path: Path, worst: int, fmt: 
     else:
         out.out.writelines(escape_text(line) + "\n" for line in reports.scenario_lines(report, out.arrow()))
     if report["matched"] < report["lines"]:
-        out.note(
-            f"error: {report['lines'] - report['matched']:,} of {report['lines']:,} scenario lines were not routed at their optimal length"
-        )
+        missed = report["lines"] - report["matched"]
+        message = f"error: {missed:,} of {report['lines']:,} scenario lines were not routed at their optimal length"
+        trained_goals = set(trained.goals.tolist())
+        untrained = sum(problem.goal not in trained_goals for problem in scenario.problems)
+        if untrained:
+            from qroute.model.advice import retrain_command
+
+            command = retrain_command(trained, scenarios=(str(path), buckets or ()))
+            message += f"; {untrained:,} of them go to goals the model was not trained for; to train the goals of these lines: {command}"
+        out.note(message)
         raise typer.Exit(ExitCode.FAILED)

@@ -13,11 +13,12 @@ import typer
 
 from qroute.cli.app import app, examples, streams
 from qroute.cli.options import ModelOption, model_path
-from qroute.errors import ExitCode, InputError, Interrupted, OptionError, RouteError, shown
+from qroute.errors import ExitCode, InputError, Interrupted, OptionError, RouteError, UntrainedGoalError, shown
 
 if TYPE_CHECKING:
     from qroute.fleet.instance import Instance
     from qroute.layouts.layout import Layout
+    from qroute.model.trained import Model
     from qroute.output.terminal import Streams
 
 MAX_TIME_LIMIT = 3600.0
@@ -207,15 +208,13 @@ def check_robot_options(robots: str | None, scenario: Path | None, agents: int |
         raise OptionError(f"--agents must be 1 or more, got {agents}")
 
 
-def _untrained(exc: RouteError, scenario: Path | None, layout: Layout) -> RouteError:
-    if scenario is None:
+def _untrained(exc: RouteError, scenario: Path | None, model: Model) -> RouteError:
+    """With --scenario, the advice trains the scenario's goals, with the model's other options."""
+    if scenario is None or not isinstance(exc, UntrainedGoalError):
         return exc
-    import shlex
+    from qroute.model.advice import retrain_command
 
-    source = shlex.quote(layout.source or "MAP")
-    return RouteError(
-        f"{str(exc).split('; to keep')[0]}; train the scenario's goals: qroute train {source} --scenarios {shlex.quote(str(scenario))}"
-    )
+    return RouteError(f"{exc.what}; train the scenario's goals: {retrain_command(model, scenarios=(str(scenario), ()))}")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -262,7 +261,7 @@ def fleet(
         try:
             guidance = guidance_for(model, instance)
         except RouteError as exc:
-            raise _untrained(exc, scenario, layout) from None
+            raise _untrained(exc, scenario, model) from None
         planned = plan_fleet(model, instance, time_limit, seed, guidance=guidance)
     search = planned.search
     if planned.plan is None:

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 
-from qroute.errors import ExitCode, Interrupted, OptionError, RouteError, shown
+from qroute.errors import ExitCode, Interrupted, OptionError, RouteError, UntrainedGoalError, shown
 
 if TYPE_CHECKING:
     from qroute.fleet.lifelong.files import Problem
@@ -126,9 +126,11 @@ def lifelong_fleet(
 
                 run = simulate(model, problem, rule, steps, step_time, seed, on_step=on_step if bar.enabled else None, rotation=rotation)
         except RouteError as exc:
-            source = model.layout.source or "MAP"
+            from qroute.model.advice import retrain_command
+
+            what = exc.what if isinstance(exc, UntrainedGoalError) else str(exc)
             raise RouteError(
-                f"a task cell is not a trained goal: {str(exc).split('; to keep')[0]}; train every goal: qroute train {source} "
+                f"a task cell is not a trained goal: {what}; train every goal: {retrain_command(model, every_goal=True)} "
                 "(or just the task cells, each with --goal)"
             ) from None
     record = positions_output(run) if fmt == "positions" else competition_output(run)

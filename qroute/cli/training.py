@@ -189,6 +189,7 @@ def train(
             rewards=rewards.value if rewards else None,
             slip=slip,
             goals=tuple(goal) if goal else None,
+            read_with=_read_with(moves, slip_to, passable, blocked, scenarios, bucket),
         )
         run = train_and_save(
             layout,
@@ -218,6 +219,29 @@ def train(
     )
     if warning:
         out.warn(warning)
+
+
+def _read_with(
+    moves: Optional[GridMoves],
+    slip_to: Optional[SlipTo],
+    passable: str,
+    blocked: str,
+    scenarios: Optional[Path],
+    buckets: Optional[list[int]],
+) -> tuple[tuple[str, object], ...]:
+    """The options that read the layout and chose the goals, as given: the model records them
+    (``ModelOptions.asked``) so that advice to train again repeats them."""
+    given: list[tuple[str, object]] = []
+    if moves is not None:
+        given.append(("moves", int(moves.value)))
+    if slip_to is not None:
+        given.append(("slip_to", slip_to.value))
+    given += [(name, chars) for name, chars in (("passable", passable), ("blocked", blocked)) if chars]
+    if scenarios is not None:
+        given.append(("scenarios", str(scenarios)))
+        if buckets:
+            given.append(("buckets", sorted(set(buckets))))
+    return tuple(given)
 
 
 def _map_legend(passable: str, blocked: str) -> dict[str, str]:

@@ -37,6 +37,10 @@ class TrainingOptions:
     slip: float | None = None  # None: the layout's slip
     alpha_decay: bool = True  # under slip, lower alpha as episodes go by (see step_size)
     goals: tuple[str, ...] | None = None
+    # how the command line read the layout and chose the goals, as (option, value) pairs of
+    # model.records.AskedOptions (moves, slip_to, passable, blocked, scenarios, buckets): not used
+    # to train, only recorded, so that advice to train again repeats them
+    read_with: tuple[tuple[str, object], ...] = ()
 
     def check(self) -> None:
         if self.method not in METHODS:

@@ -51,10 +51,10 @@ import numpy as np
 from qroute.layouts.layout import Layout
 from qroute.layouts.moves import MoveTable
 from qroute.learning import draws, stopping
-from qroute.learning.plan import SMALLEST_TEMPERATURE, Plan
+from qroute.learning.plan import SMALLEST_TEMPERATURE, Plan, TrainingOptions
 from qroute.mdp.environment import Q_DTYPE, Environment, floor_value, route_values
 from qroute.mdp.exact import breadth_first_bands, value_iteration
-from qroute.model.records import ChunkRecord, ModelOptions, TrainingRecord
+from qroute.model.records import AskedOptions, ChunkRecord, ModelOptions, TrainingRecord
 from qroute.model.trained import Model
 from qroute.progress import REPORT_SECONDS, Chunk, ProgressReport
 
@@ -104,7 +104,18 @@ def model_options(plan: Plan) -> ModelOptions:
         slip=plan.slip,
         alpha_decay=asked.alpha_decay,
         goals=[plan.layout.names[g] for g in plan.goals] if asked.goals else None,
+        asked=asked_options(asked),
     )
+
+
+_CHOSEN_BY_THE_PLAN = ("alpha", "gamma", "epsilon", "decay", "rewards", "slip")  # None: the plan chooses
+
+
+def asked_options(asked: TrainingOptions) -> AskedOptions:
+    """The options given (``ModelOptions.asked``): the plan's choices among them only where the
+    user made them, and how the layout was read."""
+    given = {name: getattr(asked, name) for name in _CHOSEN_BY_THE_PLAN if getattr(asked, name) is not None}
+    return cast(AskedOptions, given | dict(asked.read_with))
 
 
 def goal_environment(plan: Plan, goals: np.ndarray, floor: float | np.floating | None = None) -> Environment:

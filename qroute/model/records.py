@@ -9,6 +9,27 @@ from __future__ import annotations
 from typing import TypedDict
 
 
+class AskedOptions(TypedDict, total=False):
+    """The ``qroute train`` options the user gave, as given (a key is there only when its option
+    was): advice to train again repeats them (``model.advice``). ``rewards`` and the numbers are
+    the training options that a plan otherwise chooses from the layout; the rest say how the
+    layout was read (``moves``, ``slip_to``, ``passable``, ``blocked``) and where the goals came
+    from (``scenarios``, the scenario file as given, and its ``buckets``)."""
+
+    alpha: float
+    gamma: float
+    epsilon: float
+    decay: float
+    rewards: str
+    slip: float
+    moves: int
+    slip_to: str
+    passable: str
+    blocked: str
+    scenarios: str
+    buckets: list[int]
+
+
 class ModelOptions(TypedDict, total=False):
     """What the user asked for, with the defaults the plan chose filled in (``learning.training.model_options``)."""
 
@@ -25,6 +46,7 @@ class ModelOptions(TypedDict, total=False):
     slip: float | None
     alpha_decay: bool
     goals: list[str] | None
+    asked: AskedOptions  # missing in models written before qroute recorded it
 
 
 class ChunkRecord(TypedDict, total=False):

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from qroute.errors import RouteError
+from qroute.errors import UntrainedGoalError
 from qroute.layouts.layout import Layout
 from qroute.mdp.environment import Environment, Rewards
 from qroute.mdp.exact import shortest_distances
@@ -82,7 +82,7 @@ class Model:
     def column(self, goal: int) -> int:
         """The Q column of ``goal``, or an error that says how to train for it and keep the rest."""
         if goal not in self._columns:
-            raise RouteError(untrained_goal_message(self, goal))
+            raise untrained_goal_error(self, goal)
         return self._columns[goal]
 
     # One goal at a time
@@ -199,27 +199,20 @@ class Model:
 # ----------------------------------------------------------------------------------------------
 
 
-_ADVISED_GOALS = 8  # up to this many trained goals, the advice spells out every --goal
-
-
 def untrained_goal_message(model: Model, goal: int) -> str:
     """What a user asking for an untrained goal needs: which goals there are, and the command that
-    trains this one without dropping them (station names, the layout file the model came from)."""
-    import shlex
+    trains this one without dropping them or any other option the model was trained with."""
+    return str(untrained_goal_error(model, goal))
+
+
+def untrained_goal_error(model: Model, goal: int) -> UntrainedGoalError:
+    from qroute.model.advice import ADVISED_GOALS, retrain_command
 
     names = model.layout.names
     trained = [names[g] for g in model.goals.tolist()]
-    listed = ", ".join(trained[:_ADVISED_GOALS]) + (f" and {len(trained) - _ADVISED_GOALS:,} more" if len(trained) > _ADVISED_GOALS else "")
-    source = shlex.quote(model.layout.source or "LAYOUT")
-    if len(trained) <= _ADVISED_GOALS:
-        goals = " ".join(f"--goal {shlex.quote(n)}" for n in [*trained, names[goal]])
-        advice = f"qroute train {source} {goals}"
-    else:
-        advice = (
-            f"qroute train {source} with a --goal for each of the {len(trained):,} trained goals "
-            f"('qroute info' lists them) and --goal {shlex.quote(names[goal])}"
-        )
-    return f"the model was not trained for goal '{names[goal]}' (trained: {listed}); to keep those and add it: {advice}"
+    listed = ", ".join(trained[:ADVISED_GOALS]) + (f" and {len(trained) - ADVISED_GOALS:,} more" if len(trained) > ADVISED_GOALS else "")
+    what = f"the model was not trained for goal '{names[goal]}' (trained: {listed})"
+    return UntrainedGoalError(what, f"to keep those and add it: {retrain_command(model, add_goals=[names[goal]])}")
 
 
 def open_model(path: str | os.PathLike) -> Model:

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from qroute.errors import shown
+from qroute.model.advice import more_episodes, retrain_command
 from qroute.output.formats import json_number
 
 if TYPE_CHECKING:
@@ -134,7 +135,7 @@ def default_training_warning(quality: CheckReport, model: Model, arrow: str) -> 
         start, goal, gap = quality.worst_pairs[0]
         names = model.layout.names
         text += f" (e.g. {shown(names[start])}{arrow}{shown(names[goal])}: {'goes round in a loop' if gap is None else f'gap {gap:.4g}'})"
-    more = f"train again with --episodes {max(2 * ran, ran + 100):,}"
+    more = f"train again with more episodes: {retrain_command(model, episodes=more_episodes(model))}"
     if quality.measure == "value" and quality.never_arrive == 0:
         more += " (or, if the gaps are near-ties that cannot matter, check with a larger --tolerance)"
     return f"{text}; {more}"

@@ -15,6 +15,7 @@ import numpy as np
 
 from qroute.errors import RouteError
 from qroute.mdp.exact import shortest_distances
+from qroute.model.advice import more_episodes, retrain_command
 from qroute.model.trained import Model
 
 
@@ -65,7 +66,8 @@ def _failure(model: Model, start: int, goal: int, path: list[int]) -> RouteError
     more = f" (it ran {episodes} episodes)" if episodes else ""
     return RouteError(
         f"the learned route from {names[start]} to {names[goal]} goes round in a loop at {names[path[-1]]} "
-        f"after {len(path) - 1} moves: the model is under-trained{more}; train again with more --episodes"
+        f"after {len(path) - 1} moves: the model is under-trained{more}; train again with more episodes: "
+        + retrain_command(model, episodes=more_episodes(model))
     )
 
 
