@@ -82,7 +82,8 @@ def info_lines(d: dict[str, Any]) -> list[str]:
             else f", goal {r['goal']:g}, living penalty {r['living_penalty']:g}"
         ),
         f"slip       {d['slip']:g}",
-        "options    " + ", ".join(f"{k} {_value(v)}" for k, v in o.items() if k not in ("method", "rewards", "slip", "gamma")),
+        "options    " + ", ".join(f"{k} {_value(v)}" for k, v in o.items() if k not in ("method", "rewards", "slip", "gamma", "asked"))
+        + _given(o.get("asked")),
     ]
     check = _usable_check(d.get("check"))
     if check:
@@ -109,6 +110,14 @@ def _usable_check(check: Any) -> dict | None:
     if not isinstance(check.get("measure"), str):
         return None
     return check
+
+
+def _given(asked: Any) -> str:
+    """The options as given on the command line (``ModelOptions.asked``), for the options line."""
+    if not isinstance(asked, dict) or not asked:
+        return ""
+    shown = (f"{k} {' '.join(map(_value, v)) if isinstance(v, list) else _value(v)}" for k, v in asked.items())
+    return "; given: " + ", ".join(shown)
 
 
 def _value(v: Any) -> str:
