@@ -99,21 +99,23 @@ def test_route_to_an_untrained_goal_repeats_slip_method_and_gamma(run, tmp_path)
     assert run(["train", GUITAR, "--goal", "L1", *options, "--model", first, "-q"]).exit_code == 0
     result = run(["route", "L9", "L6", "--model", first])
     command = f"qroute train {GUITAR} --goal L1 --goal L6 --method sarsa --gamma 0.9 --slip 0.1 --seed 3"
-    assert_clean_error(
-        result, 1, f"the model was not trained for goal 'L6' (trained: L1); to keep those and add it: {command}"
-    )
+    assert_clean_error(result, 1, f"the model was not trained for goal 'L6' (trained: L1); to keep those and add it: {command}")
     trained = load_model(first)
     followed = follow(run, command, tmp_path / "two.npz")
     same_training(trained, followed)
     assert goal_names(followed) == ["L1", "L6"]
-    assert asked(followed) == asked(trained) == {
-        "method": "sarsa",
-        "explore": "epsilon",
-        "temperature": 1.0,
-        "seed": 3,
-        "episodes": None,
-        "asked": {"gamma": 0.9, "slip": 0.1},
-    }
+    assert (
+        asked(followed)
+        == asked(trained)
+        == {
+            "method": "sarsa",
+            "explore": "epsilon",
+            "temperature": 1.0,
+            "seed": 3,
+            "episodes": None,
+            "asked": {"gamma": 0.9, "slip": 0.1},
+        }
+    )
     assert run(["route", "L9", "L6", "--model", tmp_path / "two.npz"]).exit_code == 0
 
 

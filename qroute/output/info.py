@@ -82,7 +82,8 @@ def info_lines(d: dict[str, Any]) -> list[str]:
             else f", goal {r['goal']:g}, living penalty {r['living_penalty']:g}"
         ),
         f"slip       {d['slip']:g}",
-        "options    " + ", ".join(f"{k} {_value(v)}" for k, v in o.items() if k not in ("method", "rewards", "slip", "gamma", "asked"))
+        "options    "
+        + ", ".join(f"{k} {_value(v)}" for k, v in o.items() if k not in ("method", "rewards", "slip", "gamma", "asked"))
         + _given(o.get("asked")),
     ]
     check = _usable_check(d.get("check"))
