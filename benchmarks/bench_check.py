@@ -28,11 +28,11 @@ ROOT = Path(__file__).resolve().parent.parent
 LAYOUT = ROOT / "layouts" / "large-warehouse.yaml"
 
 
-def timed(argv: list[str], env: dict) -> tuple[float, float]:
+def timed(argv: list[str], env: dict, cwd: str) -> tuple[float, float]:
     """(wall, CPU) seconds of one run; check exits 1 on the under-trained model, which is its answer."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     started = time.perf_counter()
-    done = subprocess.run(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, text=True)
+    done = subprocess.run(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, text=True, cwd=cwd)
     wall = time.perf_counter() - started
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if done.returncode not in (0, 1) or "Traceback" in done.stderr:
@@ -46,6 +46,7 @@ def main() -> None:
     parser.add_argument("--before", type=Path, help="another checkout of qroute to time side by side")
     args = parser.parse_args()
     checkouts = {"now": ROOT} | ({"before": args.before.resolve()} if args.before else {})
+    # every run in the temporary folder: `python -m` puts the working folder first on sys.path
     with tempfile.TemporaryDirectory() as tmp:
         models = {"converged": Path(tmp) / "converged.npz", "--episodes 1": Path(tmp) / "one.npz"}
         env = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -57,6 +58,7 @@ def main() -> None:
                 env=env,
                 check=True,
                 stderr=subprocess.DEVNULL,
+                cwd=tmp,
             )
             print(f"trained {name}: {time.perf_counter() - started:.1f} s", file=sys.stderr)
         figures: dict[tuple[str, str], list[tuple[float, float]]] = {}
@@ -65,7 +67,7 @@ def main() -> None:
                 run_env = {**os.environ, "PYTHONPATH": str(root)}
                 for name, model in models.items():
                     argv = [sys.executable, "-m", "qroute", "check", "--model", str(model)]
-                    figures.setdefault((checkout, name), []).append(timed(argv, run_env))
+                    figures.setdefault((checkout, name), []).append(timed(argv, run_env, tmp))
     load = os.getloadavg()[0]
     print(f"qroute check on large-warehouse, median of {args.runs} interleaved runs (load average {load:.1f} at the end)")
     print("| checkout | model | wall s | CPU s |")

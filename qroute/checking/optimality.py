@@ -263,6 +263,7 @@ def _route_lengths_by_goal(model: Model, columns: np.ndarray | None = None) -> n
     stuck = pointer < 0
     pointer += (np.arange(g, dtype=index) * n)[:, None]  # as flat positions in the (G, N) arrays
     pointer[stuck] = np.flatnonzero(stuck).astype(index)  # stuck: stays where it is, never arrives
+    del stuck
     goal_at: np.ndarray = (rows * n + goals).astype(index)  # each goal's own entry
     live = rows  # the goals (rows of ``out``) still in the arrays
     arrived = np.zeros(g, dtype=np.int64)  # starts at their goal after the last round
