@@ -116,7 +116,7 @@ def train(
     curve: Optional[Path] = typer.Option(
         None,
         "--curve",
-        help="Draw the learning curve (TD error, greedy moves changed, pairs already optimal) into this PNG or SVG file.",
+        help="Draw the learning curve (TD error of learned values, greedy moves changed, pairs check passes) into this PNG or SVG file.",
         show_default=False,
     ),
     workers: Optional[int] = typer.Option(
@@ -198,7 +198,7 @@ def train(
             memory=memory,
             cluster=cluster,
             progress=progress.core,
-            announce=None if quiet else lambda plan: progress.note(reports.announcement(layout, plan)),
+            announce=lambda plan: _announce(progress, layout, plan, quiet),
         )
     warning = reports.replaced_warning(run.replaced, run.model, target.path)
     if warning:
@@ -219,6 +219,16 @@ def train(
     )
     if warning:
         out.warn(warning)
+
+
+def _announce(progress, layout: Layout, plan, quiet: bool) -> None:
+    """Before training: the plan's line (unless quiet) and its warnings (always)."""
+    from qroute.output import reports
+
+    if not quiet:
+        progress.note(reports.announcement(layout, plan))
+    for warning in plan.warnings:
+        progress.note(f"warning: {warning}")
 
 
 def _read_with(
