@@ -14,10 +14,22 @@ from __future__ import annotations
 import math
 import shlex
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
-if TYPE_CHECKING:
-    from qroute.model.trained import Model
+import numpy as np
+
+from qroute.layouts.layout import Layout
+from qroute.model.records import ModelOptions, TrainingRecord
+
+
+class Model(Protocol):
+    """What advice reads of a ``trained.Model`` (which imports this module: no import back)."""
+
+    layout: Layout
+    goals: np.ndarray
+    options: ModelOptions
+    training: TrainingRecord
+
 
 ADVISED_GOALS = 8  # up to this many goals, the advice spells out every --goal
 
