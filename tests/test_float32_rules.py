@@ -3,6 +3,7 @@ that names the limit, and the model on disk is left as it was."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from helpers import GUITAR, LAYOUTS, assert_clean_error
 
@@ -68,12 +69,14 @@ def test_the_smallest_accepted_values_train(run, args):
         (
             "1.0e+39",
             "the moves' costs (their distances, 2e+39 in all, times the living penalty 1) and the goal rewards (1998) "
-            "add up to 2e+39, more than float32 Q-values can hold: at most 3.40282e+35",
+            "add up to 2e+39, more than float32 Q-values can hold: at most 3.40282e+35; or train with --precision float64 "
+            "(twice the memory)",
         ),
         (
             "1.0e+300",
             "the moves' costs (their distances, 2e+300 in all, times the living penalty 1) and the goal rewards (1998) "
-            "add up to 2e+300, more than float32 Q-values can hold: at most 3.40282e+35",
+            "add up to 2e+300, more than float32 Q-values can hold: at most 3.40282e+35; or train with --precision float64 "
+            "(twice the memory)",
         ),
         (
             "1.0e-45",
@@ -90,10 +93,32 @@ def test_the_smallest_accepted_values_train(run, args):
 def test_distances_float32_cannot_hold_are_refused_before_training(run, write_layout, previous_model, model_path, distance, message):
     path = write_layout(f"locations: [A, B]\nadjacency: {{A: {{B: {distance}}}}}\n")
     with pytest.raises(LayoutError) as err:
-        plan_training(load_layout(path), TrainingOptions())
+        plan_training(load_layout(path), TrainingOptions(precision="float32"))
     assert str(err.value) == f"{path}: {message}"
-    assert_clean_error(run(["train", path]), 2, f"{path}: {message}")
+    assert_clean_error(run(["train", path, "--precision", "float32"]), 2, f"{path}: {message}")
     assert model_path.read_bytes() == previous_model
+
+
+@pytest.mark.parametrize("distance", ["1.0e+39", "1.0e+300"])
+def test_distances_float64_can_hold_train_in_float64(write_layout, distance):
+    path = write_layout(f"locations: [A, B]\nadjacency: {{A: {{B: {distance}}}}}\n")
+    plan = plan_training(load_layout(path), TrainingOptions())
+    assert plan.rewards.precision == "float64"
+    assert plan.precision_reason is not None and plan.precision_reason.startswith("the moves' costs (their distances")
+    model = train(plan)
+    assert model.q.dtype == np.float64 and model.q[0, 1] == 999.0 - float(distance)
+
+
+@pytest.mark.parametrize("distance", ["1.0e-45", "1.0e-300"])
+def test_distances_neither_precision_can_tell_apart_are_refused_with_advice(write_layout, distance):
+    path = write_layout(f"locations: [A, B]\nadjacency: {{A: {{B: {distance}}}}}\n")
+    with pytest.raises(LayoutError) as err:
+        plan_training(load_layout(path), TrainingOptions())
+    assert str(err.value) == (
+        f"{path}: the move 'A' -> 'B' is {number(float(distance))} long, so at the living penalty 1 it costs "
+        f"{number(float(distance))}: too little for float32 to tell routes apart next to the goal reward 999; a move must "
+        "cost more than 0.00391 (64 float32 steps at 999); use --goal-reward 0"
+    )
 
 
 def test_distances_at_the_float32_limit_train_and_give_models_that_load(run, write_layout):
@@ -102,7 +127,10 @@ def test_distances_at_the_float32_limit_train_and_give_models_that_load(run, wri
     assert run(["train", path]).exit_code == 0
     assert run(["route", "A", "B"]).stdout == "A → B\n"
     exact = write_layout("locations: [A, B]\nadjacency: {A: {B: 0.00390625}}\n", name="exact.yaml")
-    assert run(["train", exact]).exit_code == 2
+    assert run(["train", exact, "--precision", "float32"]).exit_code == 2
+    trained = run(["train", exact])  # float64 tells them apart
+    assert trained.exit_code == 0 and "; Q-values in float64, twice the memory of float32" in trained.stderr
+    assert run(["route", "A", "B"]).stdout == "A → B\n"
 
 
 def test_a_tiny_living_penalty_names_the_penalty(write_layout):
@@ -114,29 +142,36 @@ def test_a_tiny_living_penalty_names_the_penalty(write_layout):
         plan_training(layout, TrainingOptions(rewards="living-penalty"))
     assert str(err.value) == (
         f"{path}: every move costs the living penalty, 1e-45: too little for float32 to tell routes apart next "
-        "to the goal reward 999; a move must cost more than 0.00391 (64 float32 steps at 999)"
+        "to the goal reward 999; a move must cost more than 0.00391 (64 float32 steps at 999); use --goal-reward 0, "
+        "or --living-penalty 1e-11"
     )
     assert "--gamma" not in str(err.value)
+    with pytest.raises(LayoutError) as err:
+        plan_training(layout, TrainingOptions(rewards="living-penalty", precision="float32"))
+    assert str(err.value).endswith("a move must cost more than 0.00391 (64 float32 steps at 999); use --living-penalty 0.005")
 
 
 def test_a_goal_reward_too_large_for_its_moves_is_named(write_layout):
     path = write_layout("locations: [A, B, C]\nadjacency: {A: [B], B: [C]}\npriorities: {C: 1000000}\n")
     with pytest.raises(LayoutError) as err:
-        plan_training(load_layout(path), TrainingOptions(rewards="living-penalty"))
+        plan_training(load_layout(path), TrainingOptions(rewards="living-penalty", precision="float32"))
     assert str(err.value) == (
         f"{path}: every move costs the living penalty, 1: too little for float32 to tell routes apart next to "
-        "the goal reward 1000000; a move must cost more than 4 (64 float32 steps at 1000000)"
+        "the goal reward 1000000; a move must cost more than 4 (64 float32 steps at 1000000); use --living-penalty 5; "
+        "or train with --precision float64 (twice the memory)"
     )
+    assert plan_training(load_layout(path), TrainingOptions(rewards="living-penalty")).rewards.precision == "float64"
 
 
 def test_destination_bonus_values_beyond_float32_are_refused(write_layout):
     path = write_layout("locations: [A, B, C]\nadjacency: {A: [B], B: [C]}\npriorities: {C: 1.0e+38}\n")
     with pytest.raises(LayoutError) as err:
-        plan_training(load_layout(path), TrainingOptions(rewards="destination-bonus"))
+        plan_training(load_layout(path), TrainingOptions(rewards="destination-bonus", precision="float32"))
     assert str(err.value) == (
         f"{path}: rewards of 1 per move and 1e+38 at the goal reach Q-values of 4e+38 with gamma 0.75, beyond "
-        "float32's range (3.4e+38); use smaller rewards or --rewards living-penalty"
+        "float32's range (3.4e+38); or train with --precision float64 (twice the memory)"
     )
+    assert plan_training(load_layout(path), TrainingOptions(rewards="destination-bonus")).rewards.precision == "float64"
 
 
 def test_routes_too_long_for_float32_name_the_longest_route_that_works():
@@ -145,11 +180,13 @@ def test_routes_too_long_for_float32_name_the_longest_route_that_works():
     assert limit == 132_069
     row = parse_layout_yaml("grid: |\n  " + "." * (limit + 2) + "\n", "row.yaml")
     with pytest.raises(LayoutError) as err:
-        plan_training(row, TrainingOptions(goals=("r0c0",)))
+        plan_training(row, TrainingOptions(goals=("r0c0",), precision="float32"))
     assert str(err.value) == (
         "row.yaml: this layout's longest route is 132,070 hops, too long for float32 Q-values to tell it from a "
-        "route one hop longer: routes may be at most about 132,069 hops"
+        "route one hop longer: routes may be at most about 132,069 hops; use --living-penalty 5; or train with --precision "
+        "float64 (twice the memory)"
     )
+    assert plan_training(row, TrainingOptions(goals=("r0c0",))).rewards.precision == "float64"
     fits = parse_layout_yaml("grid: |\n  " + "." * (limit + 1) + "\n", "fits.yaml")
     model = train(plan_training(fits, TrainingOptions(goals=("r0c0",))))
     assert model.training["converged"] is True and model.training["episodes"] <= 4
@@ -158,12 +195,13 @@ def test_routes_too_long_for_float32_name_the_longest_route_that_works():
 def test_weighted_routes_too_long_for_float32(write_layout):
     path = write_layout("locations: [A, B, C]\nadjacency: {A: {B: 1}, B: {C: 200000}}\n")
     with pytest.raises(LayoutError) as err:
-        plan_training(load_layout(path), TrainingOptions())
+        plan_training(load_layout(path), TrainingOptions(precision="float32"))
     assert str(err.value) == (
         f"{path}: route values reach 399002 (the longest route is 200001 long, the longest move 200000), too large "
         "for float32 Q-values to tell routes apart by the shortest move (1 long): the longest route plus the "
-        "longest move may be at most about 132071"
+        "longest move may be at most about 132071; or train with --precision float64 (twice the memory)"
     )
+    assert plan_training(load_layout(path), TrainingOptions()).rewards.precision == "float64"
 
 
 # ----------------------------------------------------------------------------------------------
@@ -193,9 +231,10 @@ def test_no_advice_to_use_the_gamma_already_in_use():
 
 def test_no_negative_hop_counts_when_even_the_shortest_routes_look_alike():
     with pytest.raises(OptionError) as err:
-        plan_training(load_layout(GUITAR), TrainingOptions(gamma=0.99999994, rewards="destination-bonus"))
+        plan_training(load_layout(GUITAR), TrainingOptions(gamma=0.99999994, rewards="destination-bonus", precision="float32"))
     assert str(err.value) == (
         "gamma 0.99999994 with destination-bonus rewards cannot tell even the shortest routes apart in float32, "
-        "and this layout's longest route is 6 hops; use --rewards living-penalty"
+        "and this layout's longest route is 6 hops; use --rewards living-penalty; or train with --precision float64 "
+        "(twice the memory)"
     )
     assert "-1" not in str(err.value)

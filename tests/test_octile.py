@@ -213,18 +213,34 @@ def test_smallest_gap_names_the_two_routes():
 
 
 def test_octile_values_float32_cannot_tell_apart_are_refused(run, write_layout, model_path):
-    # a large goal reward puts the values where float32's steps exceed the gap between octile routes
+    # a large goal reward puts the values where float32's steps exceed the gap between octile routes;
+    # forced to float32 the training is refused, with options that work (each followed in
+    # test_precision_advice.py)
     path = write_layout("grid: |\n  " + "." * 60 + "\n  " + "." * 60 + "\nmoves: 8\nrewards: {goal: 100000}\n")
-    result = run(["train", path])
+    result = run(["train", path, "--precision", "float32"])
     assert_clean_error(
         result,
         2,
         f"{path}: two routes on this 8-connected grid may differ in length by only 0.0172 (58 straight "
         "moves against 41 diagonal ones), and at the living penalty 1 that is too little for float32 to tell "
-        "apart at route values of 100000 (it needs 0.5); use a smaller goal reward (rewards.goal), a larger "
-        "living penalty, or --moves 4",
+        "apart at route values of 100000 (it needs 0.5); use --goal-reward 2000, --living-penalty 50, or --moves 4; "
+        "or train with --precision float64 (twice the memory)",
     )
     assert not model_path.exists()
+
+
+def test_octile_values_float32_cannot_tell_apart_train_in_float64(run, write_layout, model_path):
+    path = write_layout("grid: |\n  " + "." * 60 + "\n  " + "." * 60 + "\nmoves: 8\nrewards: {goal: 100000}\n")
+    result = run(["train", path])
+    assert result.exit_code == 0, result.stderr
+    assert (
+        "; Q-values in float64, twice the memory of float32, about 69 MB in all (float32 cannot tell this layout's routes "
+        "apart: two routes on this 8-connected grid may differ in length by only 0.0172 (58 straight moves against 41 "
+        "diagonal ones), and at the living penalty 1 that is too little for float32 to tell apart at route values of "
+        "100000 (it needs 0.5))\n"
+    ) in result.stderr
+    assert "shortest routes: 14,280 of 14,280 trained pairs (100.0%)" in result.stderr
+    assert "Q-values float64 (8 bytes each" in run(["info"]).stdout
 
 
 def test_route_map_draws_diagonal_steps(run, write_layout, tmp_path):

@@ -46,6 +46,12 @@ class SlipTo(str, Enum):
     others = "others"
 
 
+class Precision(str, Enum):
+    auto = "auto"
+    float32 = "float32"
+    float64 = "float64"
+
+
 RewardsOption = typer.Option(None, help="Reward scheme. [default: the layout's, else auto]", show_default=False)
 
 
@@ -75,6 +81,25 @@ def train(
     ),
     model: Optional[str] = ModelOption,  # a str keeps a trailing '/', which is refused
     rewards: Optional[RewardScheme] = RewardsOption,
+    goal_reward: Optional[float] = typer.Option(
+        None, "--goal-reward", help="Reward of arriving at a goal (rewards.goal). [default: the layout's, else 999]", show_default=False
+    ),
+    living_penalty: Optional[float] = typer.Option(
+        None,
+        "--living-penalty",
+        help="Cost of a move per unit of its length, living-penalty rewards (rewards.living_penalty). [default: the layout's, else 1]",
+        show_default=False,
+    ),
+    move_reward: Optional[float] = typer.Option(
+        None,
+        "--move-reward",
+        help="Reward of a move, destination-bonus rewards (rewards.move). [default: the layout's, else 1]",
+        show_default=False,
+    ),
+    precision: Precision = typer.Option(
+        Precision.auto,
+        help="Q-values: float32, or float64 (twice the memory); auto: float32 unless it cannot tell the layout's routes apart.",
+    ),
     method: Method = typer.Option(Method.q_learning, help="Learning (or planning) method."),
     explore: Explore = typer.Option(Explore.epsilon, help="Exploration rule: epsilon-greedy or softmax (Boltzmann)."),
     temperature: float = typer.Option(1.0, help="Softmax temperature."),
@@ -171,6 +196,7 @@ def train(
             check_size=None if cluster else early_check,
             moves=int(moves.value) if moves else None,
             slip_to=slip_to.value if slip_to else None,
+            rewards=_reward_overrides(goal_reward, living_penalty, move_reward),
         )
         if scenarios is not None:
             goal = _scenario_goals(out, layout, scenarios, bucket, goal)
@@ -189,6 +215,7 @@ def train(
             rewards=rewards.value if rewards else None,
             slip=slip,
             goals=tuple(goal) if goal else None,
+            precision=precision.value,
         )
         run = train_and_save(
             layout,
@@ -218,6 +245,11 @@ def train(
     )
     if warning:
         out.warn(warning)
+
+
+def _reward_overrides(goal: Optional[float], living_penalty: Optional[float], move: Optional[float]) -> dict[str, float]:
+    given = {"goal": goal, "living_penalty": living_penalty, "move": move}
+    return {key: value for key, value in given.items() if value is not None}
 
 
 def _map_legend(passable: str, blocked: str) -> dict[str, str]:

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from qroute.errors import LayoutError, OptionError, UnknownLocationError, shown
+from qroute.errors import LayoutError, OptionError, UnknownLocationError, shown, shown_number
 from qroute.files.reading import MIB, read_text_file
 from qroute.layouts.graph import build_graph, count_graph
 from qroute.layouts.grid import Grid, GridNames, build_grid, count_grid, parse_cell_name, place_stations
@@ -202,6 +202,7 @@ def load_layout(
     check_size: Callable[[LayoutSize], object] | None = None,
     moves: int | None = None,
     slip_to: str | None = None,
+    rewards: dict[str, float] | None = None,
 ) -> Layout:
     """Load a YAML layout or a MovingAI ``.map`` file, validated.
 
@@ -209,9 +210,12 @@ def load_layout(
     meaning of a character (for maps that use characters outside the standard set).
     ``check_size``, when given, sees the layout's size before anything proportional to it is
     built, and may refuse it by raising (a memory check). ``moves``: 4 or 8 moves per grid cell,
-    ``slip_to``: "sides" or "others", over the layout's own (``--moves``, ``--slip-to``)."""
+    ``slip_to``: "sides" or "others", over the layout's own (``--moves``, ``--slip-to``);
+    ``rewards``: reward keys (``goal``, ``living_penalty``, ``move``) over the layout's own
+    (``--goal-reward``, ``--living-penalty``, ``--move-reward``)."""
     spec, where = read_spec(path, legend)
-    return _build_checked(with_moves(spec, moves, str(path), slip_to), str(path), where, check_size)
+    spec = with_rewards(with_moves(spec, moves, str(path), slip_to), rewards)
+    return _build_checked(spec, str(path), where, check_size)
 
 
 def read_spec(path: str | os.PathLike, legend: dict[str, str] | None = None) -> tuple[dict, Where]:
@@ -436,6 +440,26 @@ def with_moves(spec: dict, moves: int | None, source: str, slip_to: str | None =
                 f"where it is, so every cell needs every heading); {source} has none"
             )
         spec["slip_to"] = slip_to
+    return spec
+
+
+REWARD_OPTIONS = {"goal": "--goal-reward", "living_penalty": "--living-penalty", "move": "--move-reward"}
+
+
+def with_rewards(spec: dict, rewards: dict[str, float] | None) -> dict:
+    """``spec`` with these reward keys over its own (a ``.map`` has no rewards of its own: the
+    defaults); each a finite number, the living penalty 0 or more (OptionError)."""
+    if not rewards:
+        return spec
+    for key, value in rewards.items():
+        option = REWARD_OPTIONS[key]
+        if not math.isfinite(value):
+            raise OptionError(f"{option} must be a finite number, got {shown_number(value)}")
+        if key == "living_penalty" and value < 0:
+            raise OptionError(f"{option} is a cost per unit of distance and must be 0 or more, got {shown_number(value)}")
+    spec = dict(spec)
+    given = spec.get("rewards")
+    spec["rewards"] = {**(given if isinstance(given, dict) else {}), **{k: float(v) for k, v in rewards.items()}}
     return spec
 
 

@@ -149,14 +149,21 @@ def shard_bounds(goal_count: int, shard_goals: int) -> list[tuple[int, int]]:
 
 
 def shard_size(
-    layout: Layout, goal_count: int, workers: int, worker_memory: int | None, client_memory: int | None = None, asked: int | None = None
+    layout: Layout,
+    goal_count: int,
+    workers: int,
+    worker_memory: int | None,
+    client_memory: int | None = None,
+    asked: int | None = None,
+    itemsize: int = 4,
 ) -> int:
     """Goals per shard: ``asked`` (--shard-goals) if the shard fits a worker's memory limit and the
     client's memory, else a one-line error; by default the goals split into ``SHARDS_PER_WORKER``
     shards per worker at least, each of at most ``SHARD_Q_BYTES`` of Q-values, within
-    ``SHARD_MEMORY_SHARE`` of a worker's memory and its rows within half of the client's."""
-    fixed = estimate_bytes(layout, 0)
-    per_goal = max(1, estimate_bytes(layout, 1) - fixed)
+    ``SHARD_MEMORY_SHARE`` of a worker's memory and its rows within half of the client's.
+    ``itemsize``: bytes a Q-value, 4 (float32) or 8 (float64)."""
+    fixed = estimate_bytes(layout, 0, itemsize)
+    per_goal = max(1, estimate_bytes(layout, 1, itemsize) - fixed)
     fits_worker = int((worker_memory * SHARD_MEMORY_SHARE - fixed) // per_goal) if worker_memory else None
     per_goal_client = CLIENT_SHARD_COPIES * 4 * max(1, layout.move_count)
     fits_client = int(client_memory * 0.5 // per_goal_client) if client_memory else None
@@ -402,6 +409,9 @@ class Cluster:
         finished_shards, shards)``; ``saving()`` once every row is in and the file is being finished."""
         if self._goals is None or not np.array_equal(plan.goals, self._goals):
             raise ValueError("the plan's goals are not the goals searched on the cluster")
+        if plan.rewards.precision == "float64" and self._bounds:  # the shards were sized at 4 bytes a value
+            largest = max(stop - first for first, stop in self._bounds)
+            shard_size(plan.layout, len(plan.goals), self.workers, self.worker_memory, self._client_memory, largest, itemsize=8)
         client, bounds = self._client, self._bounds
         in_flight = SHARDS_IN_FLIGHT_PER_WORKER * self.workers
         started = time.perf_counter()

@@ -6,14 +6,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from qroute.errors import OptionError, ResourceError, shown, shown_number
+from qroute.errors import LayoutError, OptionError, ResourceError, shown, shown_number
 from qroute.layouts.layout import REWARD_SCHEMES, Layout
-from qroute.mdp.environment import Q_DTYPE, Rewards, choose_rewards
+from qroute.mdp.environment import Q_DTYPE, Rewards, readable_hops
 from qroute.mdp.exact import shortest_distances
+from qroute.mdp.precision import PRECISION_CHOICES, choose_representation
 from qroute.progress import ProgressReport
 
 METHODS = ("q-learning", "sarsa", "value-iteration")
@@ -37,6 +38,7 @@ class TrainingOptions:
     slip: float | None = None  # None: the layout's slip
     alpha_decay: bool = True  # under slip, lower alpha as episodes go by (see step_size)
     goals: tuple[str, ...] | None = None
+    precision: str = "auto"  # the Q-values' dtype: auto (float32, or float64 where float32 cannot hold), float32, float64
 
     def check(self) -> None:
         if self.method not in METHODS:
@@ -64,6 +66,8 @@ class TrainingOptions:
             raise OptionError(f"--slip must be in [0, 1), got {self.slip:g}")
         if self.seed < 0:
             raise OptionError(f"--seed must be 0 or more, got {self.seed}")
+        if self.precision not in PRECISION_CHOICES:
+            raise OptionError(f"--precision must be one of {', '.join(PRECISION_CHOICES)}, got {shown(self.precision)}")
         self._check_float32()
 
     def _check_float32(self) -> None:
@@ -118,6 +122,8 @@ class Plan:
     # (N, G) shortest route in moves from every location to every goal, inf if none; None when the
     # routes were searched elsewhere (a cluster's shards keep theirs)
     hops: np.ndarray | None
+    # why float32 could not hold this training, when its Q-values are float64 (else None)
+    precision_reason: str | None = None
 
 
 @dataclass(frozen=True)
@@ -172,8 +178,22 @@ def plan_training(
         hops, extent = None, search(goals)
     longest, longest_distance = extent.moves, extent.distance
     goal_reward = max((abs(layout.goal_reward(g)) for g in goals), default=layout.rewards["goal"])
-    rewards = choose_rewards(layout, options.rewards, options.gamma, longest, goal_reward, len(goals), longest_distance)
-    check_goal_rewards(layout, goals, rewards, longest)
+    rewards, reason = choose_representation(
+        layout, options.rewards, options.gamma, longest, goal_reward, len(goals), longest_distance, options.precision
+    )
+    try:
+        check_goal_rewards(layout, goals, rewards, longest)
+    except LayoutError as refusal:  # a goal reward too close to a move's for float32, perhaps not for float64
+        if options.precision != "auto" or rewards.precision != "float32":
+            raise
+        rewards = replace(rewards, precision="float64")
+        try:
+            check_goal_rewards(layout, goals, rewards, longest)
+        except LayoutError:
+            raise refusal from None
+        reason = str(refusal).removeprefix(f"{layout.source}: ").split("; ")[0]
+    if rewards.precision != "float32":  # 8 bytes a value: the memory the check above counted at 4 is not enough
+        bytes_needed = check_memory(layout, len(goals), memory_limit, layout.name, rewards.precision)
     alpha = options.alpha if options.alpha is not None else (0.1 if slip > 0 else 0.9)
     epsilon = options.epsilon if options.epsilon is not None else (0.1 if options.method == "sarsa" else 1.0)
     auto_stop = options.episodes is None
@@ -182,7 +202,7 @@ def plan_training(
         decay = options.decay
     else:  # SARSA learns the policy it follows: let exploration fade so that it ends near greedy
         decay = 1e-4 ** (1.0 / budget) if options.method == "sarsa" else 1.0
-    return Plan(layout, goals, rewards, slip, alpha, epsilon, decay, budget, auto_stop, longest, bytes_needed, options, hops)
+    return Plan(layout, goals, rewards, slip, alpha, epsilon, decay, budget, auto_stop, longest, bytes_needed, options, hops, reason)
 
 
 def check_goal_rewards(layout: Layout, goals: np.ndarray, rewards: Rewards, longest: int) -> None:
@@ -191,10 +211,7 @@ def check_goal_rewards(layout: Layout, goals: np.ndarray, rewards: Rewards, long
     Every move pays ``rewards.move`` and the destination's stay pays its goal reward, so a goal
     reward not above a move's reward makes wandering worth as much as arriving (every value the
     same): no number of episodes can learn routes to it. A reward just above it must still tell
-    the layout's longest route from one hop longer in float32."""
-    from qroute.errors import LayoutError
-    from qroute.mdp.environment import readable_hops
-
+    the layout's longest route from one hop longer in the Q-values' precision."""
     if rewards.scheme != "destination-bonus" or not len(goals):
         return
     reward = np.array([layout.goal_reward(g) for g in goals])
@@ -215,23 +232,26 @@ def check_goal_rewards(layout: Layout, goals: np.ndarray, rewards: Rewards, long
         )
     if readable_hops(rewards, longest + 1, goal=value) < longest:
         raise LayoutError(
-            f"{layout.source}: {what} is so close to a move's reward {shown_number(rewards.move)} that float32 cannot tell "
+            f"{layout.source}: {what} is so close to a move's reward {shown_number(rewards.move)} that {rewards.precision} cannot tell "
             f"routes to {shown(layout.names[goal])} of up to {longest:,} moves apart; {fix}"
         )
 
 
-def check_memory(layout, goals: int, memory_limit: int | None, name: str) -> int:
+def check_memory(layout, goals: int, memory_limit: int | None, name: str, precision: str = "float32") -> int:
     """The bytes a training of ``goals`` goals needs, or a ResourceError that says how many fit.
 
-    ``layout`` is a Layout or a ``LayoutSize`` (so the check can run before the layout is built)."""
-    bytes_needed = estimate_bytes(layout, goals)
+    ``layout`` is a Layout or a ``LayoutSize`` (so the check can run before the layout is built);
+    ``precision``: the Q-values' dtype, float32 (4 bytes a value) or float64 (8)."""
+    itemsize = 8 if precision == "float64" else 4
+    bytes_needed = estimate_bytes(layout, goals, itemsize)
     if memory_limit is None or bytes_needed <= memory_limit:
         return bytes_needed
-    fixed = estimate_bytes(layout, 0)
-    per_goal = max(1, estimate_bytes(layout, 1) - fixed)
+    fixed = estimate_bytes(layout, 0, itemsize)
+    per_goal = max(1, estimate_bytes(layout, 1, itemsize) - fixed)
     fits = (memory_limit - fixed) // per_goal
+    values = " with float64 Q-values (float32 cannot hold its values)" if itemsize == 8 else ""
     needs = (
-        f"training {goals:,} goals on '{name}' ({layout.size:,} locations, {layout.move_count:,} moves) "
+        f"training {goals:,} goals on '{name}' ({layout.size:,} locations, {layout.move_count:,} moves){values} "
         f"needs about {_gb(bytes_needed)} of memory, more than the {_gb(memory_limit)} available"
     )
     if fits < 1:
@@ -254,9 +274,10 @@ def default_episodes(longest: int, alpha: float, epsilon: float, slip: float, me
     return episodes
 
 
-def estimate_bytes(layout: Layout, goals: int) -> int:
-    """Peak memory of a training: the Q table, TD targets and values, as float32, plus bookkeeping."""
-    per_goal = 4 * (3 * layout.move_count + 3 * layout.size) + 8 * 2 * layout.size
+def estimate_bytes(layout: Layout, goals: int, itemsize: int = 4) -> int:
+    """Peak memory of a training: the Q table, TD targets and values, ``itemsize`` bytes each (4:
+    float32, 8: float64), plus bookkeeping."""
+    per_goal = itemsize * (3 * layout.move_count + 3 * layout.size) + 8 * 2 * layout.size
     return goals * per_goal + 64 * layout.move_count + (64 << 20)
 
 

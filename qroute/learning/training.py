@@ -52,7 +52,7 @@ from qroute.layouts.layout import Layout
 from qroute.layouts.moves import MoveTable
 from qroute.learning import draws, stopping
 from qroute.learning.plan import SMALLEST_TEMPERATURE, Plan
-from qroute.mdp.environment import Q_DTYPE, Environment, floor_value, route_values
+from qroute.mdp.environment import Environment, floor_value, route_values
 from qroute.mdp.exact import breadth_first_bands, value_iteration
 from qroute.model.records import ChunkRecord, ModelOptions, TrainingRecord
 from qroute.model.trained import Model
@@ -71,7 +71,7 @@ def train(plan: Plan, progress: Callable[[ProgressReport], None] | None = None, 
     rng = np.random.default_rng(plan.options.seed)
     if plan.options.method == "value-iteration":
         solved = value_iteration(env, progress=progress)
-        result = _Result(solved.q.astype(Q_DTYPE), solved.q_stay.astype(Q_DTYPE), solved.sweeps, solved.settled, [])
+        result = _Result(solved.q.astype(env.dtype), solved.q_stay.astype(env.dtype), solved.sweeps, solved.settled, [])
     else:
         result = _temporal_difference(env, plan, rng, progress)
     options = model_options(plan)
@@ -112,10 +112,10 @@ def goal_environment(plan: Plan, goals: np.ndarray, floor: float | np.floating |
     floor depends on the goal rewards' sum), so that a shard learns what the whole training does."""
     env = Environment(plan.layout, goals, plan.rewards, plan.slip)
     if floor is None and len(goals) != len(plan.goals):
-        bonus = np.array([plan.layout.goal_reward(g) for g in plan.goals], dtype=Q_DTYPE).astype(np.float64)
+        bonus = np.array([plan.layout.goal_reward(g) for g in plan.goals], dtype=env.dtype).astype(np.float64)
         floor = floor_value(plan.rewards.terminal, float(np.abs(env.move_reward.astype(np.float64)).sum()), float(np.abs(bonus).sum()))
     if floor is not None:
-        env.stuck_value = Q_DTYPE(floor)
+        env.stuck_value = env.dtype(floor)
     return env
 
 
@@ -237,14 +237,14 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
     # value, "no route known yet" (see _learn_from_floor): no value then has to unlearn a guess.
     unknown_start = env.rewards.terminal and plan.slip == 0 and explore_all_moves and not sarsa
     if unknown_start:
-        q = np.full((layout.move_count, env.goal_count), env.stuck_value, dtype=Q_DTYPE)
-        q_stay = np.zeros(env.goal_count, Q_DTYPE)
+        q = np.full((layout.move_count, env.goal_count), env.stuck_value, dtype=env.dtype)
+        q_stay = np.zeros(env.goal_count, env.dtype)
     else:
         q, q_stay = env.new_q(optimistic=not explore_all_moves)
     q_out, stay_out = q, q_stay  # frozen goals' values are kept here
     run_goals = env.goals
     active = np.arange(env.goal_count)  # the columns of q_out still learning, in q's order
-    alpha = Q_DTYPE(plan.alpha)
+    alpha = env.dtype(plan.alpha)
     tolerance = _tolerance(env, plan)
     # With every move tried and no slip, an episode's own TD errors are the full check.
     check_convergence = plan.auto_stop and plan.slip == 0 and not sarsa
@@ -266,7 +266,7 @@ def _temporal_difference(env: Environment, plan: Plan, rng: np.random.Generator,
     v: np.ndarray | None  # the episode's values; None once goals freeze, until the next episode
     for episode in range(1, plan.budget + 1):
         chunk_ends = episode % chunk_size == 0 or episode == plan.budget
-        alpha = Q_DTYPE(step_size(plan, episode))
+        alpha = env.dtype(step_size(plan, episode))
         v = env.values(q, q_stay)
         tried = None  # (M, G): which moves each goal's robots try; None: every move
         if not explore_all_moves:
@@ -413,11 +413,11 @@ def _tolerance(env: Environment, plan: Plan) -> float:
     if env.rewards.terminal and env.rewards.gamma == 1.0:
         if env.layout.weighted:
             # Routes of different lengths of moves can differ by far less than one move (8-connected:
-            # 3 diagonals against 4 straight moves, 0.243): only values exact in float32 are done.
+            # 3 diagonals against 4 straight moves, 0.243): only values exact in the Q-values' precision are done.
             largest = abs(env.rewards.goal) + env.rewards.living_penalty * float(env.layout.distances.max(initial=1.0)) * (
                 plan.longest_route + 1
             )
-            return 4.0 * float(np.spacing(Q_DTYPE(largest)))
+            return 4.0 * float(np.spacing(env.dtype(largest)))
         return 0.25 * env.rewards.living_penalty * float(env.layout.distances.min(initial=1.0))
     first = 1 if env.rewards.terminal else 0  # a terminal destination has no route value of its own
     values = route_values(env.rewards, np.arange(first, plan.longest_route + 2))
@@ -476,4 +476,4 @@ def _next_action_values(env: Environment, q, v, arrived, chosen, explore, epsilo
             values[rows] = np.where(better, candidate, values[rows])
     # Arriving at the destination: its value is fixed (terminal 0, or the stay value).
     at_goal = arrived[:, None] == env.goals[None, :]
-    return np.where(at_goal, v[arrived], values).astype(Q_DTYPE)
+    return np.where(at_goal, v[arrived], values).astype(env.dtype)

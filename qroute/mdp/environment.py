@@ -17,28 +17,26 @@ heading with P / 2 instead (Russell & Norvig's and FrozenLake's model). It is pa
 actually made. Hazard cells end a trip for every goal: arriving pays the hazard's reward (plus the
 move's cost) and the hazard is worth 0 from there on.
 
-Q-values are float32. A training whose values float32 cannot hold or tell apart is refused before
-it starts (``choose_rewards``): values beyond float32's range (under the living penalty, the floor
-value included: ``FLOOR_FACTOR`` times all moves' costs and goal rewards), a move too cheap to
-tell routes apart at the largest route value (on 8-connected grids, the smallest difference between
-two octile route lengths, ``octile.smallest_octile_gap``), and a gamma whose route values come within 64
-float32 steps of each other (``readable_hops``); each message names the limit.
+Q-values are float32 (``Q_DTYPE``), or float64 where float32 cannot hold or tell apart a
+training's values (``Rewards.precision``, chosen by ``qroute.mdp.precision.choose_representation``:
+values beyond float32's range, a move too cheap to tell routes apart at the largest route value, on
+8-connected grids the smallest difference between two octile route lengths, and a gamma whose
+route values come within 64 steps of each other, ``readable_hops``). A training that neither can
+hold is refused there, naming the limit.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from qroute.errors import LayoutError, OptionError, shown, shown_number
 from qroute.layouts.layout import Layout
-from qroute.mdp.octile import smallest_octile_gap
 
-Q_DTYPE = np.float32
+Q_DTYPE = np.float32  # the default precision; float64 where float32 cannot hold a training (``qroute.mdp.precision``)
+PRECISIONS: dict[str, type[np.floating]] = {"float32": np.float32, "float64": np.float64}
 DEFAULT_GAMMA = {"destination-bonus": 0.75, "living-penalty": 1.0}
-_MARGIN_ULPS = 64  # a gap between two route values must exceed this many float32 steps
+MARGIN_ULPS = 64  # a gap between two route values must exceed this many steps of the Q-values' precision
 
 
 @dataclass(frozen=True)
@@ -48,10 +46,15 @@ class Rewards:
     move: float
     goal: float
     living_penalty: float
+    precision: str = "float32"  # the Q-values' dtype: "float32", or "float64" where float32 cannot hold the training
 
     @property
     def terminal(self) -> bool:
         return self.scheme == "living-penalty"
+
+    @property
+    def dtype(self) -> type[np.floating]:
+        return PRECISIONS[self.precision]
 
     def as_dict(self) -> dict:
         return {"scheme": self.scheme, "gamma": self.gamma, "move": self.move, "goal": self.goal, "living_penalty": self.living_penalty}
@@ -72,15 +75,17 @@ def route_values(rewards: Rewards, hops: np.ndarray, goal: float | None = None) 
 
 
 def readable_hops(rewards: Rewards, limit: int = 10_000_000, goal: float | None = None) -> int:
-    """The longest route, in hops, whose values float32 still tells apart from one hop more."""
+    """The longest route, in hops, whose values the Q-values' precision (float32, or float64)
+    still tells apart from one hop more."""
     # Under living-penalty rewards the destination itself is terminal, so routes start at 1 hop.
     first = 1 if rewards.terminal else 0
     hops = np.arange(first, min(limit, 1 << 24) + 2, dtype=np.float64)
     values = route_values(rewards, hops, goal)
-    stored = values.astype(Q_DTYPE).astype(np.float64)
-    ulp = np.spacing(np.abs(values).astype(Q_DTYPE)).astype(np.float64)
+    dtype = rewards.dtype
+    stored = values.astype(dtype).astype(np.float64)
+    ulp = np.spacing(np.abs(values).astype(dtype)).astype(np.float64)
     gap = stored[:-1] - stored[1:]
-    bad = np.flatnonzero(~(gap > _MARGIN_ULPS * np.maximum(ulp[:-1], ulp[1:])))
+    bad = np.flatnonzero(~(gap > MARGIN_ULPS * np.maximum(ulp[:-1], ulp[1:])))
     return int(bad[0]) + first - 1 if len(bad) else int(hops[-2])
 
 
@@ -96,171 +101,6 @@ def floor_value(terminal: bool, move_costs: float, goal_rewards: float) -> float
     return 0.0 if not terminal else -FLOOR_FACTOR * (move_costs + goal_rewards + 1.0)
 
 
-def choose_rewards(
-    layout: Layout,
-    scheme: str | None,
-    gamma: float | None,
-    longest_route: int,
-    goal: float,
-    goal_count: int = 1,
-    longest_distance: float | None = None,
-) -> Rewards:
-    """The reward scheme and discount to train with, refusing any that cannot tell routes apart.
-
-    ``scheme`` None or "auto": living-penalty when the layout gives distances; otherwise the seed's
-    destination-bonus if its values stay readable over ``longest_route`` hops at the chosen gamma,
-    and living-penalty (gamma 1 unless given) if not. ``goal`` is the largest goal reward in use
-    (absolute), ``goal_count`` how many goals, ``longest_distance`` the longest shortest route by
-    distance (weighted layouts; else the hops count). A layout whose rewards or distances float32
-    cannot hold, or cannot tell apart, is refused (LayoutError) with the limit it breaks.
-    """
-    requested = scheme or layout.rewards["scheme"]
-    params = dict(move=layout.rewards["move"], goal=goal, living_penalty=layout.rewards["living_penalty"])
-    if requested == "auto":
-        candidates = ["living-penalty"] if layout.weighted else ["destination-bonus", "living-penalty"]
-    else:
-        candidates = [requested]
-    if layout.hazards:
-        if requested == "destination-bonus":
-            raise OptionError("hazards end a trip with a reward of their own, which needs terminal rewards; use --rewards living-penalty")
-        candidates = ["living-penalty"]
-    if requested == "destination-bonus" and layout.weighted:
-        raise OptionError(
-            "destination-bonus rewards pay every move the same, so they would ignore this layout's distances; use --rewards living-penalty"
-        )
-    longest_distance = float(longest_route) if longest_distance is None else float(longest_distance)
-    problem = None
-    for name in candidates:
-        g = DEFAULT_GAMMA[name] if gamma is None else gamma
-        if name == "destination-bonus" and g >= 1.0:
-            if requested == "auto":
-                continue
-            raise OptionError(
-                "gamma = 1 makes destination-bonus values infinite (staying at the destination pays forever); "
-                "use gamma below 1 or --rewards living-penalty"
-            )
-        rewards = Rewards(name, g, **params)
-        problem = float32_problem(layout, rewards, goal_count, longest_distance)
-        if problem is None and readable_hops(rewards, longest_route + 1) >= longest_route:
-            return rewards
-    if problem is not None:
-        raise LayoutError(problem)
-    name = candidates[-1]
-    g = DEFAULT_GAMMA[name] if gamma is None else gamma
-    rewards = Rewards(name, g, **params)
-    readable = readable_hops(rewards, longest_route + 1)
-    cannot = f"routes apart beyond {readable:,} hops" if readable >= 1 else "even the shortest routes apart"
-    raise OptionError(
-        f"gamma {shown_number(g)} with {name} rewards cannot tell {cannot} in float32, and this layout's longest route is "
-        f"{longest_route:,} hops; use {_what_works(layout, rewards, longest_route, goal_count, longest_distance)}"
-    )
-
-
-def float32_problem(layout: Layout, rewards: Rewards, goal_count: int, longest_distance: float) -> str | None:
-    """Why float32 Q-values cannot hold this layout's route values under ``rewards``, or None.
-
-    The values must stay within float32's range (under the living penalty the floor value too,
-    ``FLOOR_FACTOR`` times all moves' costs and goal rewards), and under the living penalty the
-    cheapest move must cost more than 64 float32 steps at the largest route value, the margin
-    ``readable_hops`` keeps between the values of routes one hop apart."""
-    where = layout.source
-    goal = abs(rewards.goal)
-    if not rewards.terminal:
-        largest = (abs(rewards.move) + goal) / (1.0 - rewards.gamma) if rewards.gamma < 1 else math.inf
-        if not largest <= F32_MAX:
-            return (
-                f"{where}: rewards of {shown_number(abs(rewards.move))} per move and {shown_number(goal)} at the goal reach Q-values of "
-                f"{largest:.3g} with gamma {shown_number(rewards.gamma)}, beyond float32's range ({F32_MAX:.3g}); use smaller rewards "
-                f"or --rewards living-penalty"
-            )
-        return None
-    penalty = rewards.living_penalty
-    distances = np.asarray(layout.distances, dtype=np.float64)
-    with np.errstate(over="ignore", invalid="ignore"):
-        costs = penalty * float(distances.sum())
-        total = costs + goal_count * goal
-    limit = F32_MAX / FLOOR_FACTOR - 1.0
-    if not total <= limit:
-        return (
-            f"{where}: the moves' costs (their distances, {float(distances.sum()):.6g} in all, times the living penalty "
-            f"{shown_number(penalty)}) and the goal rewards ({goal_count * goal:.6g}) add up to {total:.6g}, more than float32 "
-            f"Q-values can hold: at most {limit:.6g}"
-        )
-    if len(distances) == 0:
-        return None
-    if penalty == 0:  # routes differ only by their discount (readable_hops checks it), or not at all
-        if rewards.gamma < 1.0:
-            return None
-        return (
-            f"{where}: with no living penalty and gamma 1, every route to a goal is worth the goal reward, however long it is; "
-            f"use gamma below 1 (--gamma) or a living penalty"
-        )
-    shortest = int(np.argmin(distances))
-    cheapest = penalty * float(distances[shortest])
-    reach = penalty * (longest_distance + float(distances.max()))  # a route, or one more move than it
-    largest = max(goal, abs(goal - reach))
-    if layout.spec.get("moves") == 8 and float(distances.max()) > float(distances.min()):
-        # octile routes may differ by much less than a move (a map with no legal diagonal has none)
-        close = smallest_octile_gap(longest_distance + float(distances.max()))
-        step = _MARGIN_ULPS * float(np.spacing(Q_DTYPE(largest)))
-        if step < penalty * close.gap:
-            return None
-        return (
-            f"{where}: two routes on this 8-connected grid may differ in length by only {close.gap:.3g} ({close.straight:,} straight "
-            f"moves against {close.diagonal:,} diagonal ones), and at the living penalty {shown_number(penalty)} that is too little for "
-            f"float32 to tell apart at route values of {largest:.6g} (it needs {step / penalty:.3g}); use a smaller goal reward "
-            f"(rewards.goal), a larger living penalty, or --moves 4"
-        )
-    if _MARGIN_ULPS * float(np.spacing(Q_DTYPE(largest))) < cheapest:
-        return None
-    # float32 tells values one move apart up to (not including) this magnitude, a power of 2
-    readable = 2.0 ** math.ceil(math.log2(cheapest / _MARGIN_ULPS) + 23)
-    if goal >= readable:
-        if layout.weighted:
-            source = int(np.searchsorted(layout.indptr, shortest, side="right") - 1)
-            move = f"the move {shown(layout.names[source])} -> {shown(layout.names[int(layout.targets[shortest])])}"
-            what = (
-                f"{move} is {shown_number(distances[shortest])} long, so at the living penalty {shown_number(penalty)} "
-                f"it costs {shown_number(cheapest)}"
-            )
-        else:
-            what = f"every move costs the living penalty, {shown_number(penalty)}"
-        need = _MARGIN_ULPS * float(np.spacing(Q_DTYPE(goal)))
-        return (
-            f"{where}: {what}: too little for float32 to tell routes apart next to the goal reward {shown_number(goal)}; "
-            f"a move must cost more than {need:.3g} (64 float32 steps at {shown_number(goal)})"
-        )
-    longest_readable = (readable + goal) / penalty  # route values goal - penalty * length stay below readable
-    if not layout.weighted:
-        return (
-            f"{where}: this layout's longest route is {int(longest_distance):,} hops, too long for float32 Q-values to tell it "
-            f"from a route one hop longer: routes may be at most about {max(0, math.ceil(longest_readable) - 2):,} hops"
-        )
-    return (
-        f"{where}: route values reach {largest:.6g} (the longest route is {shown_number(longest_distance)} long, the longest move "
-        f"{shown_number(distances.max())}), too large for float32 Q-values to tell routes apart by the shortest move "
-        f"({shown_number(distances[shortest])} long): the longest route plus the longest move may be at most about {longest_readable:.6g}"
-    )
-
-
-def _what_works(layout: Layout, rewards: Rewards, longest_route: int, goal_count: int, longest_distance: float) -> str:
-    """Advice that really works for a layout whose routes ``rewards`` cannot tell apart."""
-
-    def works(trial: Rewards) -> bool:
-        return (
-            float32_problem(layout, trial, goal_count, longest_distance) is None
-            and readable_hops(trial, longest_route + 1) >= longest_route
-        )
-
-    living = Rewards("living-penalty", 1.0, rewards.move, rewards.goal, rewards.living_penalty)
-    if rewards.scheme == "living-penalty":
-        return "--gamma 1 (the default for living-penalty rewards)" if rewards.gamma != 1.0 and works(living) else "a smaller goal reward"
-    for g in (0.9, 0.95, 0.98, 0.99, 0.995, 0.998, 0.999, 0.9995, 0.9999):
-        if g > rewards.gamma and works(Rewards(rewards.scheme, g, rewards.move, rewards.goal, rewards.living_penalty)):
-            return f"--gamma {g:g} or more, or --rewards living-penalty" if works(living) else f"--gamma {g:g} or more"
-    return "--rewards living-penalty" if works(living) else "a smaller goal reward"
-
-
 class Environment:
     """The MDP for one layout, one reward scheme and a set of goals, vectorised over the goals.
 
@@ -274,23 +114,24 @@ class Environment:
         self.goals = np.asarray(goals, dtype=np.int64)
         self.rewards = rewards
         self.slip = slip
-        self.gamma = Q_DTYPE(rewards.gamma)
+        self.dtype = dtype = rewards.dtype  # float32, or float64 where float32 cannot hold the training
+        self.gamma = dtype(rewards.gamma)
         self.goal_column = np.full(layout.size, -1, dtype=np.int64)
         self.goal_column[self.goals] = np.arange(len(self.goals))
-        self.goal_bonus = np.array([layout.goal_reward(g) for g in self.goals], dtype=Q_DTYPE)
+        self.goal_bonus = np.array([layout.goal_reward(g) for g in self.goals], dtype=dtype)
         if rewards.terminal:
-            self.move_reward = (-rewards.living_penalty * layout.distances).astype(Q_DTYPE)
+            self.move_reward = (-rewards.living_penalty * layout.distances).astype(dtype)
         else:
-            self.move_reward = np.full(layout.move_count, rewards.move, dtype=Q_DTYPE)
+            self.move_reward = np.full(layout.move_count, rewards.move, dtype=dtype)
         self.sources = layout.sources
         # Hazards end a trip for every goal: arriving pays their reward, and they are worth 0 after.
         self.hazards = np.array(sorted(layout.hazards), dtype=np.int64)
-        self.hazard_reward = np.zeros(layout.size, dtype=Q_DTYPE)
+        self.hazard_reward = np.zeros(layout.size, dtype=dtype)
         self.hazard_reward[self.hazards] = [layout.hazards[h] for h in self.hazards.tolist()]
         # A location with no way out: worth nothing more (bonus) or less than any route (penalty).
         # Under the penalty, values of locations that cannot reach the goal are held at this floor
         # too, so they stay finite while gamma = 1 would push them down forever.
-        self.stuck_value = Q_DTYPE(
+        self.stuck_value = dtype(
             floor_value(
                 rewards.terminal,
                 float(np.abs(self.move_reward.astype(np.float64)).sum()),
@@ -310,12 +151,12 @@ class Environment:
         """
         m, g = self.layout.move_count, self.goal_count
         if not optimistic:
-            return np.zeros((m, g), Q_DTYPE), np.zeros(g, Q_DTYPE)
+            return np.zeros((m, g), self.dtype), np.zeros(g, self.dtype)
         if self.rewards.terminal:
             best = self.goal_bonus + float(self.move_reward.max(initial=0.0))
-            return np.broadcast_to(best, (m, g)).astype(Q_DTYPE), np.zeros(g, Q_DTYPE)
+            return np.broadcast_to(best, (m, g)).astype(self.dtype), np.zeros(g, self.dtype)
         best = np.maximum(self.goal_bonus, float(self.move_reward.max(initial=0.0))) / (1.0 - self.gamma)
-        return np.broadcast_to(best, (m, g)).astype(Q_DTYPE), best.astype(Q_DTYPE)
+        return np.broadcast_to(best, (m, g)).astype(self.dtype), best.astype(self.dtype)
 
     def values(self, q: np.ndarray, q_stay: np.ndarray) -> np.ndarray:
         """V(s) = max_a Q(s, a) for every location and goal, (N, G)."""

@@ -26,7 +26,6 @@ from qroute.mdp.exact import shortest_distances
 from qroute.model.location import MODEL_ENV, default_model_path  # noqa: F401 (part of this module's API)
 from qroute.model.records import ModelOptions, TrainingRecord
 from qroute.model.store import ModelFile, ModelTarget, ModelWriter, model_metadata
-from qroute.model.store.meta import ROW_DTYPE
 from qroute.model.values import LocationValues, QTable
 from qroute.version import __version__
 
@@ -49,7 +48,8 @@ class Model:
         source: ModelFile | None = None,
         environment: Environment | None = None,
     ):
-        """``q``: (M, G) float32 Q(s, move) for each goal, or None with ``source``, the open file
+        """``q``: (M, G) Q(s, move) for each goal (float32, or float64 as ``rewards.precision`` says),
+        or None with ``source``, the open file
         whose rows are read as asked. ``q_stay``: (G,) Q(goal, stay), 0 under living-penalty rewards.
         ``environment``: the one the model was trained in, when it is not the one its goals alone
         make (a shard's check uses the floor value of the whole training)."""
@@ -255,7 +255,7 @@ def save_model(model: Model, path: str | os.PathLike | ModelTarget) -> Path:
     model was saved if the write is interrupted, and whether folders may be created."""
     meta = model_metadata(model.layout, model.rewards, model.slip, model.options, model.training)
     goals = len(model.goals)
-    step = max(1, _WRITE_CHUNK // max(1, model.layout.move_count * ROW_DTYPE.itemsize))
+    step = max(1, _WRITE_CHUNK // max(1, model.layout.move_count * np.dtype(model.rewards.dtype).itemsize))
     with ModelWriter(path, meta, model.goals, model.layout.move_count, layout=model.layout) as writer:
         for first in range(0, goals, step):
             stop = min(first + step, goals)

@@ -43,6 +43,7 @@ def describe(model: Model, path: Path) -> dict[str, Any]:
         "goals": goal_names,
         "all_locations_are_goals": len(goal_names) == layout.size,
         "rewards": model.rewards.as_dict(),
+        "precision": model.rewards.precision,
         "slip": model.slip,
         "options": options,
         "episodes": training.get("episodes"),
@@ -80,7 +81,8 @@ def info_lines(d: dict[str, Any]) -> list[str]:
             f", goal {r['goal']:g}, move {r['move']:g}"
             if r["scheme"] == "destination-bonus"
             else f", goal {r['goal']:g}, living penalty {r['living_penalty']:g}"
-        ),
+        )
+        + _precision_text(d.get("precision")),
         f"slip       {d['slip']:g}",
         "options    " + ", ".join(f"{k} {_value(v)}" for k, v in o.items() if k not in ("method", "rewards", "slip", "gamma")),
     ]
@@ -92,6 +94,12 @@ def info_lines(d: dict[str, Any]) -> list[str]:
             kind = "arriving (SARSA's yardstick)"
         lines.append(f"routes     {share:.1f}% {kind}: {check['optimal']:,} of {check['pairs']:,} trained pairs, when trained")
     return lines
+
+
+def _precision_text(precision: Any) -> str:
+    if precision == "float64":
+        return "; Q-values float64 (8 bytes each: float32 could not tell the routes apart)"
+    return "; Q-values float32"
 
 
 def _count_text(v: Any) -> str:

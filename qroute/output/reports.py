@@ -40,7 +40,22 @@ def announcement(layout: Layout, plan: Plan) -> str:
         f"{plan.rewards.scheme} rewards, alpha {plan.alpha:g}, gamma {plan.rewards.gamma:.10g}"
         + (f", slip {plan.slip:g}" if plan.slip else "")
         + (f", up to {plan.budget:,} episodes" if plan.auto_stop else f", {plan.budget:,} episodes")
+        + precision_note(plan)
     )
+
+
+def precision_note(plan: Plan) -> str:
+    """What the announcement says of the Q-values' precision: nothing for float32, the default."""
+    if plan.rewards.precision == "float32":
+        return ""
+    memory = f"twice the memory of float32, about {_bytes(plan.bytes_needed)} in all"
+    if plan.precision_reason is None:
+        return f"; Q-values in {plan.rewards.precision} (--precision {plan.rewards.precision}), {memory}"
+    return f"; Q-values in {plan.rewards.precision}, {memory} (float32 cannot tell this layout's routes apart: {plan.precision_reason})"
+
+
+def _bytes(n: int) -> str:
+    return f"{n / 1e9:.1f} GB" if n >= 1e8 else f"{n / 1e6:.0f} MB"
 
 
 def replaced_warning(replaced: dict[str, Any] | None, trained: Model, path: Path) -> str | None:

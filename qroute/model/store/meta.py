@@ -23,7 +23,8 @@ from qroute.mdp.environment import Rewards
 
 FORMAT = "qroute-model"
 FORMAT_VERSION = 2
-ROW_DTYPE = np.dtype("<f4")
+ROW_DTYPE = np.dtype("<f4")  # the Q rows and stay values of a float32 model (every model written before float64 ones)
+ROW_DTYPES: dict[str, np.dtype] = {"float32": ROW_DTYPE, "float64": np.dtype("<f8")}  # by the metadata's "precision" (absent: float32)
 MEMBERS: dict[str, np.dtype]
 MEMBERS = {"q": ROW_DTYPE, "q_stay": ROW_DTYPE, "goals": np.dtype("<i8"), "digests": np.dtype("u1"), "metadata": np.dtype("u1")}
 
@@ -33,8 +34,11 @@ class MetadataError(Exception):
 
 
 def model_metadata(layout: Layout, rewards: Rewards, slip: float, options: Mapping[str, Any], training: Mapping[str, Any]) -> dict:
-    """The metadata of a model to write (the writer adds the format, counts, time and hashes)."""
-    return {
+    """The metadata of a model to write (the writer adds the format, counts, time and hashes).
+
+    A float64 model says so in ``precision``; a float32 one has no such field, as every model
+    written before float64 ones, so that its file stays byte for byte what it was."""
+    meta = {
         "layout": layout.spec,
         "layout_hash": layout.content_hash,
         "layout_source": layout.source,
@@ -43,6 +47,18 @@ def model_metadata(layout: Layout, rewards: Rewards, slip: float, options: Mappi
         "options": options,
         "training": training,
     }
+    if rewards.precision != "float32":
+        meta["precision"] = rewards.precision
+    return meta
+
+
+def row_dtype(meta: Mapping[str, Any]) -> np.dtype:
+    """The dtype of the Q rows and stay values of the model whose metadata is ``meta`` (raises
+    MetadataError for a precision qroute does not write)."""
+    precision = meta.get("precision", "float32")
+    if not isinstance(precision, str) or precision not in ROW_DTYPES:
+        raise MetadataError(f"precision is {_described(precision)}, not {' or '.join(ROW_DTYPES)}")
+    return ROW_DTYPES[precision]
 
 
 def all_different(values: np.ndarray) -> bool:
@@ -63,7 +79,7 @@ def content_hash(meta: dict, goals: np.ndarray, q_stay: np.ndarray, digests: np.
     h = hashlib.sha256(canonical(meta))
     for part in (
         np.ascontiguousarray(goals, MEMBERS["goals"]),
-        np.ascontiguousarray(q_stay, ROW_DTYPE),
+        np.ascontiguousarray(q_stay, row_dtype(meta)),
         np.ascontiguousarray(digests, np.uint8),
     ):
         # an ndarray is a buffer; numpy's stubs say so only for Python >= 3.12
@@ -120,6 +136,7 @@ _TOP = {
     "move_count": _count,
     "location_count": lambda v: _count(v) and v > 0,
     "content_hash": lambda v: isinstance(v, str) and re.fullmatch(r"[0-9a-f]{64}", v) is not None,
+    "precision": lambda v: isinstance(v, str) and v in ROW_DTYPES,  # optional: absent in float32 models
 }
 _REWARDS = {
     "scheme": lambda v: v in ("destination-bonus", "living-penalty"),

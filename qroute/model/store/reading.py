@@ -21,7 +21,7 @@ import numpy as np
 from qroute.errors import LayoutError, ModelError, shown
 from qroute.layouts.layout import build_layout, spec_hash
 from qroute.mdp.environment import Rewards
-from qroute.model.store.meta import FORMAT, FORMAT_VERSION, MEMBERS, ROW_DTYPE, MetadataError, all_different, check_metadata, content_hash
+from qroute.model.store.meta import FORMAT, FORMAT_VERSION, MEMBERS, MetadataError, all_different, check_metadata, content_hash, row_dtype
 from qroute.model.store.npz import ArchiveError, StoredArray, list_arrays, read_array, read_into
 from qroute.version import __version__
 
@@ -168,6 +168,10 @@ class ModelFile:
                 if missing
                 else f"the model file holds members qroute never writes ({', '.join(sorted(extra))}); it was altered or damaged"
             )
+        try:
+            self.dtype = row_dtype(meta)  # float32 rows, or float64 where the metadata says so
+        except MetadataError as exc:
+            raise self._refuse(f"the model's metadata is damaged ({exc}); the file was altered or damaged") from None
         self._read_small_members(arrays)
         try:
             layout_matches = spec_hash(meta["layout"]) == meta["layout_hash"]
@@ -192,7 +196,8 @@ class ModelFile:
         g = goals_stored.shape[0] if len(goals_stored.shape) == 1 else -1
         expected = {"goals": (g,), "q_stay": (g,), "digests": (g, 32)}
         q = arrays["q"]
-        fits = g >= 0 and all(arrays[name].dtype == MEMBERS[name] for name in MEMBERS) and len(q.shape) == 2 and q.shape[0] == g
+        dtypes = MEMBERS | {"q": self.dtype, "q_stay": self.dtype}  # the rows and stays of the model's precision, both
+        fits = g >= 0 and all(arrays[name].dtype == dtypes[name] for name in MEMBERS) and len(q.shape) == 2 and q.shape[0] == g
         if not fits or any(arrays[name].shape != shape for name, shape in expected.items()):
             raise self._refuse("the model's arrays do not fit together; the file was altered or damaged")
         self._q = q
@@ -225,7 +230,7 @@ class ModelFile:
         self.meta = meta
         self.layout = layout
         self.goals = goals.astype(np.int64)
-        self.rewards = Rewards(**meta["rewards"])
+        self.rewards = Rewards(**meta["rewards"], precision="float64" if self.dtype.itemsize == 8 else "float32")
         self.slip = float(meta["slip"])
         self.options = meta["options"]
         self.training = meta["training"]
@@ -236,14 +241,15 @@ class ModelFile:
         return self._q.shape[1]
 
     def read_rows(self, columns) -> np.ndarray:
-        """The Q rows of these goal columns, (k, M) float32, each checked against its digest.
+        """The Q rows of these goal columns, (k, M) float32 (float64 in a float64 model), each checked
+        against its digest.
 
         Rows are read in runs of consecutive columns, one pread per piece; many pieces are read
         and hashed by a few threads at once (both release the GIL)."""
         columns = np.asarray(columns, dtype=np.int64).reshape(-1)
         unique, inverse = np.unique(columns, return_inverse=True)
-        block = np.empty((len(unique), self.move_count), dtype=ROW_DTYPE)
-        row_bytes = self.move_count * ROW_DTYPE.itemsize
+        block = np.empty((len(unique), self.move_count), dtype=self.dtype)
+        row_bytes = self.move_count * self.dtype.itemsize
         per_piece = max(1, _PIECE_BYTES // max(1, row_bytes))
         run_starts = np.flatnonzero(np.diff(unique, prepend=-2) != 1)
         pieces = [
@@ -285,7 +291,7 @@ class ModelFile:
 
     def verify(self) -> None:
         """Check every row against its digest, a piece at a time (nothing is kept)."""
-        step = max(1, _CHUNK_BYTES // max(1, self.move_count * ROW_DTYPE.itemsize))
+        step = max(1, _CHUNK_BYTES // max(1, self.move_count * self.dtype.itemsize))
         for first in range(0, len(self.goals), step):
             self.read_rows(np.arange(first, min(first + step, len(self.goals))))
 

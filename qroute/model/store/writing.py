@@ -19,7 +19,7 @@ import numpy as np
 from qroute.errors import LayoutError, ModelError, StorageError, shown
 from qroute.layouts.layout import Layout, build_layout
 from qroute.model.location import kept_mode
-from qroute.model.store.meta import FORMAT, FORMAT_VERSION, MEMBERS, ROW_DTYPE, MetadataError, all_different, check_metadata, content_hash
+from qroute.model.store.meta import FORMAT, FORMAT_VERSION, MEMBERS, MetadataError, all_different, check_metadata, content_hash, row_dtype
 from qroute.model.store.npz import ArchiveWriter
 from qroute.model.store.reading import ModelFile, place
 from qroute.model.store.signals import signals_held
@@ -31,11 +31,12 @@ class ModelWriter:
     """Streams a model into ``target`` (a path, or a ``ModelTarget`` from ``check_target``).
 
         with ModelWriter(path, model_metadata(...), goals, layout.move_count) as writer:
-            writer.write(rows, stays)      # (k, M) float32 rows and (k,) stay values, in goal order
+            writer.write(rows, stays)      # (k, M) rows and (k,) stay values, in goal order
 
     Leaving the block without an exception finishes the file, checks that it loads, and renames it
     over the target; an exception (or signal) before the rename removes the temporary file and
     leaves the old model. ``layout``, when given, saves rebuilding it from the metadata's spec.
+    Rows are stored as float32, or float64 where the metadata's ``precision`` says so.
     """
 
     def __init__(self, target: ModelTarget | str | os.PathLike, metadata: dict, goals, move_count: int, layout: Layout | None = None):
@@ -58,7 +59,8 @@ class ModelWriter:
             check_metadata(self._final_metadata(content_hash="0" * 64))
         except MetadataError as exc:
             raise ModelError(f"{self.where}: not saved: its metadata would not load ({exc})") from None
-        self.q_stay = np.zeros(g, dtype=ROW_DTYPE)
+        self.dtype = row_dtype(self.metadata)  # checked with the metadata above
+        self.q_stay = np.zeros(g, dtype=self.dtype)
         self.digests = np.zeros((g, 32), dtype=np.uint8)
         self.rows_written = 0
         self._temp: str | None = None
@@ -80,7 +82,7 @@ class ModelWriter:
             fd, self._temp = create_temp_file(self.target.file)
             self._file = os.fdopen(fd, "wb")
             self._archive = ArchiveWriter(self._file)
-            self._rows = self._archive.begin("q", ROW_DTYPE, (len(self.goals), self.move_count))
+            self._rows = self._archive.begin("q", self.dtype, (len(self.goals), self.move_count))
         except BaseException as exc:
             self._abort()
             if isinstance(exc, OSError):
@@ -90,8 +92,8 @@ class ModelWriter:
 
     def write(self, rows, q_stay) -> None:
         """The next goals' rows, (k, M), and stay values, (k,)."""
-        rows = np.ascontiguousarray(rows, dtype=ROW_DTYPE)
-        q_stay = np.asarray(q_stay, dtype=ROW_DTYPE).reshape(-1)
+        rows = np.ascontiguousarray(rows, dtype=self.dtype)
+        q_stay = np.asarray(q_stay, dtype=self.dtype).reshape(-1)
         first, k = self.rows_written, len(rows)
         if rows.ndim != 2 or rows.shape[1] != self.move_count or len(q_stay) != k or first + k > len(self.goals):
             raise ValueError(f"rows {first}..{first + k} do not fit a model of {len(self.goals)} goals")
@@ -100,7 +102,7 @@ class ModelWriter:
             goal = self.layout.names[int(self.goals[first + int(np.flatnonzero(~finite)[0])])]
             raise ModelError(
                 f"{self.where}: not saved: the training gave Q-values that are not finite numbers for goal {shown(goal)} "
-                f"(rewards or distances beyond float32's range, about 3.4e38); the model there was left as it was"
+                f"(rewards or distances beyond {self._range()}); the model there was left as it was"
             )
         for i, row in enumerate(rows):
             self.digests[first + i] = np.frombuffer(hashlib.sha256(row).digest(), dtype=np.uint8)
@@ -110,6 +112,9 @@ class ModelWriter:
         except OSError as exc:
             raise self._storage_error(exc) from None
         self.rows_written += k
+
+    def _range(self) -> str:
+        return "float64's range, about 1.8e308" if self.dtype.itemsize == 8 else "float32's range, about 3.4e38"
 
     def __exit__(self, kind, value, tb) -> None:
         if kind is not None:
