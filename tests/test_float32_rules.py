@@ -29,9 +29,12 @@ def previous_model(run, model_path):
     [
         (
             ["--alpha", "1e-320"],
-            "--alpha must be at least 1.19e-07 (float32's precision: a smaller step cannot move a Q-value), got 1e-320",
+            "--alpha must be at least 1.1920929e-07 (float32's precision: a smaller step cannot move a Q-value), got 1e-320",
         ),
-        (["--alpha", "1e-8"], "--alpha must be at least 1.19e-07 (float32's precision: a smaller step cannot move a Q-value), got 1e-08"),
+        (
+            ["--alpha", "1e-8"],
+            "--alpha must be at least 1.1920929e-07 (float32's precision: a smaller step cannot move a Q-value), got 1e-08",
+        ),
         (["--gamma", "1e-320"], "--gamma must be 0 or at least 1.18e-38 (float32's smallest normal number), got 1e-320"),
         (["--gamma", "0.99999999"], "--gamma 0.99999999 is 1 in float32, the Q-values' precision; use 1, or at most 0.99999994"),
         (["--epsilon", "1e-300"], "--epsilon must be 0 or at least 1.18e-38 (float32's smallest normal number), got 1e-300"),

@@ -104,12 +104,20 @@ def parse_scenario(text: str, path: str, layout: Layout, buckets: list[int] | No
         scenario.warnings.append(
             f"{path}:{number}: the scenario names the map {shown(map_name)}, not {shown(own_map)}, the file this model was trained on"
         )
-    if layout.spec.get("moves") != 8:
+    if layout.spec.get("moves") != 8 and has_diagonal(layout):  # without one, octile lengths are 4-connected lengths
         scenario.warnings.append(
             f"{path}: scenario lengths assume 8-connected octile moves, and {shown(layout.name)} has 4 moves "
             "per cell (train it with --moves 8)"
         )
     return scenario
+
+
+def has_diagonal(layout: Layout) -> bool:
+    """Whether the grid has a diagonal move 8-connected moves would allow: two floor cells at a
+    corner whose two cells beside it are floor too (a 2 x 2 block of floor)."""
+    assert layout.grid is not None  # scenario files are read against grids only
+    floor = layout.grid.cell_location >= 0
+    return bool((floor[:-1, :-1] & floor[1:, :-1] & floor[:-1, 1:] & floor[1:, 1:]).any())
 
 
 def _whole(text: str, what: str, path: str, number: int) -> int:

@@ -74,7 +74,7 @@ class TrainingOptions:
         """Values in range that training, in float32, could not use as given."""
         if self.alpha is not None and self.alpha < SMALLEST_ALPHA:
             raise OptionError(
-                f"--alpha must be at least {SMALLEST_ALPHA:.3g} (float32's precision: a smaller step cannot move a Q-value), "
+                f"--alpha must be at least {SMALLEST_ALPHA:.8g} (float32's precision: a smaller step cannot move a Q-value), "
                 f"got {shown_number(self.alpha)}"
             )
         if self.gamma is not None and self.gamma < 1.0 and Q_DTYPE(self.gamma) == 1.0:
@@ -178,6 +178,9 @@ def plan_training(
         hops, extent = None, search(goals)
     longest, longest_distance = extent.moves, extent.distance
     goal_reward = max((abs(layout.goal_reward(g)) for g in goals), default=layout.rewards["goal"])
+    if (options.rewards or layout.rewards["scheme"]) == "destination-bonus" and not (layout.hazards or layout.weighted):
+        # a goal paying no more than a move, before the gamma rule, which it would trip with a gamma message
+        check_goal_rewards(layout, goals, Rewards("destination-bonus", 0.75, layout.rewards["move"], goal_reward, 0.0), 0, readable=False)
     rewards, reason = choose_representation(
         layout, options.rewards, options.gamma, longest, goal_reward, len(goals), longest_distance, options.precision
     )
@@ -205,32 +208,31 @@ def plan_training(
     return Plan(layout, goals, rewards, slip, alpha, epsilon, decay, budget, auto_stop, longest, bytes_needed, options, hops, reason)
 
 
-def check_goal_rewards(layout: Layout, goals: np.ndarray, rewards: Rewards, longest: int) -> None:
+def check_goal_rewards(layout: Layout, goals: np.ndarray, rewards: Rewards, longest: int, readable: bool = True) -> None:
     """Refuse, before training, a goal that destination-bonus rewards cannot teach.
 
     Every move pays ``rewards.move`` and the destination's stay pays its goal reward, so a goal
     reward not above a move's reward makes wandering worth as much as arriving (every value the
     same): no number of episodes can learn routes to it. A reward just above it must still tell
-    the layout's longest route from one hop longer in the Q-values' precision."""
+    the layout's longest route from one hop longer in the Q-values' precision (unless not ``readable``)."""
     if rewards.scheme != "destination-bonus" or not len(goals):
         return
     reward = np.array([layout.goal_reward(g) for g in goals])
     weakest = int(np.argmin(reward))
     goal, value = int(goals[weakest]), float(reward[weakest])
     if goal in layout.priorities:
-        what, fix = f"priority {shown_number(value)} of {shown(layout.names[goal])}", "give it a larger number"
-    else:
-        what, fix = (
-            f"the goal reward {shown_number(value)} (rewards.goal) of {shown(layout.names[goal])}",
-            "give rewards.goal a larger number",
-        )
-    fix += " (the tutorial uses 999), or train with --rewards living-penalty"
+        what = f"priority {shown_number(value)} of {shown(layout.names[goal])}"
+        fix = "give it a larger number (the tutorial uses 999), or train with --rewards living-penalty"
+    else:  # rewards.goal, of the layout file or --goal-reward
+        larger = 999.0 if rewards.move < 999.0 else 1000.0 * abs(rewards.move)
+        what = f"the goal reward {shown_number(value)} (rewards.goal) of {shown(layout.names[goal])}"
+        fix = f"give rewards.goal a larger number (--goal-reward {shown_number(larger)}), or train with --rewards living-penalty"
     if not value > rewards.move:
         raise LayoutError(
             f"{layout.source}: {what} is not above a move's reward {shown_number(rewards.move)}: routes to "
             f"{shown(layout.names[goal])} cannot be learned; {fix}"
         )
-    if readable_hops(rewards, longest + 1, goal=value) < longest:
+    if readable and readable_hops(rewards, longest + 1, goal=value) < longest:
         raise LayoutError(
             f"{layout.source}: {what} is so close to a move's reward {shown_number(rewards.move)} that {rewards.precision} cannot tell "
             f"routes to {shown(layout.names[goal])} of up to {longest:,} moves apart; {fix}"

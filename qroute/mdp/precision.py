@@ -67,7 +67,9 @@ def choose_representation(
     training that no allowed precision can hold is refused (LayoutError or OptionError) with the
     limit it breaks and advice that works."""
     allowed = ("float32", "float64") if precision == "auto" else (precision,)
-    context = _Context(layout, goal_count, longest_route, float(longest_route) if longest_distance is None else float(longest_distance))
+    context = _Context(
+        layout, goal_count, longest_route, float(longest_route) if longest_distance is None else float(longest_distance), gamma is not None
+    )
     try:
         return _choose(context, scheme, gamma, goal, allowed[0], allowed, advise=precision != "auto"), None
     except (LayoutError, OptionError) as refusal:
@@ -100,8 +102,10 @@ def _is_precision_refusal(refusal: QrouteError) -> bool:
 class _Context:
     """What every trial of a training's rewards shares: the layout and its routes' extent."""
 
-    def __init__(self, layout: Layout, goal_count: int, longest_route: int, longest_distance: float):
+    def __init__(self, layout: Layout, goal_count: int, longest_route: int, longest_distance: float, gamma_given: bool):
         self.layout = layout
+        # --gamma given: advice to switch to living-penalty rewards must set their gamma too
+        self.living = "--rewards living-penalty --gamma 1" if gamma_given else "--rewards living-penalty"
         self.goal_count = goal_count
         self.longest_route = longest_route
         self.longest_distance = longest_distance
@@ -155,7 +159,7 @@ def _choose(
         failed = rewards
     if problem is not None:
         assert failed is not None  # the last candidate tried gave the problem
-        advice = _reward_advice(context, failed, allowed) if advise else []
+        advice = _reward_advice(context, failed, allowed) if advise and "; use " not in problem else []
         raise LayoutError(problem if not advice else f"{problem}; use {_listed(advice)}")
     name = candidates[-1]
     g = DEFAULT_GAMMA[name] if gamma is None else gamma
@@ -209,7 +213,7 @@ def precision_problem(layout: Layout, rewards: Rewards, goal_count: int, longest
             return None
         return (
             f"{where}: with no living penalty and gamma 1, every route to a goal is worth the goal reward, however long it is; "
-            f"use gamma below 1 (--gamma) or a living penalty (--living-penalty)"
+            f"use gamma below 1 (--gamma) or a living penalty"
         )
     shortest = int(np.argmin(distances))
     cheapest = penalty * float(distances[shortest])
@@ -290,7 +294,8 @@ def _reward_advice(context: _Context, rewards: Rewards, allowed: tuple[str, ...]
                 advice.append(f"--goal-reward {shown_number(x)}")
                 break
     if rewards.terminal:
-        for y in (y for y in _NICE if y > rewards.living_penalty):
+        larger = [1.0] if rewards.living_penalty == 0 else []  # the default first, not the least that works
+        for y in larger + [y for y in _NICE if y > rewards.living_penalty]:
             if context.works(replace(rewards, living_penalty=y), allowed):
                 advice.append(f"--living-penalty {shown_number(y)}")
                 break
@@ -301,7 +306,7 @@ def _reward_advice(context: _Context, rewards: Rewards, allowed: tuple[str, ...]
                 break
         living = Rewards("living-penalty", 1.0, rewards.move, rewards.goal, rewards.living_penalty, rewards.precision)
         if context.works(living, allowed):
-            advice.append("--rewards living-penalty")
+            advice.append(context.living)
     if layout.spec.get("moves") == 8 and rewards.terminal and _four_moves_hold(context, rewards, allowed):
         advice.append("--moves 4")
     return advice
@@ -331,11 +336,17 @@ def _gamma_advice(context: _Context, rewards: Rewards, allowed: tuple[str, ...])
     if rewards.scheme == "living-penalty":
         if rewards.gamma != 1.0 and context.works(living, allowed):
             return "--gamma 1 (the default for living-penalty rewards)"
-        return "a smaller goal reward (--goal-reward)"
+        return _goal_advice(context, rewards, allowed)
     for g in (0.9, 0.95, 0.98, 0.99, 0.995, 0.998, 0.999, 0.9995, 0.9999):
         if g > rewards.gamma and context.works(replace(rewards, gamma=g), allowed):
-            return f"--gamma {g:g} or more, or --rewards living-penalty" if context.works(living, allowed) else f"--gamma {g:g} or more"
-    return "--rewards living-penalty" if context.works(living, allowed) else "a smaller goal reward (--goal-reward)"
+            return f"--gamma {g:g} or more, or {context.living}" if context.works(living, allowed) else f"--gamma {g:g} or more"
+    return context.living if context.works(living, allowed) else _goal_advice(context, rewards, allowed)
+
+
+def _goal_advice(context: _Context, rewards: Rewards, allowed: tuple[str, ...]) -> str:
+    """A goal reward that works, tried (the last resort of the gamma advice)."""
+    advice = [a for a in _reward_advice(context, rewards, allowed) if a.startswith("--goal-reward")]
+    return advice[0] if advice else "a smaller goal reward (--goal-reward)"
 
 
 def _listed(options: list[str]) -> str:
