@@ -69,6 +69,7 @@ def train(
     goals: Sequence[str] | None = None,
     rewards: str | None = None,
     slip: float | None = None,
+    precision: str = "auto",
     save_to: str | os.PathLike | None = None,
     workers: int | None = None,
     scheduler: str | None = None,
@@ -80,7 +81,8 @@ def train(
 
     ``save_to`` also saves it there, as ``qroute train --model`` does; training on a Dask cluster
     (``workers`` or ``scheduler``, the ``dask`` extra) needs ``save_to``, since the shards are
-    written straight into that file."""
+    written straight into that file. ``precision``: the Q-values' dtype, "auto" (float32 unless
+    float32 cannot hold the layout's values, then float64), "float32" or "float64"."""
     options = TrainingOptions(
         method=method,
         alpha=alpha,
@@ -94,6 +96,7 @@ def train(
         rewards=rewards,
         slip=slip,
         goals=tuple(goals) if goals is not None else None,
+        precision=precision,
     )
     on_cluster = workers is not None or scheduler is not None
     if on_cluster or save_to is not None:
