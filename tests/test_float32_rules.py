@@ -217,7 +217,7 @@ def test_gamma_is_shown_as_given_not_rounded():
         plan_training(layout, TrainingOptions(gamma=0.3333333, rewards="destination-bonus", goals=("Dock1",)))
     assert str(err.value) == (
         "gamma 0.3333333 with destination-bonus rewards cannot tell routes apart beyond 17 hops in float32, and "
-        "this layout's longest route is 125 hops; use --gamma 0.9 or more, or --rewards living-penalty"
+        "this layout's longest route is 125 hops; use --gamma 0.9 or more, or --rewards living-penalty --gamma 1"
     )
     assert number(0.9999999) == "0.9999999" and number(1.0) == "1" and number(1e-320) == "1e-320"
 
@@ -237,7 +237,7 @@ def test_no_negative_hop_counts_when_even_the_shortest_routes_look_alike():
         plan_training(load_layout(GUITAR), TrainingOptions(gamma=0.99999994, rewards="destination-bonus", precision="float32"))
     assert str(err.value) == (
         "gamma 0.99999994 with destination-bonus rewards cannot tell even the shortest routes apart in float32, "
-        "and this layout's longest route is 6 hops; use --rewards living-penalty; or train with --precision float64 "
+        "and this layout's longest route is 6 hops; use --rewards living-penalty --gamma 1; or train with --precision float64 "
         "(twice the memory)"
     )
     assert "-1" not in str(err.value)
