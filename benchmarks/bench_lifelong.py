@@ -4,6 +4,7 @@ tasks finished, tasks per step, planning time per step (median, max), late steps
     python benchmarks/bench_lifelong.py                    # 100 robots x 500 steps, 400 robots x 1,000 steps
     python benchmarks/bench_lifelong.py --runs 100:500 200:500 --errands 2
     python benchmarks/bench_lifelong.py --rotation          # forward / turn / wait
+    python benchmarks/bench_lifelong.py --planner-seeds 0 1 2 3   # one instance, four planner seeds
     python benchmarks/bench_lifelong.py --runs 100:500 --warehouse   # and 1,000 robots on ~40,000 floor cells
 
 The map: MovingAI's random-32-32-20 (819 floor cells, the competition's random map) from
@@ -12,8 +13,9 @@ connected part kept). Each run: seeded random distinct start cells and 10,000 ra
 ``--errands`` cells each, written as the competition's problem JSON, .agents and .tasks files; the
 model is trained once for every floor cell (``qroute train MAP --passable E``), then the run goes
 in-process (qroute.fleet.lifelong.simulate) under round robin, and every plan is checked against
-the fleet rules. The targets are 75% of the best published counts (1,741 tasks with 100 robots in
-500 steps; 7,432 with 400 robots in 1,000 steps).
+the fleet rules (and, with rotation, the heading rules). Per step: wall time (median, max) and the
+process's CPU time (max), the figure to read on a shared machine. The targets are 75% of the best
+published counts (1,741 tasks with 100 robots in 500 steps; 7,432 with 400 robots in 1,000 steps).
 """
 
 from __future__ import annotations
@@ -103,7 +105,8 @@ def warehouse_run(tmp: Path, height: int, width: int, robots: int, steps: int, p
     print(
         f"\nwarehouse {height} x {width}, {len(free):,} floor cells, {picks} task cells trained in {train:.1f} s: {robots:,} robots, "
         f"{steps:,} steps, {len(run.finished):,} tasks ({len(run.finished) / steps:.2f}/step); step median "
-        f"{statistics.median(run.times) * 1000:.1f} ms, max {max(run.times) * 1000:.1f} ms, {run.late} late, setup "
+        f"{statistics.median(run.times) * 1000:.1f} ms, max {max(run.times) * 1000:.1f} ms (CPU max {max(run.cpu_times) * 1000:.1f} ms), "
+        f"{run.late} late, setup "
         f"{run.setup_seconds:.1f} s, {conflicts} conflicts"
     )
 
@@ -136,7 +139,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", nargs="+", default=["100:500", "400:1000"], help="ROBOTS:STEPS pairs")
     parser.add_argument("--errands", type=int, default=1)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0, help="the instance's seed (starts, tasks)")
+    parser.add_argument("--planner-seeds", type=int, nargs="+", help="the planner's seeds on the same instance (default: --seed)")
     parser.add_argument("--warehouse", action="store_true", help="also 1,000 robots x 1,000 steps on a 40,000-floor-cell warehouse")
     parser.add_argument("--rotation", action="store_true", help="the competition's heading model (target: 60%% of the best)")
     args = parser.parse_args()
@@ -158,23 +162,33 @@ def main() -> None:
         train = time.perf_counter() - began
         print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
         print(f"map: {map_path.name}; trained every floor cell in {train:.1f} s\n")
-        print("| robots | steps | tasks finished | tasks/step | best published | share | step median ms | step max ms | late | conflicts |")
-        print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+        print(
+            "| robots | steps | planner seed | tasks finished | tasks/step | best published | share | step median ms | step max ms "
+            "| step max CPU ms | late | conflicts | turn errors |"
+        )
+        print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
         for run_spec in args.runs:
             robots, steps = (int(v) for v in run_spec.split(":"))
             path = problem(tmp, map_path, robots, args.errands, args.seed)
-            with open_model(model) as m:
-                prob = read_problem(path, m.layout)
-                run = simulate(m, prob, "roundrobin", steps, 1.0, args.seed, rotation=args.rotation)
-            conflicts = len(Rules(prob.layout).check(run.plan_array(), np.array(prob.starts), None))
-            best = BEST.get((robots, steps)) if args.errands == 1 else None
-            share = f"{len(run.finished) / best:.0%}" if best else "-"
-            shown_best = f"{best:,}" if best else "-"
-            print(
-                f"| {robots:,} | {steps:,} | {len(run.finished):,} | {len(run.finished) / steps:.2f} | {shown_best} | {share} | "
-                f"{statistics.median(run.times) * 1000:.2f} | {max(run.times) * 1000:.1f} | {run.late} | {conflicts} |",
-                flush=True,
-            )
+            for planner_seed in args.planner_seeds or [args.seed]:
+                with open_model(model) as m:
+                    prob = read_problem(path, m.layout)
+                    run = simulate(m, prob, "roundrobin", steps, 1.0, planner_seed, rotation=args.rotation)
+                conflicts = len(Rules(prob.layout).check(run.plan_array(), np.array(prob.starts), None))
+                turns = "-"
+                if run.headings is not None:
+                    from qroute.fleet.lifelong.rotation import check_layout, check_moves
+
+                    turns = str(len(check_moves(run.plan_array(), np.stack(run.headings), check_layout(prob.layout))))
+                best = BEST.get((robots, steps)) if args.errands == 1 else None
+                share = f"{len(run.finished) / best:.1%}" if best else "-"
+                shown_best = f"{best:,}" if best else "-"
+                print(
+                    f"| {robots:,} | {steps:,} | {planner_seed} | {len(run.finished):,} | {len(run.finished) / steps:.2f} | {shown_best} "
+                    f"| {share} | {statistics.median(run.times) * 1000:.2f} | {max(run.times) * 1000:.1f} | {max(run.cpu_times) * 1000:.1f} "
+                    f"| {run.late} | {conflicts} | {turns} |",
+                    flush=True,
+                )
         if args.warehouse:
             warehouse_run(tmp, 340, 260, 1000, 1000, 300, args.seed)
 

@@ -141,7 +141,7 @@ def train(
     curve: Optional[Path] = typer.Option(
         None,
         "--curve",
-        help="Draw the learning curve (TD error, greedy moves changed, pairs already optimal) into this PNG or SVG file.",
+        help="Draw the learning curve (TD error of learned values, greedy moves changed, pairs check passes) into this PNG or SVG file.",
         show_default=False,
     ),
     workers: Optional[int] = typer.Option(
@@ -224,7 +224,7 @@ def train(
             memory=memory,
             cluster=cluster,
             progress=progress.core,
-            announce=None if quiet else lambda plan: progress.note(reports.announcement(layout, plan)),
+            announce=lambda plan: _announce(progress, layout, plan, quiet),
         )
     warning = reports.replaced_warning(run.replaced, run.model, target.path)
     if warning:
@@ -250,6 +250,16 @@ def train(
 def _reward_overrides(goal: Optional[float], living_penalty: Optional[float], move: Optional[float]) -> dict[str, float]:
     given = {"goal": goal, "living_penalty": living_penalty, "move": move}
     return {key: value for key, value in given.items() if value is not None}
+
+
+def _announce(progress, layout: Layout, plan, quiet: bool) -> None:
+    """Before training: the plan's line (unless quiet) and its warnings (always)."""
+    from qroute.output import reports
+
+    if not quiet:
+        progress.note(reports.announcement(layout, plan))
+    for warning in plan.warnings:
+        progress.note(f"warning: {warning}")
 
 
 def _map_legend(passable: str, blocked: str) -> dict[str, str]:

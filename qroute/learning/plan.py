@@ -14,6 +14,7 @@ from qroute.errors import LayoutError, OptionError, ResourceError, shown, shown_
 from qroute.layouts.layout import REWARD_SCHEMES, Layout
 from qroute.mdp.environment import Q_DTYPE, Rewards, readable_hops
 from qroute.mdp.exact import shortest_distances
+from qroute.mdp.hazards import cut_off_warning
 from qroute.mdp.precision import PRECISION_CHOICES, choose_representation
 from qroute.progress import ProgressReport
 
@@ -122,6 +123,8 @@ class Plan:
     # (N, G) shortest route in moves from every location to every goal, inf if none; None when the
     # routes were searched elsewhere (a cluster's shards keep theirs)
     hops: np.ndarray | None
+    # what the user should hear before training (hazards that cut routes off)
+    warnings: tuple[str, ...] = ()
     # why float32 could not hold this training, when its Q-values are float64 (else None)
     precision_reason: str | None = None
 
@@ -205,7 +208,24 @@ def plan_training(
         decay = options.decay
     else:  # SARSA learns the policy it follows: let exploration fade so that it ends near greedy
         decay = 1e-4 ** (1.0 / budget) if options.method == "sarsa" else 1.0
-    return Plan(layout, goals, rewards, slip, alpha, epsilon, decay, budget, auto_stop, longest, bytes_needed, options, hops, reason)
+    warning = cut_off_warning(layout, goals, hops) if layout.hazards else None
+    return Plan(
+        layout,
+        goals,
+        rewards,
+        slip,
+        alpha,
+        epsilon,
+        decay,
+        budget,
+        auto_stop,
+        longest,
+        bytes_needed,
+        options,
+        hops,
+        (warning,) if warning else (),
+        reason,
+    )
 
 
 def check_goal_rewards(layout: Layout, goals: np.ndarray, rewards: Rewards, longest: int, readable: bool = True) -> None:

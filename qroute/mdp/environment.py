@@ -1,6 +1,6 @@
 """The learning environment: what a move pays, where it leads, and when values stay readable.
 
-Two reward schemes, chosen per training (see ``choose_rewards``):
+Two reward schemes, chosen per training (see ``qroute.mdp.precision.choose_representation``):
 
 ``destination-bonus`` (the seed's): every allowed move pays ``rewards.move`` (1). The destination
     has one more action, *stay*, that pays its goal reward (999, or its priority) and keeps the robot
