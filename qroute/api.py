@@ -37,16 +37,27 @@ __all__ = ["Route", "check", "load_layout", "open_model", "route", "simulate", "
 
 
 def load_layout(
-    path: str | os.PathLike, *, moves: int | None = None, slip_to: str | None = None, passable: str = "", blocked: str = ""
+    path: str | os.PathLike,
+    *,
+    moves: int | None = None,
+    slip_to: str | None = None,
+    passable: str = "",
+    blocked: str = "",
+    goal_reward: float | None = None,
+    living_penalty: float | None = None,
+    move_reward: float | None = None,
 ) -> Layout:
     """A YAML layout (graph or grid) or a MovingAI ``.map`` file, validated. ``moves``: 4 or 8 per
     grid cell; ``slip_to``: ``"sides"`` or ``"others"``; ``passable``/``blocked``: map characters
-    read as floor or blocked (as the CLI's options of the same names)."""
+    read as floor or blocked; ``goal_reward``, ``living_penalty``, ``move_reward``: the layout's
+    rewards replaced (as the CLI's options of the same names)."""
     both = sorted(set(passable) & set(blocked))
     if both:
         raise OptionError(f"map character '{both[0]}' is given both as passable and as blocked")
     legend = {c: "floor" for c in passable} | {c: "blocked" for c in blocked}
-    return _load_layout(path, legend or None, moves=moves, slip_to=slip_to)
+    given = {"goal": goal_reward, "living_penalty": living_penalty, "move": move_reward}
+    rewards = {key: value for key, value in given.items() if value is not None}
+    return _load_layout(path, legend or None, moves=moves, slip_to=slip_to, rewards=rewards or None)
 
 
 def open_model(path: str | os.PathLike) -> Model:

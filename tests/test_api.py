@@ -103,3 +103,29 @@ def test_errors_are_the_command_lines_types_without_option_names(tmp_path):
         qroute.route(model, "L10", "L1")
     with pytest.raises(qroute.OptionError, match="save_to"):
         qroute.train(qroute.load_layout(GUITAR), workers=2)
+
+
+def test_reward_options_of_load_layout_are_the_command_line_s(tmp_path):
+    layout = qroute.load_layout(LAYOUTS / "cliff-walking.yaml", living_penalty=2, goal_reward=5)
+    model = qroute.train(layout, goals=["Goal"])
+    assert layout.rewards["goal"] == 5.0 and model.rewards.living_penalty == 2.0  # the Goal's priority 0 stays its reward
+    assert (
+        invoke(
+            [
+                "train",
+                LAYOUTS / "cliff-walking.yaml",
+                "--goal",
+                "Goal",
+                "--living-penalty",
+                "2",
+                "--goal-reward",
+                "5",
+                "--model",
+                tmp_path / "m.npz",
+                "-q",
+            ]
+        ).exit_code
+        == 0
+    )
+    cli = qroute.open_model(tmp_path / "m.npz")
+    assert np.array_equal(cli.q_table("Goal").values, model.q_table("Goal").values)

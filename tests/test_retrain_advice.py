@@ -210,3 +210,22 @@ def test_a_model_without_recorded_options_gets_what_it_can_tell(run, model_path,
     model.options["asked"] = {"moves": "8; rm -rf ~", "buckets": "1", "gamma": float("nan"), "alpha": True}  # a crafted file
     assert retrain_command(model) == f"qroute train {path} --moves '8; rm -rf ~' --goal r0c0 --seed 5"
     assert np.array_equal(model.goals, load_model(model_path).goals)
+
+
+def test_reward_and_precision_options_are_repeated_and_followed(run, tmp_path):
+    """A .map trained with --goal-reward, --living-penalty and --precision float64: the advice for
+    an untrained goal repeats them, and following it trains the same rewards in float64."""
+    path = tmp_path / "open.map"
+    path.write_text(header(7, 8) + "\n".join(ROWS) + "\n")
+    first = tmp_path / "first.npz"
+    given = ["--goal-reward", "50", "--living-penalty", "2", "--precision", "float64"]
+    assert run(["train", path, "--goal", "r0c0", *given, "--model", first, "-q"]).exit_code == 0
+    trained = load_model(first)
+    assert trained.options["asked"] == {"goal_reward": 50.0, "living_penalty": 2.0, "precision": "float64"}
+    result = run(["route", "r6c7", "r6c6", "--model", first])
+    command = f"qroute train {path} --goal-reward 50 --living-penalty 2 --goal r0c0 --goal r6c6 --precision float64"
+    assert result.exit_code == 1 and result.stderr.strip().endswith(command), result.stderr
+    followed = follow(run, command, tmp_path / "second.npz")
+    same_training(trained, followed)
+    assert followed.rewards.precision == "float64" and followed.rewards.goal == 50.0
+    assert goal_names(followed) == ["r0c0", "r6c6"]

@@ -215,7 +215,8 @@ def train(
             rewards=rewards.value if rewards else None,
             slip=slip,
             goals=tuple(goal) if goal else None,
-            read_with=_read_with(moves, slip_to, passable, blocked, scenarios, bucket),
+            read_with=_read_with(moves, slip_to, passable, blocked, scenarios, bucket)
+            + tuple(_reward_overrides(goal_reward, living_penalty, move_reward, keys=True).items()),
             precision=precision.value,
         )
         run = train_and_save(
@@ -248,8 +249,13 @@ def train(
         out.warn(warning)
 
 
-def _reward_overrides(goal: Optional[float], living_penalty: Optional[float], move: Optional[float]) -> dict[str, float]:
+def _reward_overrides(
+    goal: Optional[float], living_penalty: Optional[float], move: Optional[float], keys: bool = False
+) -> dict[str, float]:
+    """The reward options given: keyed as the layout's ``rewards`` (or, ``keys``, as ``ModelOptions.asked``)."""
     given = {"goal": goal, "living_penalty": living_penalty, "move": move}
+    if keys:
+        given = {"goal_reward": goal, "living_penalty": living_penalty, "move_reward": move}
     return {key: value for key, value in given.items() if value is not None}
 
 

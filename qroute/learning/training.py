@@ -122,6 +122,8 @@ def asked_options(asked: TrainingOptions) -> AskedOptions:
     """The options given (``ModelOptions.asked``): the plan's choices among them only where the
     user made them, and how the layout was read."""
     given = {name: getattr(asked, name) for name in _CHOSEN_BY_THE_PLAN if getattr(asked, name) is not None}
+    if asked.precision != "auto":
+        given["precision"] = asked.precision
     return cast(AskedOptions, given | dict(asked.read_with))
 
 

@@ -34,8 +34,23 @@ class Model(Protocol):
 ADVISED_GOALS = 8  # up to this many goals, the advice spells out every --goal
 
 # (option, key in ModelOptions.asked): in the order the command gives them, after the layout
-_READING = (("--moves", "moves"), ("--slip-to", "slip_to"), ("--passable", "passable"), ("--blocked", "blocked"))
-_CHOSEN = (("--rewards", "rewards"), ("--gamma", "gamma"), ("--alpha", "alpha"), ("--epsilon", "epsilon"), ("--decay", "decay"))
+_READING = (
+    ("--moves", "moves"),
+    ("--slip-to", "slip_to"),
+    ("--passable", "passable"),
+    ("--blocked", "blocked"),
+    ("--goal-reward", "goal_reward"),
+    ("--living-penalty", "living_penalty"),
+    ("--move-reward", "move_reward"),
+)
+_CHOSEN = (
+    ("--rewards", "rewards"),
+    ("--gamma", "gamma"),
+    ("--alpha", "alpha"),
+    ("--epsilon", "epsilon"),
+    ("--decay", "decay"),
+    ("--precision", "precision"),
+)
 # (option, key in ModelOptions, default): options whose default is one value whatever the layout
 _FIXED = (("--method", "method", "q-learning"), ("--explore", "explore", "epsilon"), ("--temperature", "temperature", 1.0))
 

@@ -28,6 +28,10 @@ class AskedOptions(TypedDict, total=False):
     blocked: str
     scenarios: str
     buckets: list[int]
+    goal_reward: float
+    living_penalty: float
+    move_reward: float
+    precision: str
 
 
 class ModelOptions(TypedDict, total=False):
