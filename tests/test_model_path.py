@@ -453,13 +453,15 @@ def test_q_values_that_are_not_finite_never_replace_a_model(run, existing, monke
     assert folder_listing(existing.parent) == ["model.npz"]
 
 
-def test_a_layout_with_distances_beyond_float32_never_costs_the_model(run, existing, write_layout):
+@pytest.mark.parametrize(("distance", "precision"), [("1.0e+39", ["--precision", "float32"]), ("1.0e+306", [])])
+def test_a_layout_with_distances_beyond_float32_never_costs_the_model(run, existing, write_layout, distance, precision):
+    # 1e39 is beyond float32 (auto trains it in float64, tests/test_float32_rules.py); 1e306 beyond both
     before = existing.read_bytes()
-    layout = write_layout("""
+    layout = write_layout(f"""
         locations: [A, B]
-        adjacency: {A: {B: 1.0e+39}}
+        adjacency: {{A: {{B: {distance}}}}}
     """)
-    result = run(["train", layout, "--model", existing])
+    result = run(["train", layout, "--model", existing, *precision])
     assert result.exit_code == 2
     assert "Traceback" not in result.stderr and result.stderr.count("error:") == 1
     assert existing.read_bytes() == before
