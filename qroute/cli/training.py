@@ -190,13 +190,14 @@ def train(
             goals = 1 if scenarios is not None else len(set(goal)) if goal else size.size
             return check_memory(size, goals, memory, Path(layout_file).stem)
 
+        reward_values = _reward_overrides(goal_reward, living_penalty, move_reward)
         layout = load_layout(
             layout_file,
             legend,
             check_size=None if cluster else early_check,
             moves=int(moves.value) if moves else None,
             slip_to=slip_to.value if slip_to else None,
-            rewards=_reward_overrides(goal_reward, living_penalty, move_reward),
+            rewards=reward_values,
         )
         if scenarios is not None:
             goal = _scenario_goals(out, layout, scenarios, bucket, goal)
@@ -215,8 +216,7 @@ def train(
             rewards=rewards.value if rewards else None,
             slip=slip,
             goals=tuple(goal) if goal else None,
-            read_with=_read_with(moves, slip_to, passable, blocked, scenarios, bucket)
-            + tuple(_reward_overrides(goal_reward, living_penalty, move_reward, keys=True).items()),
+            read_with=_read_with(moves, slip_to, passable, blocked, reward_values, scenarios, bucket),
             precision=precision.value,
         )
         run = train_and_save(
@@ -249,13 +249,9 @@ def train(
         out.warn(warning)
 
 
-def _reward_overrides(
-    goal: Optional[float], living_penalty: Optional[float], move: Optional[float], keys: bool = False
-) -> dict[str, float]:
-    """The reward options given: keyed as the layout's ``rewards`` (or, ``keys``, as ``ModelOptions.asked``)."""
+def _reward_overrides(goal: Optional[float], living_penalty: Optional[float], move: Optional[float]) -> dict[str, float]:
+    """The reward options given, keyed as a layout's ``rewards``."""
     given = {"goal": goal, "living_penalty": living_penalty, "move": move}
-    if keys:
-        given = {"goal_reward": goal, "living_penalty": living_penalty, "move_reward": move}
     return {key: value for key, value in given.items() if value is not None}
 
 
@@ -269,11 +265,15 @@ def _announce(progress, layout: Layout, plan, quiet: bool) -> None:
         progress.note(f"warning: {warning}")
 
 
+_ASKED_REWARD = {"goal": "goal_reward", "living_penalty": "living_penalty", "move": "move_reward"}  # rewards key -> AskedOptions key
+
+
 def _read_with(
     moves: Optional[GridMoves],
     slip_to: Optional[SlipTo],
     passable: str,
     blocked: str,
+    rewards: dict[str, float],
     scenarios: Optional[Path],
     buckets: Optional[list[int]],
 ) -> tuple[tuple[str, object], ...]:
@@ -285,6 +285,7 @@ def _read_with(
     if slip_to is not None:
         given.append(("slip_to", slip_to.value))
     given += [(name, chars) for name, chars in (("passable", passable), ("blocked", blocked)) if chars]
+    given += [(_ASKED_REWARD[key], value) for key, value in rewards.items()]
     if scenarios is not None:
         given.append(("scenarios", str(scenarios)))
         if buckets:
