@@ -31,20 +31,6 @@ from qroute.mdp.octile import SQRT2, smallest_octile_gap
 PRECISION_CHOICES = ("auto", "float32", "float64")
 
 
-def choose_rewards(
-    layout: Layout,
-    scheme: str | None,
-    gamma: float | None,
-    longest_route: int,
-    goal: float,
-    goal_count: int = 1,
-    longest_distance: float | None = None,
-    precision: str = "auto",
-) -> Rewards:
-    """The rewards to train with (``choose_representation`` without the reason)."""
-    return choose_representation(layout, scheme, gamma, longest_route, goal, goal_count, longest_distance, precision)[0]
-
-
 def choose_representation(
     layout: Layout,
     scheme: str | None,
