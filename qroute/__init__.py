@@ -57,6 +57,7 @@ __all__ = [
     "Route",
     "RouteError",
     "StorageError",
+    "TrainingWarning",
     "TripStats",
     "UnknownLocationError",
     "__version__",
@@ -92,6 +93,7 @@ _HOMES = {
     "StorageError": "qroute.errors",
     "ResourceError": "qroute.errors",
     "Interrupted": "qroute.errors",
+    "TrainingWarning": "qroute.errors",
 }
 
 if TYPE_CHECKING:
@@ -108,6 +110,7 @@ if TYPE_CHECKING:
         ResourceError,
         RouteError,
         StorageError,
+        TrainingWarning,
         UnknownLocationError,
     )
     from qroute.layouts.layout import Layout

@@ -14,6 +14,7 @@ messages that do not assume a command line.
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -21,7 +22,7 @@ import numpy as np
 
 from qroute.checking.montecarlo import TripStats, run_trips
 from qroute.checking.optimality import CheckReport, check_model
-from qroute.errors import OptionError
+from qroute.errors import OptionError, TrainingWarning
 from qroute.layouts.layout import Layout
 from qroute.layouts.layout import load_layout as _load_layout
 from qroute.learning import training
@@ -93,7 +94,10 @@ def train(
     ``save_to`` also saves it there, as ``qroute train --model`` does; training on a Dask cluster
     (``workers`` or ``scheduler``, the ``dask`` extra) needs ``save_to``, since the shards are
     written straight into that file. ``precision``: the Q-values' dtype, "auto" (float32 unless
-    float32 cannot hold the layout's values, then float64), "float32" or "float64"."""
+    float32 cannot hold the layout's values, then float64), "float32" or "float64".
+
+    Where ``qroute train`` would print a warning (a goal the layout cuts off, pairs whose routes
+    are not optimal or never arrive), this issues a ``qroute.TrainingWarning`` with the same text."""
     options = TrainingOptions(
         method=method,
         alpha=alpha,
@@ -119,12 +123,36 @@ def train(
 
             check_cluster_options(workers, scheduler, shard_goals)
             cluster = ClusterSpec(workers, scheduler, shard_goals)
-        run = train_and_save(layout, options, model_target(save_to), cluster=cluster, progress=progress)
+        plans: list = []
+        run = train_and_save(layout, options, model_target(save_to), cluster=cluster, progress=progress, announce=plans.append)
+        _warn_before(plans[0])
+        _warn_after(run.check, run.model, episodes)
         return _open_model(save_to) if on_cluster else run.model
     plan = plan_training(layout, options, progress=progress)
+    _warn_before(plan)
     model = training.train(plan, progress=progress)
-    model.training["check"] = check_model(model, hops=plan.hops, progress=progress).record()
+    quality = check_model(model, hops=plan.hops, progress=progress)
+    model.training["check"] = quality.record()
+    _warn_after(quality, model, episodes)
     return model
+
+
+def _warn_before(plan) -> None:
+    """The plan's warnings (a hazard that cuts a goal off, ...), as ``qroute train`` prints them."""
+    for text in plan.warnings:
+        warnings.warn(text, TrainingWarning, stacklevel=3)
+
+
+def _warn_after(quality: CheckReport, model: Model, episodes: int | None) -> None:
+    """``qroute train``'s warning when trained pairs are off the check's yardstick."""
+    from qroute.output import reports
+
+    if episodes is not None:
+        text = reports.undertrained_warning(quality, episodes)
+    else:
+        text = reports.default_training_warning(quality, model, "->")
+    if text:
+        warnings.warn(text, TrainingWarning, stacklevel=3)
 
 
 @dataclass(frozen=True)

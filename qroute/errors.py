@@ -112,3 +112,9 @@ def shown_number(x: float) -> str:
     (0.9999999, not the 1 that ``:g`` prints)."""
     text = repr(float(x))
     return text[:-2] if text.endswith(".0") else text
+
+
+class TrainingWarning(UserWarning):
+    """``qroute.train``: the training ended with routes that may not be what the caller expects, or
+    the layout makes some goal hard to learn; the text is ``qroute train``'s warning (which names
+    the command line's options: ``--episodes`` is ``episodes=``)."""
