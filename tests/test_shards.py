@@ -184,6 +184,9 @@ def test_shard_size_follows_the_workers_and_the_clients_memory():
         shard_size(site, 10_000, 2, None, client_memory=5e8, asked=2_000)
     with pytest.raises(ResourceError, match=r"^one goal of 'site' needs about 69 MB, more than 50% of a worker's 100 MB$"):
         shard_size(site, 10_000, 2, 1e8)
+    # float64 Q-values: 8 bytes a value everywhere, the client's copies and the 64 MiB cap too
+    assert shard_size(site, 10_000, 2, None, itemsize=8) == 335
+    assert shard_size(site, 10_000, 2, None, client_memory=2e8, itemsize=8) == 166
 
 
 def test_cluster_option_mistakes(run):

@@ -165,7 +165,7 @@ def shard_size(
     fixed = estimate_bytes(layout, 0, itemsize)
     per_goal = max(1, estimate_bytes(layout, 1, itemsize) - fixed)
     fits_worker = int((worker_memory * SHARD_MEMORY_SHARE - fixed) // per_goal) if worker_memory else None
-    per_goal_client = CLIENT_SHARD_COPIES * 4 * max(1, layout.move_count)
+    per_goal_client = CLIENT_SHARD_COPIES * itemsize * max(1, layout.move_count)
     fits_client = int(client_memory * 0.5 // per_goal_client) if client_memory else None
     if fits_worker is not None and fits_worker < 1:
         assert worker_memory is not None  # fits_worker is None without it
@@ -176,7 +176,7 @@ def shard_size(
     if fits_client is not None and fits_client < 1:
         assert client_memory is not None  # fits_client is None without it
         raise ResourceError(
-            f"one goal of '{layout.name}' has {4 * layout.move_count / 1e6:,.0f} MB of Q-values, more than this "
+            f"one goal of '{layout.name}' has {itemsize * layout.move_count / 1e6:,.0f} MB of Q-values, more than this "
             f"machine's {client_memory / 1e6:,.0f} MB of free memory can pass on to the model file"
         )
     limits = [f for f in (fits_worker, fits_client) if f is not None]
@@ -195,7 +195,7 @@ def shard_size(
             )
         return size
     size = max(1, math.ceil(goal_count / max(1, workers * SHARDS_PER_WORKER)))
-    return min([size, max(1, SHARD_Q_BYTES // (4 * max(1, layout.move_count))), *limits])
+    return min([size, max(1, SHARD_Q_BYTES // (itemsize * max(1, layout.move_count))), *limits])
 
 
 @dataclass
