@@ -29,6 +29,8 @@ import numpy as np
 from qroute.fleet.guidance import Guidance
 from qroute.fleet.lifelong.assign import Assigner
 from qroute.fleet.lifelong.files import Problem
+from qroute.fleet.lifelong.flow import REPLAN as FLOW_REPLAN
+from qroute.fleet.lifelong.flow import FlowGuide
 from qroute.fleet.lifelong.headings import HeadingGuidance, HeadingPibt
 from qroute.fleet.pibt import Pibt
 
@@ -38,6 +40,7 @@ SWAP = True  # PIBT's swap operation: without it 400 robots on 819 cells finish 
 # planner seeds 0-3: 4,064-5,561 tasks with it on every step; every 4th step without it 5,483-5,672,
 # but 4,465-5,718 on seeds 4-7; every 5th: 5,596-5,756 on seeds 0-11, every 3rd 5,587-5,725).
 SWAP_REST = 5
+STUCK = 10  # with flow guidance: a robot that has not left its cell for this many steps drops its priority
 PREPARE_ALL_CELLS = 40_000_000  # distinct task cells x locations: rank every task cell before step 0 below this
 
 
@@ -66,9 +69,13 @@ class Run:
         return np.stack(self.plan)
 
 
-def simulate(model, problem: Problem, rule: str, steps: int, step_time: float, seed: int, on_step=None, rotation: bool = False) -> Run:
+def simulate(
+    model, problem: Problem, rule: str, steps: int, step_time: float, seed: int, on_step=None, rotation: bool = False, flow: bool = True
+) -> Run:
     """Run ``steps`` steps; ``on_step(run)`` hears after each. Ctrl-C ends the run early (``interrupted``).
-    ``rotation``: the competition's heading model (qroute.fleet.lifelong.rotation), every robot facing east at t = 0."""
+    ``rotation``: the competition's heading model (qroute.fleet.lifelong.rotation), every robot facing east at t = 0;
+    ``flow`` (with rotation): PIBT follows traffic-flow guide paths (qroute.fleet.lifelong.flow), else the
+    learned heading-aware distance alone."""
     from qroute.fleet.lifelong import rotation as turning
 
     started = time.perf_counter()
@@ -99,12 +106,23 @@ def simulate(model, problem: Problem, rule: str, steps: int, step_time: float, s
     dist = np.empty((n, 4 * layout.size if heading_guide is not None else 0), dtype=np.int32)  # rotation's distance to go
     columns = np.arange(n)
     priorities = rng.random(n)
+    flows = FlowGuide(heading_guide, n) if heading_guide is not None and flow else None
+    stood = np.zeros(n, dtype=np.int64)  # steps each robot has not left its cell
+    pending: dict[int, int] = {}  # robot -> new goal whose guide path is still to search (in the next step's time)
+
+    def guide_paths() -> None:
+        if flows is not None:
+            for k, goal in pending.items():
+                dist[k] = flows.assign(k, int(positions[k]) * 4 + int(headings[k]), goal)
+        pending.clear()
 
     def set_goal(k: int, goal: int) -> None:
         goals[k] = goal
         ranks[k] = guide.rank(goal)
         walks[k] = np.minimum(guide.steps(goal), 1 << 30)
-        if heading_guide is not None:
+        if flows is not None:
+            pending[k] = goal
+        elif heading_guide is not None:
             dist[k] = heading_guide.dist(goal)
 
     def give(k: int, t: int) -> None:
@@ -118,11 +136,16 @@ def simulate(model, problem: Problem, rule: str, steps: int, step_time: float, s
 
     for k in range(n):
         give(k, 0)
+    guide_paths()
     run.setup_seconds = time.perf_counter() - started
     try:
         for t in range(1, steps + 1):
             began, cpu = time.perf_counter(), time.process_time()
             if isinstance(pibt, HeadingPibt) and cells is not None:
+                if flows is not None and FLOW_REPLAN:
+                    for k in range(t % FLOW_REPLAN, n, FLOW_REPLAN):
+                        pending.setdefault(k, int(goals[k]))
+                guide_paths()
                 nxt, turned = turning.rotate_step(positions, headings, pibt.plan(positions, headings, dist, priorities), cells)
             else:
                 swap = (walks, goals) if SWAP and t % SWAP_REST else ()
@@ -141,6 +164,12 @@ def simulate(model, problem: Problem, rule: str, steps: int, step_time: float, s
             run.plan.append(positions.copy())
             arrived = np.flatnonzero(positions == goals).tolist()
             priorities += 1.0
+            if flows is not None and STUCK:
+                stood = np.where(positions == run.plan[-2], stood + 1, 0)
+                stuck = np.flatnonzero(stood >= STUCK)
+                if len(stuck):
+                    priorities[stuck] = rng.random(len(stuck))  # stuck: the others first (a robot it blocks can pass)
+                    stood[stuck] = 0
             for k in arrived:
                 line = task[k]
                 if line is None:
