@@ -39,7 +39,7 @@ from qroute.fleet.lifelong.headings import FAR, HeadingGuidance
 VERTEX = 1.0  # weight of the vertex-congestion term: other guide paths entering the cell
 CONTRA = 1.0  # weight of the contraflow term: other guide paths making the opposite move
 OFF_PATH = 2  # in the distance PIBT follows, a step off the guide path costs this much (one along it: 1)
-NONE = 1 << 40  # not reached
+TRIM = True  # the flow counts are of the paths' parts still ahead of their robots
 REPLAN = 0  # every robot's guide path is searched again every REPLAN steps (0: only at a new errand)
 
 
@@ -52,12 +52,23 @@ class FlowGuide:
         ahead = heading_guide.ahead
         self.n = n = len(ahead)
         self.ahead = ahead.tolist()
-        self.ahead_s = np.where(ahead >= 0, ahead, n)
-        self.exists = (ahead >= 0)[None]
         self.vertex, self.contra = vertex, contra
         self.entering = [0] * n  # guide paths entering each cell
         self.moving = [0] * (4 * n)  # guide paths moving out of cell u in heading h, at u * 4 + h
         self.paths: list[list[int]] = [[] for _ in range(robots)]
+        sources, targets = [], []  # every move of the state graph: forward, then the two turns
+        for v, row in enumerate(self.ahead):
+            for d, u in enumerate(row):
+                s = v * 4 + d
+                sources += [s, s] + ([s] if u >= 0 else [])
+                targets += [v * 4 + ((d + 1) & 3), v * 4 + ((d + 3) & 3)] + ([u * 4 + d] if u >= 0 else [])
+        self.edge_at = {(a, b): i for i, (a, b) in enumerate(zip(sources, targets))}
+        rows = np.asarray(targets)  # reversed: a row per target state, so Dijkstra from the goal gives the cost to go
+        self.order = np.argsort(rows, kind="stable")
+        self.columns = np.asarray(sources)[self.order]
+        self.indptr = np.searchsorted(rows[self.order], np.arange(4 * n + 1))
+        self.index: list[dict[int, int]] = [{} for _ in range(robots)]  # each path's state -> its place in it
+        self.done = [0] * robots  # how much of each path is behind its robot (those counts taken away)
 
     def counts(self, path: list[int], sign: int) -> None:
         """Add (sign 1) or take away (sign -1) a path's flow counts."""
@@ -68,11 +79,20 @@ class FlowGuide:
 
     def assign(self, robot: int, state: int, goal: int) -> np.ndarray:
         """A new guide path for ``robot`` at ``state`` to ``goal``; (4N,) int32 distance to go via it."""
-        self.counts(self.paths[robot], -1)
+        self.counts(self.paths[robot][self.done[robot] :], -1)
         path = self.search(state, goal)
-        self.paths[robot] = path
+        self.paths[robot], self.done[robot] = path, 0
+        self.index[robot] = {s: i for i, s in enumerate(path)} if TRIM else {}
         self.counts(path, 1)
         return self.via(path, goal)
+
+    def advance(self, states: list[int]) -> None:
+        """Robots now at these states: the counts of their paths' parts behind them are taken away."""
+        for robot, state in enumerate(states):
+            i = self.index[robot].get(state, 0)
+            if i > self.done[robot]:
+                self.counts(self.paths[robot][self.done[robot] : i + 1], -1)
+                self.done[robot] = i
 
     def search(self, start: int, goal: int) -> list[int]:
         """The cheapest path of states from ``start`` to a state on ``goal`` under the flow costs
@@ -115,34 +135,14 @@ class FlowGuide:
 
     def via(self, path: list[int], goal: int) -> np.ndarray:
         """(4N,) int32: for each state, the cost to go when a step along the guide path costs 1 and
-        any other step (forward move or turn) costs ``OFF_PATH`` (a value iteration, vectorised)."""
-        n, off = self.n, OFF_PATH
-        states = np.asarray(path, dtype=np.int64)
-        cells, heads = states >> 2, states & 3
-        fwd_cost = np.full((n, 4), off, dtype=np.int64)
-        cw_cost = np.full((n, 4), off, dtype=np.int64)  # turning from heading h to h + 1
-        ccw_cost = np.full((n, 4), off, dtype=np.int64)  # to h - 1
-        if len(path) > 1:
-            a, b = states[:-1], states[1:]
-            moved = cells[:-1] != cells[1:]
-            fwd_cost[cells[:-1][moved], heads[:-1][moved]] = 1
-            cw = ~moved & (heads[1:] == (heads[:-1] + 1) % 4)
-            cw_cost[a[cw] >> 2, a[cw] & 3] = 1
-            ccw = ~moved & ~cw
-            ccw_cost[a[ccw] >> 2, a[ccw] & 3] = 1
-            del b
-        fwd_cost[~self.exists[0]] = NONE
-        val = np.full((n + 1, 4), NONE, dtype=np.int64)
-        val[goal] = 0
-        ahead_s, columns = self.ahead_s, np.arange(4)[None, :]
-        while True:
-            new = np.minimum(val[ahead_s, columns] + fwd_cost, np.roll(val[:n], -1, axis=1) + cw_cost)
-            np.minimum(new, np.roll(val[:n], 1, axis=1) + ccw_cost, out=new)
-            np.minimum(new, val[:n], out=new)
-            np.minimum(new, NONE, out=new)
-            if np.array_equal(new, val[:n]):
-                break
-            val[:n] = new
-        out = val[:n]
-        out[out >= NONE] = FAR
-        return out.reshape(4 * n).astype(np.int32)
+        any other step (forward move or turn) costs ``OFF_PATH`` (Dijkstra over the reversed state graph)."""
+        from scipy.sparse import csr_matrix
+        from scipy.sparse.csgraph import dijkstra
+
+        weights = np.full(len(self.edge_at), float(OFF_PATH))
+        on_path = [self.edge_at.get((a, b), -1) for a, b in zip(path, path[1:])]
+        weights[[e for e in on_path if e >= 0]] = 1.0
+        graph = csr_matrix((weights[self.order], self.columns, self.indptr), shape=(4 * self.n, 4 * self.n))
+        dist = dijkstra(graph, directed=True, indices=[goal * 4 + h for h in range(4)], min_only=True)
+        dist[~np.isfinite(dist)] = FAR
+        return dist.astype(np.int32)

@@ -146,6 +146,8 @@ def simulate(
                     for k in range(t % FLOW_REPLAN, n, FLOW_REPLAN):
                         pending.setdefault(k, int(goals[k]))
                 guide_paths()
+                if flows is not None:
+                    flows.advance((positions * 4 + headings).tolist())
                 nxt, turned = turning.rotate_step(positions, headings, pibt.plan(positions, headings, dist, priorities), cells)
             else:
                 swap = (walks, goals) if SWAP and t % SWAP_REST else ()
@@ -164,7 +166,7 @@ def simulate(
             run.plan.append(positions.copy())
             arrived = np.flatnonzero(positions == goals).tolist()
             priorities += 1.0
-            if flows is not None and STUCK:
+            if rotation and STUCK:
                 stood = np.where(positions == run.plan[-2], stood + 1, 0)
                 stuck = np.flatnonzero(stood >= STUCK)
                 if len(stuck):
