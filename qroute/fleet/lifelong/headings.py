@@ -64,6 +64,7 @@ class HeadingGuidance:
     def __init__(self, guide: Guidance, cells: np.ndarray, learned: bool = True):
         self.guide = guide
         self.layout = guide.layout
+        self.cells = cells
         self.ahead = ahead_table(self.layout, cells)
         self.learned = learned  # False: every forward move counts (the exact rotation distance, for comparison)
         self._dist: dict[int, np.ndarray] = {}
