@@ -37,11 +37,11 @@ import numpy as np
 from qroute.fleet.lifelong.headings import FAR, HeadingGuidance
 
 VERTEX = 1.0  # weight of the vertex-congestion term: other guide paths entering the cell
-CONTRA = 1.0  # weight of the contraflow term: other guide paths making the opposite move
+CONTRA = 3.0  # weight of the contraflow term: other guide paths making the opposite move
 OFF_PATH = 2  # in the distance PIBT follows, a step off the guide path costs this much (one along it: 1)
 HIGHWAY = 0.0  # extra cost of a move against its row's or column's direction (0: no highways)
 TRIM = True  # the flow counts are of the paths' parts still ahead of their robots
-REPLAN = 0  # every robot's guide path is searched again every REPLAN steps (0: only at a new errand)
+REPLAN = 50  # every robot's guide path is searched again every REPLAN steps, staggered (0: only at a new errand)
 
 
 class FlowGuide:

@@ -40,7 +40,7 @@ SWAP = True  # PIBT's swap operation: without it 400 robots on 819 cells finish 
 # planner seeds 0-3: 4,064-5,561 tasks with it on every step; every 4th step without it 5,483-5,672,
 # but 4,465-5,718 on seeds 4-7; every 5th: 5,596-5,756 on seeds 0-11, every 3rd 5,587-5,725).
 SWAP_REST = 5
-STUCK = 10  # with flow guidance: a robot that has not left its cell for this many steps drops its priority
+STUCK = 20  # with flow guidance: a robot that has not left its cell for this many steps drops its priority
 PREPARE_ALL_CELLS = 40_000_000  # distinct task cells x locations: rank every task cell before step 0 below this
 
 
