@@ -7,25 +7,29 @@ same few routes, and robots meet face to face in the middle of the map; a robot 
 can give way, which one step ahead PIBT cannot plan. Guide paths that avoid each other's traffic
 spread the fleet out and keep opposite streams apart.
 
-What: when a robot gets a new errand (and every ``REPLAN`` steps, staggered over the robots) it
-gets a guide path over (cell, heading) states (``cell * 4 + heading``, as in
+What: when a robot gets a new errand, and every ``REPLAN`` steps (robot k at steps t with
+t = k mod REPLAN), it gets a guide path over (cell, heading) states (``cell * 4 + heading``, as in
 qroute.fleet.lifelong.headings) from where it stands to its goal, by an A* whose turn costs 1 and
-whose forward move u -> v costs 1 + ``VERTEX`` x (how many other robots' guide paths enter v) +
-``CONTRA`` x (how many other guide paths move v -> u), the marginal costs of Chen et al.'s
+whose forward move u -> v in heading h costs 1 + ``VERTEX`` x (how many other guide paths enter v)
++ ``CONTRA`` x (how many other guide paths move v -> u), the marginal costs of Chen et al.'s
 vertex-congestion and contraflow terms. The counts are kept incrementally: a robot's old path's
-counts are taken away before its search and its new path's added after.
+remaining counts are taken away before its search and its new path's added after, and as a robot
+reaches a state of its path the counts of the part behind it are taken away (``advance``), so they
+count the traffic still to come.
 
-PIBT (qroute.fleet.lifelong.headings.HeadingPibt) then ranks a robot's candidates by the distance
-to go *via its guide path*: for each state, the least over the path's states p_i of (steps from the
-state to p_i + steps left along the path from p_i), over every forward move and turn (a value
-iteration seeded with those offsets, vectorised). On the path this is the steps left; off it, the
-way back to the path and on.
+PIBT (qroute.fleet.lifelong.headings.HeadingPibt, unchanged) then ranks a robot's candidates by its
+cost to go *via its guide path*: a shortest-path cost over the (cell, heading) graph in which a step
+along the guide path costs 1 and any other forward move or turn costs ``OFF_PATH`` (Dijkstra from
+the goal over the reversed graph, scipy). On the path it is the steps left; off it, the way back to
+the path, or a way round, at a premium. (The plain "least over the path's states of steps there plus
+steps left" is no use: the goal is on the path, so it equals the shortest distance and ignores the
+path; the nearest path state plus its steps left has local minima that stall robots.)
 
 The learned values' part: the A* heuristic is the learned heading-aware distance
-(qroute.fleet.lifelong.headings.HeadingGuidance: the turns and the moves the learned values rank as
-improving), so among routes of equal cost the search follows the ones the learned values prefer,
-and with no traffic it returns a route of the learned distance's length wherever the learned routes are
-shortest (as on the maps measured).
+(qroute.fleet.lifelong.headings.HeadingGuidance: the turns and the forward moves the learned values
+rank as improving), so the search is drawn along the routes the learned values prefer; with no
+traffic it returns a route of the learned distance's length wherever that is shortest (as on the
+maps measured). The guide path's cost terms, and the cost to go PIBT reads, are counted exactly.
 """
 
 from __future__ import annotations
@@ -54,10 +58,9 @@ class FlowGuide:
         self.n = n = len(ahead)
         self.ahead = ahead.tolist()
         self.vertex, self.contra = vertex, contra
-        rc = heading_guide.cells
         self.against = [0.0] * (4 * n)  # one-way "highways": moving against a row's or column's direction costs HIGHWAY more
-        if HIGHWAY and rc is not None:
-            for v, (r, c) in enumerate(rc.tolist()):
+        if HIGHWAY:
+            for v, (r, c) in enumerate(heading_guide.cells.tolist()):
                 self.against[v * 4 + (2 if r % 2 == 0 else 0)] = HIGHWAY  # even rows run east, odd rows west
                 self.against[v * 4 + (3 if c % 2 == 0 else 1)] = HIGHWAY  # even columns run south, odd columns north
         self.entering = [0] * n  # guide paths entering each cell

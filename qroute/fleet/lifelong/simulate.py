@@ -13,7 +13,12 @@ depend on the machine) a run is reproducible: the same problem, rule and seed gi
 Every ``SWAP_REST``-th step is planned without PIBT's swap operation (see there). With rotation,
 the guidance is heading-aware (qroute.fleet.lifelong.headings: distances over (cell, heading), PIBT
 ranking candidates by them, no swap operation) and each step is made into forward moves, turns and
-waits by qroute.fleet.lifelong.rotation.
+waits by qroute.fleet.lifelong.rotation. By default (``flow``) each robot follows a traffic-flow
+guide path (qroute.fleet.lifelong.flow), searched inside the step's timed planning when the robot
+gets a new errand and every ``flow.REPLAN`` steps; and a robot that has not left its cell for
+``STUCK`` steps drops its priority to a seeded fraction, as on reaching its goal, so the robots it
+blocks go first (without it, a robot whose goal another robot holds at a dead end, and that
+robot, wait for ever and the fleet jams behind them).
 
 Guidance rows are kept per robot, in (R, N) tables updated only when a robot's goal changes, so a
 step costs O(R * degree) plus O(N) per new goal, whatever the number of task cells.
