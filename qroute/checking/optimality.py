@@ -86,6 +86,19 @@ def check_model(
     float rounding (a millionth of the value). ``hops``: the shortest route in moves from every
     location to every trained goal, if already known (training computes it). ``progress``: see
     ``qroute.progress`` (phases "checking", and "value-iteration" under slip)."""
+    return judge_model(model, worst, tolerance, hops, progress, yardstick)[0]
+
+
+def judge_model(
+    model: Model,
+    worst: int = 5,
+    tolerance: float | None = None,
+    hops: np.ndarray | None = None,
+    progress: Callable[[ProgressReport], None] | None = None,
+    yardstick: str | None = None,
+) -> tuple[CheckReport, np.ndarray]:
+    """``check_model``'s report, and which goals fail it, (G,) bool: those with a pair off the
+    yardstick (training under slip keeps learning those, ``qroute.learning.polish``)."""
     tolerance = default_tolerance(model) if tolerance is None else tolerance
     yardstick = default_yardstick(model) if yardstick is None else yardstick
     if yardstick != "arrival":  # within the tolerance of the optimum: the shortest route, or the Bellman value under slip
@@ -145,7 +158,9 @@ def check_model(
     largest = float(np.max(gap, where=pairs, initial=0.0))  # (a gap below 0 is float rounding: 0)
     worst_gap = None if not np.isfinite(largest) else largest
     starts = n - len(layout.hazards)  # a trip never starts in a hazard: not a pair without a route
-    return CheckReport(
+    failing = np.zeros(g, dtype=bool)
+    failing[picked] = bad.any(axis=1)
+    report = CheckReport(
         pair_count,
         pair_count - bad_count,
         starts * g - pair_count - g,
@@ -155,6 +170,7 @@ def check_model(
         yardstick,
         int(np.count_nonzero(looping)),
     )
+    return report, failing
 
 
 def _worst(gap: np.ndarray, bad: np.ndarray, worst: int) -> list[tuple[int, int]]:

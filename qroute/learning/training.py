@@ -52,9 +52,10 @@ from typing import cast
 
 import numpy as np
 
+from qroute.checking.optimality import CheckReport
 from qroute.layouts.layout import Layout
 from qroute.layouts.moves import MoveTable
-from qroute.learning import draws, stopping
+from qroute.learning import draws, polish, stopping
 from qroute.learning.curve import CurveRecorder
 from qroute.learning.plan import SMALLEST_TEMPERATURE, Plan, TrainingOptions, full_step_episodes
 from qroute.mdp.environment import Environment, floor_value, route_values
@@ -70,6 +71,15 @@ def train(plan: Plan, progress: Callable[[ProgressReport], None] | None = None, 
     ``columns``: train only these of the plan's goals (positions in ``plan.goals``), a shard; every
     goal learns the same Q-values whichever goals are trained with it (Q-learning and SARSA
     bit for bit; value iteration to within its tolerance)."""
+    return train_and_judge(plan, progress, columns)[0]
+
+
+def train_and_judge(
+    plan: Plan, progress: Callable[[ProgressReport], None] | None = None, columns: np.ndarray | None = None
+) -> tuple[Model, CheckReport | None]:
+    """``train``, and the model's check (``check_model`` with the plan's routes) when the training
+    made one that still holds: a default Q-learning training under slip is judged at its budget's
+    end, and its failing goals polished (``qroute.learning.polish``); None when polished, or not judged."""
     started = time.perf_counter()
     goals = plan.goals if columns is None else plan.goals[np.asarray(columns, dtype=np.int64)]
     env = goal_environment(plan, goals)
@@ -80,6 +90,23 @@ def train(plan: Plan, progress: Callable[[ProgressReport], None] | None = None, 
     else:
         result = _temporal_difference(env, plan, rng, progress)
     options = model_options(plan)
+    polished = None
+    if plan.options.method != "value-iteration" and polish.applies(plan):
+        hops = plan.hops if plan.hops is not None and plan.hops.shape == (plan.layout.size, len(goals)) else None
+        budget_model = Model(plan.layout, goals, result.q, result.q_stay, plan.rewards, plan.slip, options, {}, environment=env)
+        polished = polish.polish(
+            plan,
+            budget_model,
+            rng,
+            lambda some: goal_environment(plan, some, env.stuck_value),
+            lambda e: step_size(plan, e),
+            hops,
+            progress,
+        )
+        if polished.q is not None and polished.q_stay is not None:
+            result.q, result.q_stay = polished.q, polished.q_stay
+            result.episodes += polished.episodes
+            result.history.extend(polished.history)
     training: TrainingRecord = {
         "episodes": result.episodes,
         "budget": plan.budget if plan.options.method != "value-iteration" else None,
@@ -90,8 +117,11 @@ def train(plan: Plan, progress: Callable[[ProgressReport], None] | None = None, 
     }
     if result.curve is not None:
         training["curve"] = result.curve
+    if polished is not None:
+        training["polish"] = polished.record()
     # the environment trained in: a shard's check uses the floor value of the whole training
-    return Model(plan.layout, goals, result.q, result.q_stay, plan.rewards, plan.slip, options, training, environment=env)
+    model = Model(plan.layout, goals, result.q, result.q_stay, plan.rewards, plan.slip, options, training, environment=env)
+    return model, None if polished is None else polished.report
 
 
 def model_options(plan: Plan) -> ModelOptions:

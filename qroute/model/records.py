@@ -118,6 +118,15 @@ class ShardRecord(TypedDict, total=False):
     worker: str
 
 
+class PolishRecord(TypedDict):
+    """Extra episodes of a default training under slip for the goals that failed check at the
+    budget's end (``learning.polish``): how many ran, for how many goals, and how many still fail."""
+
+    episodes: int
+    goals: int
+    failing: int
+
+
 class TrainingRecord(TypedDict, total=False):
     """What a training did (``learning.training.train``; merged over shards by ``learning.cluster``)."""
 
@@ -129,5 +138,6 @@ class TrainingRecord(TypedDict, total=False):
     history: list[ChunkRecord]
     curve: CurveRecord
     check: CheckRecord
+    polish: PolishRecord  # Q-learning under slip without --episodes only
     shards: list[ShardRecord]
     slowest_shard: int

@@ -167,6 +167,7 @@ _TRAINING = {  # what a training did
     "seconds": _optional(lambda v: _number(v) and v >= 0),
     "longest_route": _optional(_count),
     "history": _chunks,
+    "polish": lambda v: isinstance(v, dict) and all(_count(v.get(k)) for k in ("episodes", "goals", "failing")),
 }
 
 
