@@ -456,6 +456,7 @@ class Cluster:
                             "converged": shard.training["converged"],
                             "history": shard.training["history"],
                             "curve": shard.training.get("curve"),
+                            "polish": shard.training.get("polish"),
                             "worker": shard.worker,
                         }
                     )
@@ -566,7 +567,7 @@ def merged_training(plan: Plan, shards: list[dict], seconds: float) -> dict:
     """One training record for the model: the slowest shard's episodes and convergence history,
     and every shard's goals, time, episodes and convergence."""
     slowest = max(range(len(shards)), key=lambda i: (shards[i]["episodes"], shards[i]["seconds"]))
-    return {
+    merged = {
         "episodes": shards[slowest]["episodes"],
         "budget": plan.budget if plan.options.method != "value-iteration" else None,
         "converged": all(s["converged"] for s in shards),
@@ -577,6 +578,12 @@ def merged_training(plan: Plan, shards: list[dict], seconds: float) -> dict:
         "slowest_shard": slowest,
         "shards": [{k: s[k] for k in ("goals", "seconds", "episodes", "converged", "worker")} for s in shards],
     }
+    polished = [s["polish"] for s in shards if s.get("polish") is not None]
+    if polished:  # the shards' extra episodes are numbered alike: the longest run is the training's
+        merged["polish"] = {"episodes": max(p["episodes"] for p in polished)} | {
+            k: sum(p[k] for p in polished) for k in ("goals", "failing")
+        }
+    return merged
 
 
 def merged_check(reports: list[CheckReport], worst: int = 5) -> CheckReport:

@@ -117,7 +117,8 @@ def polish(
         done.episodes += last - first + 1
         done.q[:, active] = q
         done.q_stay[active] = q_stay
-        changed = float(np.mean(env.moves.best_moves(q) != before)) if before.size else 0.0
+        # the share of every goal's greedy moves, as the budget's chunks count them
+        changed = float(np.count_nonzero(env.moves.best_moves(q) != before)) / max(1, layout.size * len(model.goals))
         part = Model(layout, model.goals[active], q, q_stay, model.rewards, model.slip, model.options, {}, environment=env)
         _, still = judge_model(part, hops=None if hops is None else hops[:, active])
         active = active[still]

@@ -13,6 +13,7 @@ from typing import Any, TypeGuard
 
 from qroute.model.store import FORMAT_VERSION
 from qroute.model.trained import Model
+from qroute.output.reports import polish_text
 
 _LISTED_GOALS = 12  # goals named in the text form; JSON lists them all
 
@@ -49,6 +50,7 @@ def describe(model: Model, path: Path) -> dict[str, Any]:
         "episodes": training.get("episodes"),
         "converged": training.get("converged"),
         "training_seconds": training.get("seconds"),
+        "polish": training.get("polish"),
         "check": check,
     }
 
@@ -69,7 +71,7 @@ def info_lines(d: dict[str, Any]) -> list[str]:
         ran = f"value iteration, {ran_count} sweeps"
     else:
         stop = "converged" if d["converged"] is True else "budget used" if d["converged"] is False else "?"
-        ran = f"{method}, {ran_count} episodes ({stop})"
+        ran = f"{method}, {ran_count} episodes ({stop}{polish_text(d.get('polish'))})"
     lines = [
         f"model      {d['path']} ({shown_size}, format {d['format_version']}, written by qroute {d['qroute_version']})",
         f"layout     {d['layout']} from {d['layout_source']}, sha256 {d['layout_hash'][:16]}",

@@ -41,8 +41,15 @@ def announcement(layout: Layout, plan: Plan) -> str:
         f"{plan.rewards.scheme} rewards, alpha {plan.alpha:g}, gamma {plan.rewards.gamma:.10g}"
         + (f", slip {plan.slip:g}" if plan.slip else "")
         + (f", up to {plan.budget:,} episodes" if plan.auto_stop else f", {plan.budget:,} episodes")
+        + (" (then up to as many more for the goals failing check)" if _polished(plan) else "")
         + precision_note(plan)
     )
+
+
+def _polished(plan: Plan) -> bool:
+    from qroute.learning.polish import applies
+
+    return applies(plan)
 
 
 def precision_note(plan: Plan) -> str:
@@ -90,7 +97,7 @@ def training_summary(model: Model, quality: CheckReport, elapsed: float, path: P
         ran = f"value iteration {ended} in {plural(t.get('episodes') or 0, 'sweep')}"
     else:
         stop = "converged" if t["converged"] else "budget used"
-        ran = f"{plural(t.get('episodes') or 0, 'episode')} ({stop})"
+        ran = f"{plural(t.get('episodes') or 0, 'episode')} ({stop}{polish_text(t.get('polish'))})"
     lines = [f"trained {ran} in {elapsed:.2f} s: {plural(model.layout.size, 'location')}, {plural(len(model.goals), 'goal')}"]
     history = t.get("history") or []
     if history:
@@ -114,6 +121,20 @@ def training_summary(model: Model, quality: CheckReport, elapsed: float, path: P
     )
     lines.append(f"model saved to {path}")
     return lines
+
+
+def polish_text(polish: Any) -> str:
+    """What a training record's ``polish`` says (``learning.polish``), to follow "budget used";
+    empty without one."""
+    if not isinstance(polish, dict):
+        return ""
+    if not polish.get("goals"):
+        return "; every goal passed check at its end"
+    more = f"{polish['episodes']:,} more for the {plural(polish['goals'], 'goal')} failing check at its end"
+    if polish["goals"] == 1:
+        more = f"{polish['episodes']:,} more for the 1 goal failing check at its end"
+    failing = polish.get("failing") or 0
+    return f", then {more}: " + (f"{failing:,} still failing" if failing else "all pass now")
 
 
 def _follow(quality: CheckReport) -> str:
@@ -143,7 +164,12 @@ def default_training_warning(quality: CheckReport, model: Model, arrow: str) -> 
     ran = t.get("episodes") or 0
     share = floored_percent(quality.optimal_fraction)
     stop = "ran its whole budget of" if not t.get("converged") else "stopped after"
-    text = f"the training {stop} {plural(ran, 'episode')} with only {share:.1f}% of the trained pairs following {_follow(quality)}"
+    polish = t.get("polish")
+    spent = plural(ran, "episode")
+    budget = t.get("budget")
+    if isinstance(polish, dict) and polish.get("episodes") and isinstance(budget, int):
+        spent = f"{plural(budget, 'episode')} and {polish['episodes']:,} more for the goals failing check"
+    text = f"the training {stop} {spent} with only {share:.1f}% of the trained pairs following {_follow(quality)}"
     if quality.never_arrive:
         text += f"; {quality.never_arrive:,} pairs' greedy routes never arrive"
     if quality.worst_pairs:
