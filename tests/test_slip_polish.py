@@ -128,3 +128,13 @@ def test_train_and_info_say_how_many_episodes_the_failing_goals_took(run, model_
     assert "q-learning, 5,139 episodes (budget used, then 734 more for the 1 goal failing check at its end: all pass now)" in info.stdout
     shown = run(["show-training", "--model", model_path, "--format", "csv"])
     assert shown.stdout.splitlines()[-2:] == [line for line in shown.stdout.splitlines() if line.startswith(("4406,4772,", "4773,5139,"))]
+
+
+def test_shards_merge_their_extra_episodes():
+    assert polish.merged_record([None, None]) == {}
+    records = [
+        {"episodes": 0, "goals": 0, "failing": 0},
+        {"episodes": 734, "goals": 1, "failing": 0},
+        {"episodes": 367, "goals": 2, "failing": 1},
+    ]
+    assert polish.merged_record(records) == {"polish": {"episodes": 734, "goals": 3, "failing": 1}}

@@ -39,6 +39,7 @@ import numpy as np
 from qroute.checking.optimality import CheckReport, check_model
 from qroute.errors import OptionError, QrouteError, ResourceError, shown
 from qroute.layouts.layout import Layout
+from qroute.learning import polish
 from qroute.learning.plan import Plan, RouteExtent, estimate_bytes, search_routes
 from qroute.learning.training import model_options, train_and_judge
 from qroute.mdp.exact import shortest_distances
@@ -567,7 +568,7 @@ def merged_training(plan: Plan, shards: list[dict], seconds: float) -> dict:
     """One training record for the model: the slowest shard's episodes and convergence history,
     and every shard's goals, time, episodes and convergence."""
     slowest = max(range(len(shards)), key=lambda i: (shards[i]["episodes"], shards[i]["seconds"]))
-    merged = {
+    return {
         "episodes": shards[slowest]["episodes"],
         "budget": plan.budget if plan.options.method != "value-iteration" else None,
         "converged": all(s["converged"] for s in shards),
@@ -577,13 +578,7 @@ def merged_training(plan: Plan, shards: list[dict], seconds: float) -> dict:
         "curve": shards[slowest].get("curve"),
         "slowest_shard": slowest,
         "shards": [{k: s[k] for k in ("goals", "seconds", "episodes", "converged", "worker")} for s in shards],
-    }
-    polished = [s["polish"] for s in shards if s.get("polish") is not None]
-    if polished:  # the shards' extra episodes are numbered alike: the longest run is the training's
-        merged["polish"] = {"episodes": max(p["episodes"] for p in polished)} | {
-            k: sum(p[k] for p in polished) for k in ("goals", "failing")
-        }
-    return merged
+    } | polish.merged_record([s.get("polish") for s in shards])
 
 
 def merged_check(reports: list[CheckReport], worst: int = 5) -> CheckReport:

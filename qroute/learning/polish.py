@@ -127,3 +127,18 @@ def polish(
         if progress:
             progress(ProgressReport(done.episodes, cap, done.history[-1], phase="polishing", unit="episodes"))
     return done
+
+
+def merged_record(records: list[PolishRecord | None]) -> dict[str, PolishRecord]:
+    """``{"polish": ...}`` for a training of goal shards (``learning.cluster``), {} when none was
+    polished: every shard's extra episodes are numbered alike, so the longest run is the training's."""
+    shards = [r for r in records if r is not None]
+    if not shards:
+        return {}
+    return {
+        "polish": {
+            "episodes": max(r["episodes"] for r in shards),
+            "goals": sum(r["goals"] for r in shards),
+            "failing": sum(r["failing"] for r in shards),
+        }
+    }
