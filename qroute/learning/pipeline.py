@@ -87,12 +87,13 @@ def _train_here(plan: Plan, target: ModelTarget, progress: Progress | None) -> T
     learning = plan.options.method != "value-iteration"
     if learning:
         _report(progress, "training", 0, plan.budget)
-    trained, judged = training.train_and_judge(plan, progress=progress)
+    judged: list[CheckReport] = []
+    trained = training.train(plan, progress=progress, judged=judged.append)
     if learning and "polish" not in trained.training:  # (a judged training ran its budget, then checked)
         ran = trained.training.get("episodes") or 0
         _report(progress, "training", ran, ran)  # an early stop ends the bar where it stopped
     # a training judged at its budget's end and left as it was has had this very check
-    quality = judged if judged is not None else check_model(trained, hops=plan.hops, progress=progress)
+    quality = judged[0] if judged else check_model(trained, hops=plan.hops, progress=progress)
     trained.training["check"] = quality.record()
     replaced = peek_model(target.path) if target.existed else None
     _report(progress, "saving the model")

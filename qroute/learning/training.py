@@ -65,21 +65,20 @@ from qroute.model.trained import Model
 from qroute.progress import REPORT_SECONDS, Chunk, ProgressReport
 
 
-def train(plan: Plan, progress: Callable[[ProgressReport], None] | None = None, columns: np.ndarray | None = None) -> Model:
+def train(
+    plan: Plan,
+    progress: Callable[[ProgressReport], None] | None = None,
+    columns: np.ndarray | None = None,
+    judged: Callable[[CheckReport], None] | None = None,
+) -> Model:
     """Run the planned training and return the model (nothing is written to disk here).
 
     ``columns``: train only these of the plan's goals (positions in ``plan.goals``), a shard; every
     goal learns the same Q-values whichever goals are trained with it (Q-learning and SARSA
-    bit for bit; value iteration to within its tolerance)."""
-    return train_and_judge(plan, progress, columns)[0]
-
-
-def train_and_judge(
-    plan: Plan, progress: Callable[[ProgressReport], None] | None = None, columns: np.ndarray | None = None
-) -> tuple[Model, CheckReport | None]:
-    """``train``, and the model's check (``check_model`` with the plan's routes) when the training
-    made one that still holds: a default Q-learning training under slip is judged at its budget's
-    end, and its failing goals polished (``qroute.learning.polish``); None when polished, or not judged."""
+    bit for bit; value iteration to within its tolerance). ``judged``: called with the model's
+    check (``check_model`` with the plan's routes) when the training made one that still holds: a
+    default Q-learning training under slip is judged at its budget's end, and its failing goals
+    learn on (``qroute.learning.polish``); not called when some did, or when nothing was judged."""
     started = time.perf_counter()
     goals = plan.goals if columns is None else plan.goals[np.asarray(columns, dtype=np.int64)]
     env = goal_environment(plan, goals)
@@ -120,8 +119,9 @@ def train_and_judge(
     if polished is not None:
         training["polish"] = polished.record()
     # the environment trained in: a shard's check uses the floor value of the whole training
-    model = Model(plan.layout, goals, result.q, result.q_stay, plan.rewards, plan.slip, options, training, environment=env)
-    return model, None if polished is None else polished.report
+    if judged is not None and polished is not None and polished.report is not None:
+        judged(polished.report)
+    return Model(plan.layout, goals, result.q, result.q_stay, plan.rewards, plan.slip, options, training, environment=env)
 
 
 def model_options(plan: Plan) -> ModelOptions:
