@@ -28,8 +28,9 @@ given, qroute sizes the budget from the layout and, for deterministic Q-learning
 once its TD errors are below a quarter of the gap between neighbouring route values (within a few
 float32 steps where moves have different lengths), and SARSA freezes each goal once its greedy
 routes keep their lengths and all arrive (``qroute.learning.stopping``); training stops when every
-goal is frozen. SARSA, like training under slip, averages ``ROBOTS_PER_MOVE`` sampled targets per
-move and lowers its step size as episodes go by (``step_size``).
+goal is frozen. Under slip such a Q-learning training runs its budget, and then the goals that
+fail ``check`` learn on (``qroute.learning.polish``). SARSA, like training under slip, averages
+``ROBOTS_PER_MOVE`` sampled targets per move and lowers its step size as episodes go by (``step_size``).
 
 **The learning curve.** Every training records one (``qroute.learning.curve``): the largest TD
 error of learned values at measured episodes and the share of pairs that check would pass at each
