@@ -138,3 +138,17 @@ def test_shards_merge_their_extra_episodes():
         {"episodes": 367, "goals": 2, "failing": 1},
     ]
     assert polish.merged_record(records) == {"polish": {"episodes": 734, "goals": 3, "failing": 1}}
+
+
+def test_the_warning_counts_the_extra_episodes_when_goals_still_fail():
+    from qroute.checking.optimality import CheckReport
+    from qroute.output.reports import default_training_warning
+
+    plan = plan_training(load_layout(GUITAR), TrainingOptions(slip=0.1, goals=("L5",), episodes=10))
+    model = train(plan)
+    model.training.update(budget=3383, episodes=6766, converged=False, polish={"episodes": 3383, "goals": 1, "failing": 1})
+    still = CheckReport(8, 7, 0, 1.4, [(0, 4, 1.4)], "value", "optimal")
+    assert default_training_warning(still, model, " -> ").startswith(
+        "the training ran its whole budget of 3,383 episodes and 3,383 more for the goals failing check "
+        "with only 87.5% of the trained pairs following an optimal policy (e.g. 'L1' -> 'L5': gap 1.4)"
+    )
