@@ -39,6 +39,7 @@ import numpy as np
 from qroute.checking.optimality import CheckReport, check_model
 from qroute.errors import OptionError, QrouteError, ResourceError, shown
 from qroute.layouts.layout import Layout
+from qroute.learning import polish
 from qroute.learning.plan import Plan, RouteExtent, estimate_bytes, search_routes
 from qroute.learning.training import model_options, train
 from qroute.mdp.exact import shortest_distances
@@ -224,8 +225,9 @@ def train_shard(plan: Plan, first: int, stop: int, routes: ShardRoutes) -> Shard
     if hops is None:  # not kept since planning: search again (the routes only, not their extent)
         hops = shortest_distances(plan.layout, plan.goals[first:stop], hops=True, phase="checking")
     plan = replace(plan, hops=hops)
-    model = train(plan, columns=np.arange(first, stop))
-    report = check_model(model, hops=hops)
+    judged: list[CheckReport] = []
+    model = train(plan, columns=np.arange(first, stop), judged=judged.append)
+    report = judged[0] if judged else check_model(model, hops=hops)
     rows = np.ascontiguousarray(model.q.T)
     return ShardResult(first, rows, model.q_stay, model.training, report, time.perf_counter() - started, _worker_name())
 
@@ -456,6 +458,7 @@ class Cluster:
                             "converged": shard.training["converged"],
                             "history": shard.training["history"],
                             "curve": shard.training.get("curve"),
+                            "polish": shard.training.get("polish"),
                             "worker": shard.worker,
                         }
                     )
@@ -576,7 +579,7 @@ def merged_training(plan: Plan, shards: list[dict], seconds: float) -> dict:
         "curve": shards[slowest].get("curve"),
         "slowest_shard": slowest,
         "shards": [{k: s[k] for k in ("goals", "seconds", "episodes", "converged", "worker")} for s in shards],
-    }
+    } | polish.merged_record([s.get("polish") for s in shards])
 
 
 def merged_check(reports: list[CheckReport], worst: int = 5) -> CheckReport:

@@ -28,8 +28,9 @@ given, qroute sizes the budget from the layout and, for deterministic Q-learning
 once its TD errors are below a quarter of the gap between neighbouring route values (within a few
 float32 steps where moves have different lengths), and SARSA freezes each goal once its greedy
 routes keep their lengths and all arrive (``qroute.learning.stopping``); training stops when every
-goal is frozen. SARSA, like training under slip, averages ``ROBOTS_PER_MOVE`` sampled targets per
-move and lowers its step size as episodes go by (``step_size``).
+goal is frozen. Under slip such a Q-learning training runs its budget, and then the goals that
+fail ``check`` learn on (``qroute.learning.polish``). SARSA, like training under slip, averages
+``ROBOTS_PER_MOVE`` sampled targets per move and lowers its step size as episodes go by (``step_size``).
 
 **The learning curve.** Every training records one (``qroute.learning.curve``): the largest TD
 error of learned values at measured episodes and the share of pairs that check would pass at each
@@ -52,9 +53,10 @@ from typing import cast
 
 import numpy as np
 
+from qroute.checking.optimality import CheckReport
 from qroute.layouts.layout import Layout
 from qroute.layouts.moves import MoveTable
-from qroute.learning import draws, stopping
+from qroute.learning import draws, polish, stopping
 from qroute.learning.curve import CurveRecorder
 from qroute.learning.plan import SMALLEST_TEMPERATURE, Plan, TrainingOptions, full_step_episodes
 from qroute.mdp.environment import Environment, floor_value, route_values
@@ -64,12 +66,20 @@ from qroute.model.trained import Model
 from qroute.progress import REPORT_SECONDS, Chunk, ProgressReport
 
 
-def train(plan: Plan, progress: Callable[[ProgressReport], None] | None = None, columns: np.ndarray | None = None) -> Model:
+def train(
+    plan: Plan,
+    progress: Callable[[ProgressReport], None] | None = None,
+    columns: np.ndarray | None = None,
+    judged: Callable[[CheckReport], None] | None = None,
+) -> Model:
     """Run the planned training and return the model (nothing is written to disk here).
 
     ``columns``: train only these of the plan's goals (positions in ``plan.goals``), a shard; every
     goal learns the same Q-values whichever goals are trained with it (Q-learning and SARSA
-    bit for bit; value iteration to within its tolerance)."""
+    bit for bit; value iteration to within its tolerance). ``judged``: called with the model's
+    check (``check_model`` with the plan's routes) when the training made one that still holds: a
+    default Q-learning training under slip is judged at its budget's end, and its failing goals
+    learn on (``qroute.learning.polish``); not called when some did, or when nothing was judged."""
     started = time.perf_counter()
     goals = plan.goals if columns is None else plan.goals[np.asarray(columns, dtype=np.int64)]
     env = goal_environment(plan, goals)
@@ -80,6 +90,23 @@ def train(plan: Plan, progress: Callable[[ProgressReport], None] | None = None, 
     else:
         result = _temporal_difference(env, plan, rng, progress)
     options = model_options(plan)
+    polished = None
+    if plan.options.method != "value-iteration" and polish.applies(plan):
+        hops = plan.hops if plan.hops is not None and plan.hops.shape == (plan.layout.size, len(goals)) else None
+        budget_model = Model(plan.layout, goals, result.q, result.q_stay, plan.rewards, plan.slip, options, {}, environment=env)
+        polished = polish.polish(
+            plan,
+            budget_model,
+            rng,
+            lambda some: goal_environment(plan, some, env.stuck_value),
+            lambda e: step_size(plan, e),
+            hops,
+            progress,
+        )
+        if polished.q is not None and polished.q_stay is not None:
+            result.q, result.q_stay = polished.q, polished.q_stay
+            result.episodes += polished.episodes
+            result.history.extend(polished.history)
     training: TrainingRecord = {
         "episodes": result.episodes,
         "budget": plan.budget if plan.options.method != "value-iteration" else None,
@@ -90,7 +117,11 @@ def train(plan: Plan, progress: Callable[[ProgressReport], None] | None = None, 
     }
     if result.curve is not None:
         training["curve"] = result.curve
+    if polished is not None:
+        training["polish"] = polished.record()
     # the environment trained in: a shard's check uses the floor value of the whole training
+    if judged is not None and polished is not None and polished.report is not None:
+        judged(polished.report)
     return Model(plan.layout, goals, result.q, result.q_stay, plan.rewards, plan.slip, options, training, environment=env)
 
 
