@@ -107,8 +107,9 @@ def test_two_robots_going_opposite_ways_take_the_two_sides_of_a_ring(trained):
         problem = named_problem("r0c0\nr0c4\n", "robots.txt", "r0c4\nr0c0\n", "tasks.txt", model.layout)
         run = simulate(model, problem, "greedy", 30, 1.0, 0, rotation=True)
         plan_checks(problem, run, cells)
-        # robot 0 along the top (one wait while robot 1 turns out of its way), robot 1 round the bottom
-        assert run.finished == [(0, 0, 5), (1, 1, 14)]
+        # robot 0 along the top, robot 1 round the bottom, each in its fewest steps (4 moves; 3 turns
+        # and 8 moves), neither waiting for the other
+        assert run.finished == [(0, 0, 4), (1, 1, 11)]
         route = [tuple(int(x) for x in cells[v]) for v in dict.fromkeys(run.plan_array()[:15, 1].tolist())]
         assert route == BELOW
 

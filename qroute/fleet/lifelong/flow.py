@@ -19,7 +19,7 @@ count the traffic still to come.
 
 PIBT (qroute.fleet.lifelong.headings.HeadingPibt, unchanged) then ranks a robot's candidates by its
 cost to go *via its guide path*: a shortest-path cost over the (cell, heading) graph in which a step
-along the guide path costs 1 and any other forward move or turn costs ``OFF_PATH`` (Dijkstra from
+along the guide path costs 1 and any other forward move or turn costs ``OFF_PATH`` = 3 (Dijkstra from
 the goal over the reversed graph, scipy). On the path it is the steps left; off it, the way back to
 the path, or a way round, at a premium. (The plain "least over the path's states of steps there plus
 steps left" is no use: the goal is on the path, so it equals the shortest distance and ignores the
@@ -42,7 +42,7 @@ from qroute.fleet.lifelong.headings import FAR, HeadingGuidance
 
 VERTEX = 1.0  # weight of the vertex-congestion term: other guide paths entering the cell
 CONTRA = 3.0  # weight of the contraflow term: other guide paths making the opposite move
-OFF_PATH = 2  # in the distance PIBT follows, a step off the guide path costs this much (one along it: 1)
+OFF_PATH = 3  # in the distance PIBT follows, a step off the guide path costs this much (one along it: 1); README "Rotation"
 HIGHWAY = 0.0  # extra cost of a move against its row's or column's direction (0: no highways)
 TRIM = True  # the flow counts are of the paths' parts still ahead of their robots
 REPLAN = 50  # every robot's guide path is searched again every REPLAN steps, staggered (0: only at a new errand)
