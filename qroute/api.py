@@ -130,9 +130,7 @@ def train(
         return _open_model(save_to) if on_cluster else run.model
     plan = plan_training(layout, options, progress=progress)
     _warn_before(plan)
-    judged: list[CheckReport] = []  # the check a default training under slip made at its budget's end
-    model = training.train(plan, progress=progress, judged=judged.append)
-    quality = judged[0] if judged else check_model(model, hops=plan.hops, progress=progress)
+    model, quality = training.train_and_check(plan, progress=progress, hops=plan.hops)
     model.training["check"] = quality.record()
     _warn_after(quality, model, episodes)
     return model

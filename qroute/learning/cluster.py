@@ -36,12 +36,12 @@ from typing import Any, cast
 
 import numpy as np
 
-from qroute.checking.optimality import CheckReport, check_model
+from qroute.checking.optimality import CheckReport
 from qroute.errors import OptionError, QrouteError, ResourceError, shown
 from qroute.layouts.layout import Layout
 from qroute.learning import polish
 from qroute.learning.plan import Plan, RouteExtent, estimate_bytes, search_routes
-from qroute.learning.training import model_options, train
+from qroute.learning.training import model_options, train_and_check
 from qroute.mdp.exact import shortest_distances
 from qroute.model.records import TrainingRecord
 from qroute.model.store import ModelTarget, ModelWriter, model_metadata, signals_held
@@ -225,9 +225,7 @@ def train_shard(plan: Plan, first: int, stop: int, routes: ShardRoutes) -> Shard
     if hops is None:  # not kept since planning: search again (the routes only, not their extent)
         hops = shortest_distances(plan.layout, plan.goals[first:stop], hops=True, phase="checking")
     plan = replace(plan, hops=hops)
-    judged: list[CheckReport] = []
-    model = train(plan, columns=np.arange(first, stop), judged=judged.append)
-    report = judged[0] if judged else check_model(model, hops=hops)
+    model, report = train_and_check(plan, columns=np.arange(first, stop), hops=hops)
     rows = np.ascontiguousarray(model.q.T)
     return ShardResult(first, rows, model.q_stay, model.training, report, time.perf_counter() - started, _worker_name())
 

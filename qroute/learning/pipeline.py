@@ -14,7 +14,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from qroute.checking.optimality import CheckReport, check_model
+from qroute.checking.optimality import CheckReport
 from qroute.layouts.layout import Layout
 from qroute.learning import training
 from qroute.learning.plan import Plan, TrainingOptions, goal_ids, plan_training
@@ -87,13 +87,10 @@ def _train_here(plan: Plan, target: ModelTarget, progress: Progress | None) -> T
     learning = plan.options.method != "value-iteration"
     if learning:
         _report(progress, "training", 0, plan.budget)
-    judged: list[CheckReport] = []
-    trained = training.train(plan, progress=progress, judged=judged.append)
+    trained, quality = training.train_and_check(plan, progress=progress, hops=plan.hops)
     if learning and "polish" not in trained.training:  # (a judged training ran its budget, then checked)
         ran = trained.training.get("episodes") or 0
         _report(progress, "training", ran, ran)  # an early stop ends the bar where it stopped
-    # a training judged at its budget's end and left as it was has had this very check
-    quality = judged[0] if judged else check_model(trained, hops=plan.hops, progress=progress)
     trained.training["check"] = quality.record()
     replaced = peek_model(target.path) if target.existed else None
     _report(progress, "saving the model")

@@ -53,7 +53,7 @@ from typing import cast
 
 import numpy as np
 
-from qroute.checking.optimality import CheckReport
+from qroute.checking.optimality import CheckReport, check_model
 from qroute.layouts.layout import Layout
 from qroute.layouts.moves import MoveTable
 from qroute.learning import draws, polish, stopping
@@ -123,6 +123,23 @@ def train(
     if judged is not None and polished is not None and polished.report is not None:
         judged(polished.report)
     return Model(plan.layout, goals, result.q, result.q_stay, plan.rewards, plan.slip, options, training, environment=env)
+
+
+def train_and_check(
+    plan: Plan,
+    progress: Callable[[ProgressReport], None] | None = None,
+    columns: np.ndarray | None = None,
+    hops: np.ndarray | None = None,
+) -> tuple[Model, CheckReport]:
+    """``train``, then the trained model's check (``check_model`` with ``hops``, the routes of the
+    trained goals); a training judged at its budget's end and left as it was (``polish``) is not
+    checked twice. ``train`` is given ``judged`` only where a judgement can happen."""
+    if not polish.applies(plan):
+        model = train(plan, progress=progress) if columns is None else train(plan, progress=progress, columns=columns)
+        return model, check_model(model, hops=hops, progress=progress)
+    judged: list[CheckReport] = []
+    model = train(plan, progress=progress, columns=columns, judged=judged.append)
+    return model, judged[0] if judged else check_model(model, hops=hops, progress=progress)
 
 
 def model_options(plan: Plan) -> ModelOptions:
