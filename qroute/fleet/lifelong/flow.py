@@ -43,8 +43,6 @@ from qroute.fleet.lifelong.headings import FAR, HeadingGuidance
 VERTEX = 1.0  # weight of the vertex-congestion term: other guide paths entering the cell
 CONTRA = 3.0  # weight of the contraflow term: other guide paths making the opposite move
 OFF_PATH = 3  # in the distance PIBT follows, a step off the guide path costs this much (one along it: 1); README "Rotation"
-HIGHWAY = 0.0  # extra cost of a move against its row's or column's direction (0: no highways)
-TRIM = True  # the flow counts are of the paths' parts still ahead of their robots
 REPLAN = 50  # every robot's guide path is searched again every REPLAN steps, staggered (0: only at a new errand)
 
 
@@ -58,11 +56,6 @@ class FlowGuide:
         self.n = n = len(ahead)
         self.ahead = ahead.tolist()
         self.vertex, self.contra = vertex, contra
-        self.against = [0.0] * (4 * n)  # one-way "highways": moving against a row's or column's direction costs HIGHWAY more
-        if HIGHWAY:
-            for v, (r, c) in enumerate(heading_guide.cells.tolist()):
-                self.against[v * 4 + (2 if r % 2 == 0 else 0)] = HIGHWAY  # even rows run east, odd rows west
-                self.against[v * 4 + (3 if c % 2 == 0 else 1)] = HIGHWAY  # even columns run south, odd columns north
         self.entering = [0] * n  # guide paths entering each cell
         self.moving = [0] * (4 * n)  # guide paths moving out of cell u in heading h, at u * 4 + h
         self.paths: list[list[int]] = [[] for _ in range(robots)]
@@ -92,7 +85,7 @@ class FlowGuide:
         self.counts(self.paths[robot][self.done[robot] :], -1)
         path = self.search(state, goal)
         self.paths[robot], self.done[robot] = path, 0
-        self.index[robot] = {s: i for i, s in enumerate(path)} if TRIM else {}
+        self.index[robot] = {s: i for i, s in enumerate(path)}
         self.counts(path, 1)
         return self.via(path, goal)
 
@@ -108,7 +101,7 @@ class FlowGuide:
         """The cheapest path of states from ``start`` to a state on ``goal`` under the flow costs
         (A*, the learned heading-aware distance as the heuristic)."""
         h = self.heading_guide.dist(goal).tolist()
-        ahead, entering, moving, against = self.ahead, self.entering, self.moving, self.against
+        ahead, entering, moving = self.ahead, self.entering, self.moving
         vertex, contra = self.vertex, self.contra
         best = {start: 0.0}
         came: dict[int, int] = {}
@@ -127,7 +120,7 @@ class FlowGuide:
             u = ahead[v][d]
             steps = [(v * 4 + ((d + 1) & 3), g + 1.0), (v * 4 + ((d + 3) & 3), g + 1.0)]
             if u >= 0:
-                steps.append((u * 4 + d, g + 1.0 + vertex * entering[u] + contra * moving[u * 4 + ((d + 2) & 3)] + against[s]))
+                steps.append((u * 4 + d, g + 1.0 + vertex * entering[u] + contra * moving[u * 4 + ((d + 2) & 3)]))
             for nxt, new in steps:
                 old = best.get(nxt)
                 if old is None or new < old:

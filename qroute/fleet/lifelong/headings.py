@@ -41,7 +41,7 @@ def ahead_table(layout, cells: np.ndarray) -> np.ndarray:
     return ahead
 
 
-def relax(dist: np.ndarray, ahead_s: np.ndarray, allowed: np.ndarray, goals: np.ndarray) -> np.ndarray:
+def _relax(dist: np.ndarray, ahead_s: np.ndarray, allowed: np.ndarray, goals: np.ndarray) -> np.ndarray:
     """Value iteration to the fixed point: dist (G, N + 1, 4), row N a sink of FAR."""
     g, n1, _ = dist.shape
     n = n1 - 1
@@ -64,7 +64,6 @@ class HeadingGuidance:
     def __init__(self, guide: Guidance, cells: np.ndarray, learned: bool = True):
         self.guide = guide
         self.layout = guide.layout
-        self.cells = cells
         self.ahead = ahead_table(self.layout, cells)
         self.learned = learned  # False: every forward move counts (the exact rotation distance, for comparison)
         self._dist: dict[int, np.ndarray] = {}
@@ -97,10 +96,10 @@ class HeadingGuidance:
         dist = np.full((g, n + 1, 4), FAR, dtype=np.int32)
         dist[np.arange(g), goals] = 0
         if self.learned:
-            dist = relax(dist, ahead_s, exists & closer, goals)
+            dist = _relax(dist, ahead_s, exists & closer, goals)
         stuck = (dist[:, :n] >= FAR).any(axis=(1, 2))
         if stuck.any():  # some state has no route the values allow: every forward move
-            dist[stuck] = relax(dist[stuck], ahead_s, exists[stuck], goals[stuck])
+            dist[stuck] = _relax(dist[stuck], ahead_s, exists[stuck], goals[stuck])
         out = dist[:, :n]
         far = out >= FAR
         if far.any():
