@@ -101,8 +101,10 @@ def test_csv_rows_and_their_check(run, trained_guitar, tmp_path):
 
 def test_the_same_seed_gives_the_same_plan(run, small_map):
     _, scen = small_map
-    first = run(["fleet", "--scenario", scen, "--agents", "6", "--format", "json", "--seed", "3", "--time-limit", "20"])
-    again = run(["fleet", "--scenario", scen, "--agents", "6", "--format", "json", "--seed", "3", "--time-limit", "20"])
+    # the search ends by its own budgets (about 6 s here); the time limit is far above that so that a
+    # starved machine does not cut one run short (a deadline decides how far along the search gets)
+    first = run(["fleet", "--scenario", scen, "--agents", "6", "--format", "json", "--seed", "3", "--time-limit", "120"])
+    again = run(["fleet", "--scenario", scen, "--agents", "6", "--format", "json", "--seed", "3", "--time-limit", "120"])
     assert first.exit_code == 0 and again.exit_code == 0
     assert json_robots(first.stdout) == json_robots(again.stdout)
 
