@@ -37,7 +37,7 @@ def _round_trip(folder, names, fmt):
     again = invoke(["route", "--pairs", "-", "--format", fmt, "--model", model], input=first.stdout)
     assert again.exit_code == 0, again.stderr
     assert again.stdout == first.stdout
-    single = invoke(["route", names[0], names[2], "--format", fmt, "--model", model])
+    single = invoke(["route", "--format", fmt, "--model", model, "--", names[0], names[2]])  # "--": a name may start with "-"
     assert single.exit_code == 0, single.stderr
     back = invoke(["route", "--pairs", "-", "--format", "json", "--model", model], input=single.stdout)
     assert back.exit_code == 0, back.stderr
@@ -48,6 +48,17 @@ def _round_trip(folder, names, fmt):
 @given(names=NAMES, fmt=st.sampled_from(["csv", "tsv"]))
 def test_any_names_survive_csv_and_tsv(tmp_path, names, fmt):
     _round_trip(tmp_path, names, fmt)
+
+
+def test_a_name_that_starts_with_a_dash_routes_after_double_dash_and_is_explained_without(tmp_path):
+    _round_trip(tmp_path, ["0", "00", "-0"], "csv")  # found by hypothesis: "-0" read as an option
+    model = next(tmp_path.glob("*.npz"))
+    plain = invoke(["route", "0", "-0", "--model", model])
+    assert plain.exit_code == 2
+    assert plain.stderr == (
+        "error: No such option: -0 (see 'root route --help'); a name that starts with '-' goes after '--', as in 'root route -- -0'\n"
+    )
+    assert invoke(["route", "--model", model, "--", "0", "-0"]).stdout == "0 → 00 → -0\n"
 
 
 def test_the_names_of_the_report_survive(tmp_path):

@@ -99,6 +99,10 @@ def _usage_error(exc: typer.TyperException) -> int:
         print(exc.format_message(), file=sys.stderr)
     else:
         hint = f" (see '{context.command_path} --help')" if context is not None else ""
+        name = getattr(exc, "option_name", "")
+        if type(exc).__name__ == "NoSuchOption" and name.startswith("-") and not name.startswith("--") and context is not None:
+            # "-0" or "-dock" may be a location's name: operands that start with "-" go after "--"
+            hint += f"; a name that starts with '-' goes after '--', as in '{context.command_path} -- {name}'"
         error(f"{exc.format_message()}{hint}")
     return exc.exit_code
 
