@@ -12,28 +12,28 @@ so ``import qroute`` stays cheap::
     model.save("guitar.npz")
 """
 
-from __future__ import annotations
-
 import _signal  # type: ignore[import-not-found]  # the C module: the handler is in place before any other import
-import os as _os
 import sys as _sys
+
+# No ``from __future__`` line here: it would be one more import before the handler below.
 
 
 def _interrupted_at_start(signum, frame):  # see qroute.cli.startup
+    import os
+
     try:
-        _os.write(2, b"error: interrupted\n")
+        os.write(2, b"error: interrupted\n")
     finally:
-        _os._exit(130)
+        os._exit(130)
 
 
 # First thing, when the qroute script or python -m qroute (argv[0] "-m" meanwhile) imports the package:
 # a Ctrl-C before cli.main takes over is one line, exit 130, not a traceback from inside an import.
-if (
-    _os.path.basename(_sys.argv[0] if _sys.argv else "") in ("qroute", "-m")
-    and _signal.getsignal(_signal.SIGINT) is _signal.default_int_handler
-):
+# A Ctrl-C that Python sees before the handler is in (at most these few lines) is the interpreter's.
+_program = _sys.argv[0].rpartition("/")[2] if _sys.argv else ""
+if _program in ("qroute", "-m") and _signal.getsignal(_signal.SIGINT) is _signal.default_int_handler:
     try:
-        _signal.signal(_signal.SIGINT, _interrupted_at_start)
+        _signal.signal(_signal.SIGINT, _interrupted_at_start)  # (the test of start-up Ctrl-C names this line)
     except ValueError:  # not the main thread
         pass
 

@@ -5,10 +5,12 @@ file; a Ctrl-C at any moment of start-up is one line; matplotlib's glyph warning
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -70,6 +72,34 @@ def _start(args, **kwargs):
     )
 
 
+_PACKAGE_INIT = ROOT / "qroute" / "__init__.py"
+_HANDLER_LINE = next(n for n, line in enumerate(_PACKAGE_INIT.read_text().splitlines(), 1) if "_signal.signal(_signal.SIGINT" in line)
+
+
+def _raised_before_the_start_up_handler(err):
+    """A KeyboardInterrupt whose last frame in qroute is the package's __init__, at or before the line that sets the handler."""
+    frames = re.findall(r'File "([^"]+)", line (\d+)', err)
+    ours = [(Path(path).parts[-2:], int(line)) for path, line in frames if "qroute" in Path(path).parts]
+    return (
+        err.rstrip().endswith("KeyboardInterrupt")
+        and bool(ours)
+        and ours[-1][0] == ("qroute", "__init__.py")
+        and ours[-1][1] <= _HANDLER_LINE
+    )
+
+
+def test_the_start_up_window_names_the_handler_line():
+    assert _raised_before_the_start_up_handler(
+        f'Traceback (most recent call last):\n  File "<string>", line 1, in <module>\n  File "{_PACKAGE_INIT}", line 1, in <module>\nKeyboardInterrupt\n'
+    )
+    assert not _raised_before_the_start_up_handler(
+        f'Traceback (most recent call last):\n  File "{_PACKAGE_INIT}", line {_HANDLER_LINE + 1}, in <module>\nKeyboardInterrupt\n'
+    )
+    assert not _raised_before_the_start_up_handler(
+        f'Traceback (most recent call last):\n  File "{ROOT / "qroute" / "cli" / "app.py"}", line 3, in <module>\nKeyboardInterrupt\n'
+    )
+
+
 @pytest.mark.parametrize("how", ["python -m qroute", "qroute script"])
 def test_a_ctrl_c_at_any_moment_of_start_up_is_one_line(how, tmp_path):
     script = (
@@ -87,6 +117,8 @@ def test_a_ctrl_c_at_any_moment_of_start_up_is_one_line(how, tmp_path):
         out, err = child.communicate(timeout=60)
         if "Fatal Python error: init_import_site" in err or ("Traceback" in err and "qroute" not in err):
             continue  # the interpreter's own start (site, runpy), before the first line of qroute's code ran
+        if _raised_before_the_start_up_handler(err):
+            continue  # Python raises a pending SIGINT at a module's first instruction: no code can precede that
         assert "Traceback" not in err and "KeyboardInterrupt" not in err, (delay, err)
         if child.returncode == -signal.SIGINT:  # killed by the signal, as the shell says 130: silently, or with its one line
             assert err in ("", "error: interrupted\n"), (delay, err)
