@@ -43,11 +43,13 @@ def invoke(args: list[str] | str, input: str | None = None) -> RunResult:
         args = args.split()
     runner = CliRunner()
     result = runner.invoke(app, [str(a) for a in args], input=input)
-    stderr = result.stderr
+    # the bytes as a pipe gets them: click's Result.stdout/.stderr turn "\r\n" into "\n" (a name may hold "\r\n")
+    stdout = result.stdout_bytes.decode("utf-8", "replace")
+    stderr = (result.stderr_bytes or b"").decode("utf-8", "replace")
     exc = result.exception
     if exc is not None and not isinstance(exc, SystemExit):
         stderr += "".join(traceback.format_exception(exc))  # starts with "Traceback (most recent call last):"
-    return RunResult(result.exit_code, result.stdout, stderr, exc)
+    return RunResult(result.exit_code, stdout, stderr, exc)
 
 
 # Assertions shared by the CLI tests

@@ -8,6 +8,7 @@ import io
 import json
 import re
 
+import pytest
 from helpers import invoke
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -59,6 +60,11 @@ def test_a_name_that_starts_with_a_dash_routes_after_double_dash_and_is_explaine
         "error: No such option: -0 (see 'root route --help'); a name that starts with '-' goes after '--', as in 'root route -- -0'\n"
     )
     assert invoke(["route", "--model", model, "--", "0", "-0"]).stdout == "0 → 00 → -0\n"
+
+
+@pytest.mark.parametrize("fmt", ["csv", "tsv"])
+def test_a_name_that_is_a_crlf_survives(tmp_path, fmt):
+    _round_trip(tmp_path, ["0", "00", "\r\n"], fmt)  # found by hypothesis (the test helper had read "\r\n" as "\n")
 
 
 def test_the_names_of_the_report_survive(tmp_path):
