@@ -21,25 +21,6 @@ ISLANDS = """
       C: [D]
 """
 
-GUITAR_MOVES = [
-    ("L1", "L2"),
-    ("L2", "L1"),
-    ("L2", "L3"),
-    ("L2", "L5"),
-    ("L3", "L2"),
-    ("L3", "L6"),
-    ("L4", "L7"),
-    ("L5", "L2"),
-    ("L5", "L8"),
-    ("L6", "L3"),
-    ("L7", "L4"),
-    ("L7", "L8"),
-    ("L8", "L5"),
-    ("L8", "L7"),
-    ("L8", "L9"),
-    ("L9", "L8"),
-]
-
 
 @pytest.fixture
 def islands(run, write_layout, tmp_path):

@@ -201,7 +201,6 @@ rewards:
   scheme: {scheme}
   goal: 10
 """
-CORRIDOR_MOVES = {"A": {"B": 1.0}, "B": {"A": 1.0, "C": 1.0}, "C": {"B": 1.0}}
 
 
 def test_value_iteration_corridor_living_penalty_by_hand():
